@@ -1,0 +1,111 @@
+cmake_minimum_required(VERSION 3.22)
+project(mopt VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+option(MOPT_BUILD_TESTS "Build the Catch2 tests" ON)
+option(MOPT_BUILD_BENCHMARKS "Build the micro-benchmarks" ON)
+option(MOPT_FUZZ "Build the libFuzzer target for the graph loader (needs clang)" OFF)
+
+add_compile_options(-Wall -Wextra)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(OpenMP REQUIRED)
+find_package(flatbuffers REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json REQUIRED)
+find_program(FLATC flatc REQUIRED)
+
+# Generated FlatBuffers code: C++ for the runtime, Python for the exporter.
+set(MOPT_SCHEMA ${CMAKE_SOURCE_DIR}/graphs/schema/mopt.fbs)
+set(MOPT_GEN_DIR ${CMAKE_BINARY_DIR}/generated)
+add_custom_command(
+  OUTPUT ${MOPT_GEN_DIR}/mopt_generated.h ${MOPT_GEN_DIR}/python/mopt_fb/__init__.py
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${MOPT_GEN_DIR}/python
+  COMMAND ${FLATC} --cpp --scoped-enums -o ${MOPT_GEN_DIR} ${MOPT_SCHEMA}
+  COMMAND ${FLATC} --python -o ${MOPT_GEN_DIR}/python ${MOPT_SCHEMA}
+  COMMAND ${CMAKE_COMMAND} -E touch ${MOPT_GEN_DIR}/python/mopt_fb/__init__.py
+  DEPENDS ${MOPT_SCHEMA}
+  COMMENT "flatc: generating C++ and Python code from mopt.fbs")
+add_custom_target(mopt_schema DEPENDS ${MOPT_GEN_DIR}/mopt_generated.h ${MOPT_GEN_DIR}/python/mopt_fb/__init__.py)
+
+# ISA-specific translation units are named *_avx512.cc and *_avx2.cc; everything else is portable.
+set(MOPT_AVX512_FLAGS -mavx512f -mavx512bw -mavx512dq -mavx512vl -mavx2 -mfma -mf16c)
+set(MOPT_AVX2_FLAGS -mavx2 -mfma -mf16c)
+
+# Module libraries. Each links only what it needs, so a test of one module builds without the others.
+#   mopt_core:    format, graph, exec, ops (runtime/src/{format,graph,exec,ops}) and kernels/
+#   mopt_io:      images, video, scans, datasets, synthetic data (runtime/src/io)
+#   mopt_postops: fusion and tracking (runtime/src/postops)
+#   mopt_eval:    metrics (runtime/src/eval)
+#   mopt_pipeline: Session + post-ops + tracker (runtime/src/pipeline)
+function(mopt_module name)
+  cmake_parse_arguments(M "" "" "DIRS;DEPS" ${ARGN})
+  set(srcs)
+  foreach(d ${M_DIRS})
+    file(GLOB_RECURSE found CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/${d}/*.cc)
+    list(APPEND srcs ${found})
+  endforeach()
+  if(NOT srcs)
+    set(srcs ${CMAKE_SOURCE_DIR}/runtime/src/empty.cc)
+  endif()
+  foreach(src ${srcs})
+    if(src MATCHES "_avx512\\.cc$")
+      set_source_files_properties(${src} PROPERTIES COMPILE_OPTIONS "${MOPT_AVX512_FLAGS}")
+    elseif(src MATCHES "_avx2\\.cc$")
+      set_source_files_properties(${src} PROPERTIES COMPILE_OPTIONS "${MOPT_AVX2_FLAGS}")
+    endif()
+  endforeach()
+  add_library(${name} STATIC ${srcs})
+  add_dependencies(${name} mopt_schema)
+  target_include_directories(${name}
+    PUBLIC
+      $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}/runtime/include>
+      $<INSTALL_INTERFACE:include>
+    PRIVATE
+      ${CMAKE_SOURCE_DIR}/runtime/src
+      ${CMAKE_SOURCE_DIR}
+      ${MOPT_GEN_DIR})
+  target_include_directories(${name} SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+  target_link_libraries(${name}
+    PUBLIC ${M_DEPS} ${OpenCV_LIBS} OpenMP::OpenMP_CXX
+    PRIVATE Eigen3::Eigen flatbuffers::flatbuffers nlohmann_json::nlohmann_json)
+endfunction()
+
+mopt_module(mopt_core DIRS runtime/src/format runtime/src/graph runtime/src/exec runtime/src/ops kernels)
+mopt_module(mopt_io DIRS runtime/src/io)
+mopt_module(mopt_postops DIRS runtime/src/postops)
+mopt_module(mopt_eval DIRS runtime/src/eval DEPS mopt_io)
+mopt_module(mopt_pipeline DIRS runtime/src/pipeline DEPS mopt_core mopt_io mopt_postops)
+add_library(mopt INTERFACE)
+target_link_libraries(mopt INTERFACE mopt_pipeline mopt_eval mopt_postops mopt_io mopt_core)
+
+file(GLOB MOPT_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/runtime/tools/*.cc)
+add_executable(mopt_cli ${MOPT_TOOL_SOURCES})
+set_target_properties(mopt_cli PROPERTIES OUTPUT_NAME mopt)
+target_include_directories(mopt_cli PRIVATE ${CMAKE_SOURCE_DIR}/runtime/src ${CMAKE_SOURCE_DIR} ${MOPT_GEN_DIR})
+target_link_libraries(mopt_cli PRIVATE mopt CLI11::CLI11 nlohmann_json::nlohmann_json Eigen3::Eigen flatbuffers::flatbuffers)
+
+if(MOPT_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(MOPT_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()
+
+include(GNUInstallDirs)
+install(TARGETS mopt mopt_core mopt_io mopt_postops mopt_eval mopt_pipeline mopt_cli EXPORT moptTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY runtime/include/mopt DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

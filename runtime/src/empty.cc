@@ -1,0 +1,1 @@
+// Placeholder translation unit for a module whose directory has no sources yet.
