@@ -30,14 +30,13 @@ find_program(FLATC flatc REQUIRED)
 set(MOPT_SCHEMA ${CMAKE_SOURCE_DIR}/graphs/schema/mopt.fbs)
 set(MOPT_GEN_DIR ${CMAKE_BINARY_DIR}/generated)
 add_custom_command(
-  OUTPUT ${MOPT_GEN_DIR}/mopt_generated.h ${MOPT_GEN_DIR}/python/mopt_fb/__init__.py
+  OUTPUT ${MOPT_GEN_DIR}/mopt_generated.h ${MOPT_GEN_DIR}/python/mopt/fb/Graph.py
   COMMAND ${CMAKE_COMMAND} -E make_directory ${MOPT_GEN_DIR}/python
   COMMAND ${FLATC} --cpp --scoped-enums -o ${MOPT_GEN_DIR} ${MOPT_SCHEMA}
   COMMAND ${FLATC} --python -o ${MOPT_GEN_DIR}/python ${MOPT_SCHEMA}
-  COMMAND ${CMAKE_COMMAND} -E touch ${MOPT_GEN_DIR}/python/mopt_fb/__init__.py
   DEPENDS ${MOPT_SCHEMA}
   COMMENT "flatc: generating C++ and Python code from mopt.fbs")
-add_custom_target(mopt_schema DEPENDS ${MOPT_GEN_DIR}/mopt_generated.h ${MOPT_GEN_DIR}/python/mopt_fb/__init__.py)
+add_custom_target(mopt_schema ALL DEPENDS ${MOPT_GEN_DIR}/mopt_generated.h ${MOPT_GEN_DIR}/python/mopt/fb/Graph.py)
 
 # ISA-specific translation units are named *_avx512.cc and *_avx2.cc; everything else is portable.
 set(MOPT_AVX512_FLAGS -mavx512f -mavx512bw -mavx512dq -mavx512vl -mavx2 -mfma -mf16c)
@@ -81,6 +80,18 @@ function(mopt_module name)
     PUBLIC ${M_DEPS} ${OpenCV_LIBS} OpenMP::OpenMP_CXX
     PRIVATE Eigen3::Eigen flatbuffers::flatbuffers nlohmann_json::nlohmann_json)
 endfunction()
+
+# Every runtime/src/ops/<file>.cc (but registry.cc) defines `void register_ops_<file>(OpTable&)`;
+# ops/registry.cc calls the list generated here.
+file(GLOB MOPT_OP_FILES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/runtime/src/ops/*.cc)
+set(MOPT_OPS_LIST "")
+foreach(f ${MOPT_OP_FILES})
+  get_filename_component(op_file ${f} NAME_WE)
+  if(NOT op_file STREQUAL "registry")
+    string(APPEND MOPT_OPS_LIST "MOPT_OP_FILE(${op_file})\n")
+  endif()
+endforeach()
+file(CONFIGURE OUTPUT ${MOPT_GEN_DIR}/ops_list.inc CONTENT "${MOPT_OPS_LIST}")
 
 mopt_module(mopt_core DIRS runtime/src/format runtime/src/graph runtime/src/exec runtime/src/ops kernels)
 mopt_module(mopt_io DIRS runtime/src/io)

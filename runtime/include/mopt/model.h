@@ -1,0 +1,88 @@
+// A loaded, verified, optimised and planned graph. Immutable: share one Model between threads and
+// give each thread its own Session.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include "mopt/tensor.h"
+
+namespace mopt {
+
+enum class Modality { Camera, Lidar };
+enum class ChannelOrder { RGB, BGR, Lidar5 };
+
+struct InputInfo {
+  std::string name;
+  std::vector<int64_t> shape;  // NHWC, padded size
+  ChannelOrder channel_order = ChannelOrder::RGB;
+  std::vector<float> mean, std;  // per channel, on the 0..255 scale for images
+  int image_h = 0, image_w = 0;  // unpadded size the graph was built for
+};
+
+struct OutputInfo {
+  std::string name;
+  DType dtype = DType::F32;
+  std::vector<int64_t> shape;  // maximum shape
+  int variable_dim = -1;       // dimension whose extent is only known after a run, or -1
+};
+
+struct ClassInfo {
+  std::string name;
+  bool is_thing = false;
+  uint8_t r = 0, g = 0, b = 0;
+};
+
+using ParamValue = std::variant<double, int64_t, std::string>;
+
+struct ModelInfo {
+  std::string path;
+  std::string name;
+  Modality modality = Modality::Camera;
+  std::vector<InputInfo> inputs;
+  std::vector<OutputInfo> outputs;
+  std::vector<ClassInfo> classes;
+  std::map<std::string, ParamValue> params;  // post-op parameters (u_s, u_p, u_a, N_T, ...)
+
+  int num_stuff() const;
+  int num_thing() const;
+  double param_or(const std::string& key, double fallback) const;
+};
+
+struct LoadOptions {
+  bool optimize = true;        // run the graph passes (BN folding, activation and residual fusion)
+  bool reference_kernels = false;  // use the plain reference kernels (the test oracle)
+  std::string isa;             // "", "scalar", "avx2", "avx512": cap the kernel ISA ("" = best, or MOPT_ISA)
+};
+
+class Graph;
+struct ModelState;
+
+class Model {
+ public:
+  // Memory-maps `path`, verifies and validates it, infers shapes, optimises and plans. Throws mopt::Error
+  // naming the file, node and problem.
+  static std::shared_ptr<const Model> load(const std::string& path, const LoadOptions& options = {});
+  // Same, from bytes in memory (copied). `name` is used in error messages.
+  static std::shared_ptr<const Model> load_from_memory(const void* data, size_t size,
+                                                       const std::string& name,
+                                                       const LoadOptions& options = {});
+  ~Model();
+
+  const ModelInfo& info() const;
+  // Planned arena bytes, and the sum of all activation bytes without sharing.
+  size_t arena_bytes() const;
+  size_t activation_bytes() const;
+
+  const ModelState& state() const { return *state_; }
+
+ private:
+  Model();
+  std::unique_ptr<ModelState> state_;
+};
+
+}  // namespace mopt
