@@ -1,0 +1,182 @@
+// Runs single ops outside a Session, for kernel tests: build tensors, add one node, infer its outputs, run it
+// with the reference kernel or a fast kernel at a given ISA, and compare.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "graph/graph.h"
+#include "mopt/error.h"
+#include "ops/op.h"
+
+namespace mopt::test {
+
+inline std::vector<float> random_floats(size_t n, uint32_t seed, float lo = -1.f, float hi = 1.f) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> dist(lo, hi);
+  std::vector<float> v(n);
+  for (auto& x : v) x = dist(rng);
+  return v;
+}
+
+inline int64_t count_of(const std::vector<int64_t>& shape) {
+  int64_t n = 1;
+  for (auto d : shape) n *= d;
+  return n;
+}
+
+class OpHarness {
+ public:
+  // An activation input; returns its tensor index. Data is given to run().
+  int input(const std::string& name, std::vector<int64_t> shape, DType dtype = DType::F32,
+            int variable_dim = -1) {
+    TensorInfo t;
+    t.name = name;
+    t.dtype = dtype;
+    t.shape = std::move(shape);
+    t.variable_dim = variable_dim;
+    graph.tensors.push_back(t);
+    int index = static_cast<int>(graph.tensors.size()) - 1;
+    activation_inputs.push_back(index);
+    return index;
+  }
+  int constant(const std::string& name, std::vector<int64_t> shape, std::vector<float> values) {
+    return graph.add_constant(name, std::move(shape), std::move(values));
+  }
+  // Adds the node, infers and creates its outputs (named "<name>:<i>"). Throws mopt::Error like the loader.
+  const Node& node(const std::string& name, const Attributes& attrs, std::vector<int> inputs) {
+    Node n;
+    n.name = name;
+    n.op = op_type_of(attrs);
+    n.attrs = attrs;
+    n.inputs = std::move(inputs);
+    std::vector<TensorDesc> descs;
+    std::vector<const TensorDesc*> in;
+    for (int i : n.inputs) {
+      if (i < 0) {
+        descs.push_back({});
+      } else {
+        const auto& t = graph.tensors[i];
+        descs.push_back({t.dtype, t.shape, t.variable_dim});
+      }
+    }
+    for (size_t k = 0; k < n.inputs.size(); ++k) in.push_back(n.inputs[k] < 0 ? nullptr : &descs[k]);
+    auto outs = op_def(n.op).infer(n, graph, in);
+    for (size_t k = 0; k < outs.size(); ++k) {
+      TensorInfo t;
+      t.name = name + ":" + std::to_string(k);
+      t.dtype = outs[k].dtype;
+      t.shape = outs[k].shape;
+      t.variable_dim = outs[k].variable_dim;
+      graph.tensors.push_back(t);
+      n.outputs.push_back(static_cast<int>(graph.tensors.size()) - 1);
+    }
+    graph.nodes.push_back(n);
+    return graph.nodes.back();
+  }
+
+  struct Output {
+    std::vector<int64_t> shape;
+    std::vector<float> f32;
+    std::vector<int32_t> i32;
+  };
+
+  // Runs the last node. `data` holds one vector per activation input (in the order they were added), with
+  // int32 inputs passed as float values; `actual_shapes` overrides the shapes of inputs with a variable dim.
+  std::vector<Output> run(const KernelConfig& config, const std::vector<std::vector<float>>& data,
+                          const std::vector<std::vector<int64_t>>& actual_shapes = {},
+                          int num_threads = 2) {
+    const Node& n = graph.nodes.back();
+    auto kernel = op_def(n.op).create(n, graph, config);
+    std::vector<std::vector<float>> f32_store(graph.tensors.size());
+    std::vector<std::vector<int32_t>> i32_store(graph.tensors.size());
+    std::vector<TensorData> td(graph.tensors.size());
+    for (size_t k = 0; k < activation_inputs.size(); ++k) {
+      int idx = activation_inputs[k];
+      auto& t = graph.tensors[idx];
+      td[idx].dtype = t.dtype;
+      td[idx].shape = k < actual_shapes.size() && !actual_shapes[k].empty() ? actual_shapes[k] : t.shape;
+      if (t.dtype == DType::I32) {
+        i32_store[idx].assign(data.at(k).begin(), data.at(k).end());
+        i32_store[idx].resize(std::max<int64_t>(count_of(t.shape), 1));
+        td[idx].data = i32_store[idx].data();
+      } else {
+        f32_store[idx] = data.at(k);
+        f32_store[idx].resize(std::max<int64_t>(count_of(t.shape), 1));
+        td[idx].data = f32_store[idx].data();
+      }
+    }
+    for (size_t idx = 0; idx < graph.tensors.size(); ++idx) {
+      auto& t = graph.tensors[idx];
+      if (t.is_constant()) {
+        td[idx].data = const_cast<void*>(t.data);
+        td[idx].dtype = t.dtype;
+        td[idx].shape = t.shape;
+      }
+    }
+    // Outputs: the maximum shape; a variable leading dim follows the first variable input's actual count.
+    int64_t var_count = -1;
+    for (size_t k = 0; k < activation_inputs.size(); ++k) {
+      auto& t = graph.tensors[activation_inputs[k]];
+      if (t.variable_dim == 0) {
+        var_count = td[activation_inputs[k]].shape[0];
+        break;
+      }
+    }
+    for (int o : n.outputs) {
+      auto& t = graph.tensors[o];
+      td[o].dtype = t.dtype;
+      td[o].shape = t.shape;
+      if (t.variable_dim == 0 && var_count >= 0) td[o].shape[0] = var_count;
+      if (t.dtype == DType::I32) {
+        i32_store[o].assign(std::max<int64_t>(count_of(t.shape), 1), -7);
+        td[o].data = i32_store[o].data();
+      } else {
+        f32_store[o].assign(std::max<int64_t>(count_of(t.shape), 1), NAN);
+        td[o].data = f32_store[o].data();
+      }
+    }
+    std::vector<const TensorData*> ins;
+    for (int i : n.inputs) ins.push_back(i < 0 ? nullptr : &td[i]);
+    std::vector<TensorData*> outs;
+    for (int o : n.outputs) outs.push_back(&td[o]);
+    std::vector<float> scratch((kernel->scratch_bytes() + 3) / 4 + 16);
+    RunContext ctx;
+    ctx.num_threads = num_threads;
+    ctx.scratch = scratch.data();
+    ctx.scratch_bytes = kernel->scratch_bytes();
+    kernel->run(ctx, ins, outs);
+    std::vector<Output> result;
+    for (int o : n.outputs) {
+      Output out;
+      out.shape = td[o].shape;
+      int64_t count = count_of(out.shape);
+      if (graph.tensors[o].dtype == DType::I32)
+        out.i32.assign(i32_store[o].begin(), i32_store[o].begin() + count);
+      else
+        out.f32.assign(f32_store[o].begin(), f32_store[o].begin() + count);
+      result.push_back(std::move(out));
+    }
+    return result;
+  }
+
+  Graph graph;
+  std::vector<int> activation_inputs;
+};
+
+// max |a - b| / max(max |b|, floor).
+inline double max_rel_diff(const std::vector<float>& a, const std::vector<float>& b, double floor = 1e-6) {
+  double diff = 0, scale = floor;
+  for (size_t i = 0; i < a.size() && i < b.size(); ++i) {
+    diff = std::max(diff, static_cast<double>(std::fabs(a[i] - b[i])));
+    scale = std::max(scale, static_cast<double>(std::fabs(b[i])));
+  }
+  if (a.size() != b.size()) return INFINITY;
+  return diff / scale;
+}
+
+}  // namespace mopt::test
