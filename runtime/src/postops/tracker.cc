@@ -1,0 +1,289 @@
+// Track association: the embedding tracker (MOPT) and the mask-IoU baseline. Rules: docs/postops.md.
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "mopt/error.h"
+#include "mopt/postops.h"
+
+namespace mopt {
+namespace {
+
+void validate_params(const TrackerParams& p) {
+  if (p.window < 1) throw Error("tracker: window N_T must be >= 1, got " + std::to_string(p.window));
+  if (!std::isfinite(p.u_s) || !std::isfinite(p.distance_gate) || !(p.min_iou >= 0 && p.min_iou <= 1)) {
+    throw Error("tracker: bad parameters (finite u_s and distance_gate, min_iou in [0, 1])");
+  }
+}
+
+void validate_dets(const Detections& dets, const FusionResult& fused, const char* who) {
+  if (dets.count < 0) throw Error(std::string(who) + ": negative detection count");
+  if (dets.count > 0 && (!dets.scores || !dets.classes)) {
+    throw Error(std::string(who) + ": detection scores or classes are missing");
+  }
+  if (fused.detection.size() != fused.frame.segments.size()) {
+    throw Error(std::string(who) + ": fusion result is inconsistent (segments vs detection indices)");
+  }
+  for (size_t s = 0; s < fused.detection.size(); ++s) {
+    const int d = fused.detection[s];
+    if (fused.frame.segments[s].is_thing && (d < 0 || d >= dets.count)) {
+      throw Error(std::string(who) + ": segment " + std::to_string(s) + " refers to detection " +
+                  std::to_string(d) + " of " + std::to_string(dets.count) +
+                  " (not the detections that were fused?)");
+    }
+  }
+}
+
+// Minimum total cost with as many allowed pairs as possible: a disallowed pair costs more than all allowed
+// pairs together, so the solver uses one only when it must, and such pairs are then dropped.
+void assign(std::vector<double>& cost, const std::vector<char>& allowed, int rows, int cols,
+            std::vector<int>& match) {
+  double total = 1.0;
+  for (size_t k = 0; k < cost.size(); ++k) {
+    if (allowed[k]) total += cost[k];
+  }
+  for (size_t k = 0; k < cost.size(); ++k) {
+    if (!allowed[k]) cost[k] = total;
+  }
+  match = hungarian(cost, rows, cols);
+  for (int r = 0; r < rows; ++r) {
+    if (match[r] >= 0 && !allowed[static_cast<size_t>(r) * cols + match[r]]) match[r] = -1;
+  }
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------------------
+EmbeddingTracker::EmbeddingTracker(const TrackerParams& params) : params_(params) {
+  validate_params(params_);
+}
+
+void EmbeddingTracker::reset() {
+  tracks_.clear();
+  proposed_.clear();
+  frame_ = 0;
+}
+
+const std::vector<int>& EmbeddingTracker::propose(const Detections& dets) {
+  if (dets.count < 0) throw Error("embedding tracker: negative detection count");
+  proposed_.assign(dets.count, 0);
+  if (dets.count == 0) return proposed_;
+  if (!dets.scores || !dets.classes || !dets.embeddings) {
+    throw Error("embedding tracker: detection scores, classes or embeddings are missing");
+  }
+  if (dets.embedding_dim <= 0) throw Error("embedding tracker: embedding_dim must be > 0");
+  if (dim_ >= 0 && dets.embedding_dim != dim_) {
+    throw Error("embedding tracker: embedding_dim changed from " + std::to_string(dim_) + " to " +
+                std::to_string(dets.embedding_dim));
+  }
+  dim_ = dets.embedding_dim;
+  const int E = dim_;
+  for (int d = 0; d < dets.count; ++d) {
+    for (int e = 0; e < E; ++e) {
+      if (!std::isfinite(dets.embeddings[static_cast<size_t>(d) * E + e])) {
+        throw Error("embedding tracker: detection " + std::to_string(d) + " has a non-finite embedding");
+      }
+    }
+  }
+  std::vector<int> rows, cols, match;
+  std::vector<double> cost;
+  std::vector<char> allowed;
+  std::vector<int> classes;
+  for (int d = 0; d < dets.count; ++d) {
+    if (dets.scores[d] > params_.u_s) classes.push_back(dets.classes[d]);
+  }
+  std::sort(classes.begin(), classes.end());
+  classes.erase(std::unique(classes.begin(), classes.end()), classes.end());
+  for (int c : classes) {
+    rows.clear();
+    cols.clear();
+    for (int d = 0; d < dets.count; ++d) {
+      if (dets.scores[d] > params_.u_s && dets.classes[d] == c) rows.push_back(d);
+    }
+    for (int t = 0; t < static_cast<int>(tracks_.size()); ++t) {
+      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window) cols.push_back(t);
+    }
+    if (cols.empty()) continue;
+    const int R = static_cast<int>(rows.size()), K = static_cast<int>(cols.size());
+    cost.assign(static_cast<size_t>(R) * K, 0.0);
+    allowed.assign(cost.size(), 1);
+    for (int r = 0; r < R; ++r) {
+      const float* a = dets.embeddings + static_cast<size_t>(rows[r]) * E;
+      for (int k = 0; k < K; ++k) {
+        const float* b = tracks_[cols[k]].embedding.data();
+        double sum = 0.0;
+        for (int e = 0; e < E; ++e) {
+          const double diff = static_cast<double>(a[e]) - b[e];
+          sum += diff * diff;
+        }
+        const double dist = std::sqrt(sum);
+        const size_t idx = static_cast<size_t>(r) * K + k;
+        cost[idx] = dist;
+        if (params_.distance_gate > 0 && dist > params_.distance_gate) allowed[idx] = 0;
+      }
+    }
+    assign(cost, allowed, R, K, match);
+    for (int r = 0; r < R; ++r) {
+      if (match[r] >= 0) proposed_[rows[r]] = tracks_[cols[match[r]]].id;
+    }
+  }
+  return proposed_;
+}
+
+void EmbeddingTracker::commit(const Detections& dets, FusionResult& fused) {
+  validate_dets(dets, fused, "embedding tracker");
+  if (proposed_.size() != static_cast<size_t>(dets.count)) {
+    throw Error("embedding tracker: commit() needs propose() on the same detections first");
+  }
+  const int E = dim_;
+  for (size_t s = 0; s < fused.frame.segments.size(); ++s) {
+    Segment& seg = fused.frame.segments[s];
+    if (!seg.is_thing) continue;
+    const int d = fused.detection[s];
+    int id = proposed_[d];
+    Track* track = nullptr;
+    if (id > 0) {
+      for (Track& t : tracks_) {
+        if (t.id == id) track = &t;
+      }
+    }
+    if (!track) {
+      id = next_id_++;  // unmatched, or score <= u_s: a new track
+      tracks_.push_back(Track{id, dets.classes[d], frame_, {}});
+      track = &tracks_.back();
+    }
+    seg.track_id = id;
+    track->last_seen = frame_;
+    track->class_id = dets.classes[d];
+    if (dets.embeddings && E > 0) {
+      const float* e = dets.embeddings + static_cast<size_t>(d) * E;
+      track->embedding.assign(e, e + E);
+    }
+  }
+  ++frame_;
+  // Tracks that can no longer be candidates (last seen before the next frame's window) are dropped.
+  tracks_.erase(std::remove_if(tracks_.begin(), tracks_.end(),
+                               [&](const Track& t) { return t.last_seen < frame_ - params_.window; }),
+                tracks_.end());
+  proposed_.clear();
+  paint_track_map(fused);
+}
+
+void EmbeddingTracker::update(const Detections& dets, FusionResult& fused) {
+  propose(dets);
+  commit(dets, fused);
+}
+
+// ---------------------------------------------------------------------------------------------------------
+MaskIouTracker::MaskIouTracker(const TrackerParams& params) : params_(params) {
+  validate_params(params_);
+}
+
+void MaskIouTracker::reset() {
+  tracks_.clear();
+  frame_ = 0;
+  height_ = width_ = -1;
+}
+
+void MaskIouTracker::update(const Detections& dets, FusionResult& fused) {
+  validate_dets(dets, fused, "mask-IoU tracker");
+  const cv::Mat& segmap = fused.segment_map;
+  if (segmap.type() != CV_32SC1 || !segmap.isContinuous()) {
+    throw Error("mask-IoU tracker: the segment map must be a continuous CV_32SC1 image");
+  }
+  if (height_ >= 0 && !tracks_.empty() && (segmap.rows != height_ || segmap.cols != width_)) {
+    throw Error("mask-IoU tracker: frame size changed within a sequence (" + std::to_string(height_) +
+                "x" + std::to_string(width_) + " -> " + std::to_string(segmap.rows) + "x" +
+                std::to_string(segmap.cols) + "); call reset() between sequences");
+  }
+  height_ = segmap.rows;
+  width_ = segmap.cols;
+  const int32_t* seg = segmap.ptr<int32_t>();
+  auto& segments = fused.frame.segments;
+  const int num_segments = static_cast<int>(segments.size());
+
+  std::vector<int> track_of(num_segments, -1);  // index into tracks_
+  std::vector<int> row_of(num_segments, -1);
+  std::vector<int> rows, cols, match, classes;
+  std::vector<double> cost;
+  std::vector<char> allowed;
+  std::vector<int64_t> inter;
+  for (int s = 0; s < num_segments; ++s) {
+    if (segments[s].is_thing && dets.scores[fused.detection[s]] > params_.u_s) {
+      classes.push_back(dets.classes[fused.detection[s]]);
+    }
+  }
+  std::sort(classes.begin(), classes.end());
+  classes.erase(std::unique(classes.begin(), classes.end()), classes.end());
+  for (int c : classes) {
+    rows.clear();
+    cols.clear();
+    for (int s = 0; s < num_segments; ++s) {
+      const int d = fused.detection[s];
+      if (segments[s].is_thing && dets.scores[d] > params_.u_s && dets.classes[d] == c) {
+        row_of[s] = static_cast<int>(rows.size());
+        rows.push_back(s);
+      }
+    }
+    for (int t = 0; t < static_cast<int>(tracks_.size()); ++t) {
+      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window) cols.push_back(t);
+    }
+    if (cols.empty()) continue;
+    const int R = static_cast<int>(rows.size()), K = static_cast<int>(cols.size());
+    inter.assign(static_cast<size_t>(R) * K, 0);
+    for (int k = 0; k < K; ++k) {
+      for (int32_t p : tracks_[cols[k]].pixels) {
+        const int s = seg[p];
+        if (s >= 0 && row_of[s] >= 0 && segments[s].is_thing &&
+            dets.classes[fused.detection[s]] == c) {
+          ++inter[static_cast<size_t>(row_of[s]) * K + k];
+        }
+      }
+    }
+    cost.assign(inter.size(), 0.0);
+    allowed.assign(inter.size(), 0);
+    for (int r = 0; r < R; ++r) {
+      for (int k = 0; k < K; ++k) {
+        const size_t idx = static_cast<size_t>(r) * K + k;
+        const double i = static_cast<double>(inter[idx]);
+        const double u = static_cast<double>(segments[rows[r]].area) +
+                         static_cast<double>(tracks_[cols[k]].pixels.size()) - i;
+        const double iou = u > 0 ? i / u : 0.0;
+        cost[idx] = 1.0 - iou;
+        allowed[idx] = iou > 0 && iou >= params_.min_iou;
+      }
+    }
+    assign(cost, allowed, R, K, match);
+    for (int r = 0; r < R; ++r) {
+      if (match[r] >= 0) track_of[rows[r]] = cols[match[r]];
+    }
+    for (int s : rows) row_of[s] = -1;
+  }
+
+  // Ids: matched segments continue their track; the others (unmatched, or score <= u_s) start one.
+  for (int s = 0; s < num_segments; ++s) {
+    if (!segments[s].is_thing) continue;
+    const int d = fused.detection[s];
+    if (track_of[s] < 0) {
+      track_of[s] = static_cast<int>(tracks_.size());
+      tracks_.push_back(Track{next_id_++, dets.classes[d], frame_, {}});
+    }
+    Track& t = tracks_[track_of[s]];
+    t.last_seen = frame_;
+    t.class_id = dets.classes[d];
+    t.pixels.clear();
+    segments[s].track_id = t.id;
+  }
+  const size_t n = static_cast<size_t>(height_) * width_;
+  for (size_t p = 0; p < n; ++p) {
+    const int s = seg[p];
+    if (s >= 0 && segments[s].is_thing) tracks_[track_of[s]].pixels.push_back(static_cast<int32_t>(p));
+  }
+  ++frame_;
+  tracks_.erase(std::remove_if(tracks_.begin(), tracks_.end(),
+                               [&](const Track& t) { return t.last_seen < frame_ - params_.window; }),
+                tracks_.end());
+  paint_track_map(fused);
+}
+
+}  // namespace mopt
