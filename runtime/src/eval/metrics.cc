@@ -1,0 +1,405 @@
+#include "eval/metrics.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <unordered_set>
+
+#include "mopt/error.h"
+
+namespace mopt::eval {
+
+namespace {
+
+uint64_t pair_key(SegKey g, SegKey p) { return (static_cast<uint64_t>(g) << 32) | p; }
+
+void check_frame(const PanopticFrame& f, const char* side, const std::string& where) {
+  if (f.class_map.empty() || f.class_map.type() != CV_8UC1)
+    throw Error(where + ": " + side + " class map must be a non-empty 8-bit single-channel image");
+  if (!f.track_map.empty() &&
+      (f.track_map.type() != CV_32SC1 || f.track_map.size() != f.class_map.size()))
+    throw Error(where + ": " + side + " track map must be 32-bit signed and the class map's size");
+}
+
+std::string size_str(const cv::Mat& m) {
+  return std::to_string(m.cols) + "x" + std::to_string(m.rows);
+}
+
+}  // namespace
+
+std::vector<PairCount> count_pairs(const PanopticFrame& gt, const PanopticFrame& pred,
+                                   const ClassSet& classes, const std::string& where) {
+  check_frame(gt, "ground-truth", where);
+  check_frame(pred, "prediction", where);
+  if (gt.class_map.size() != pred.class_map.size())
+    throw Error(where + ": ground truth is " + size_str(gt.class_map) + " but the prediction is " +
+                size_str(pred.class_map));
+  // Per class: whether the id is known, and which bits of the track id count (none for stuff/void).
+  uint8_t invalid[256];
+  uint32_t tmask[256];
+  for (int c = 0; c < 256; ++c) {
+    invalid[c] = (c < classes.size() || c == kVoidClass) ? 0 : 1;
+    tmask[c] = (c < classes.size() && classes.is_thing(c)) ? 0xFFFFFFFFu : 0u;
+  }
+  const int rows = gt.class_map.rows, cols = gt.class_map.cols;
+  std::unordered_map<uint64_t, int64_t> total;
+  uint32_t bad_class = 0, track_bits = 0;
+#pragma omp parallel
+  {
+    std::unordered_map<uint64_t, int64_t> local;
+    uint32_t bad = 0, tor = 0;
+#pragma omp for schedule(static) nowait
+    for (int y = 0; y < rows; ++y) {
+      const uint8_t* gc = gt.class_map.ptr<uint8_t>(y);
+      const uint8_t* pc = pred.class_map.ptr<uint8_t>(y);
+      const int32_t* gtr = gt.track_map.empty() ? nullptr : gt.track_map.ptr<int32_t>(y);
+      const int32_t* ptr = pred.track_map.empty() ? nullptr : pred.track_map.ptr<int32_t>(y);
+      uint64_t run_key = ~0ull;
+      int64_t run = 0;
+      // Segments are mostly contiguous along a row: count runs, touch the map once per run.
+      for (int x = 0; x < cols; ++x) {
+        const uint32_t a = gc[x], b = pc[x];
+        const uint32_t ta = (gtr ? static_cast<uint32_t>(gtr[x]) : 0u) & tmask[a];
+        const uint32_t tb = (ptr ? static_cast<uint32_t>(ptr[x]) : 0u) & tmask[b];
+        bad |= invalid[a] | invalid[b];
+        tor |= ta | tb;
+        const uint64_t key = (static_cast<uint64_t>((a << 24) | (ta & 0xFFFFFFu)) << 32) |
+                             ((b << 24) | (tb & 0xFFFFFFu));
+        if (key == run_key) {
+          ++run;
+        } else {
+          if (run) local[run_key] += run;
+          run_key = key;
+          run = 1;
+        }
+      }
+      if (run) local[run_key] += run;
+    }
+#pragma omp critical(mopt_eval_count_pairs)
+    {
+      for (const auto& [k, n] : local) total[k] += n;
+      bad_class |= bad;
+      track_bits |= tor;
+    }
+  }
+  if (bad_class) {
+    for (int y = 0; y < rows; ++y)
+      for (int x = 0; x < cols; ++x)
+        for (int side = 0; side < 2; ++side) {
+          const int c = (side ? pred : gt).class_map.at<uint8_t>(y, x);
+          if (invalid[c])
+            throw Error(where + ": " + (side ? "prediction" : "ground truth") + " has class id " +
+                        std::to_string(c) + " at (" + std::to_string(x) + "," + std::to_string(y) +
+                        "), but the class set '" + classes.name() + "' has ids 0.." +
+                        std::to_string(classes.size() - 1) + " and 255 (void)");
+        }
+  }
+  if (track_bits >> 24) throw Error(where + ": a track id is negative or >= 2^24 on a thing pixel");
+  std::vector<PairCount> out;
+  out.reserve(total.size());
+  for (const auto& [k, n] : total)
+    out.push_back({static_cast<SegKey>(k >> 32), static_cast<SegKey>(k & 0xFFFFFFFFu), n});
+  std::sort(out.begin(), out.end(), [](const PairCount& l, const PairCount& r) {
+    return pair_key(l.gt, l.pred) < pair_key(r.gt, r.pred);
+  });
+  return out;
+}
+
+void match_segments(const std::vector<PairCount>& pairs, const Options& opt,
+                    std::vector<ClassStats>& stats, std::vector<Match>* matches) {
+  std::unordered_map<SegKey, int64_t> gt_area, pred_area, pred_void;
+  std::unordered_map<uint64_t, int64_t> inter;
+  for (const auto& pc : pairs) {
+    const bool gvoid = pc.gt == kVoidKey;
+    const bool pvoid = key_class(pc.pred) == kVoidClass;
+    if (!gvoid) gt_area[pc.gt] += pc.pixels;
+    if (!pvoid) {
+      pred_area[pc.pred] += pc.pixels;
+      if (gvoid) pred_void[pc.pred] += pc.pixels;
+    }
+    if (!gvoid && !pvoid && key_class(pc.gt) == key_class(pc.pred))
+      inter[pair_key(pc.gt, pc.pred)] += pc.pixels;
+  }
+  std::vector<Match> cand;
+  for (const auto& [k, i] : inter) {
+    const SegKey g = static_cast<SegKey>(k >> 32), p = static_cast<SegKey>(k & 0xFFFFFFFFu);
+    // GT void does not count against the prediction.
+    const double uni = static_cast<double>(pred_area[p] - pred_void[p] + gt_area[g] - i);
+    const double iou = static_cast<double>(i) / uni;
+    if (opt.iou_inclusive ? iou >= opt.iou_threshold : iou > opt.iou_threshold)
+      cand.push_back({g, p, iou});
+  }
+  // With IoU > 0.5 matches are unique; greedy by IoU keeps them one-to-one for lower thresholds.
+  std::sort(cand.begin(), cand.end(), [](const Match& a, const Match& b) {
+    if (a.iou != b.iou) return a.iou > b.iou;
+    return pair_key(a.gt, a.pred) < pair_key(b.gt, b.pred);
+  });
+  std::unordered_set<SegKey> gm, pm;
+  std::vector<Match> kept;
+  for (const auto& m : cand) {
+    if (gm.count(m.gt) || pm.count(m.pred)) continue;
+    gm.insert(m.gt);
+    pm.insert(m.pred);
+    auto& s = stats[key_class(m.gt)];
+    s.tp += 1;
+    s.iou_sum += m.iou;
+    kept.push_back(m);
+  }
+  for (const auto& [g, area] : gt_area)
+    if (!gm.count(g)) stats[key_class(g)].fn += 1;
+  for (const auto& [p, area] : pred_area) {
+    if (pm.count(p)) continue;
+    auto it = pred_void.find(p);
+    const int64_t on_void = it == pred_void.end() ? 0 : it->second;
+    // A prediction lying mostly on void is not an FP.
+    if (2 * on_void > area) continue;
+    stats[key_class(p)].fp += 1;
+  }
+  if (matches) {
+    std::sort(kept.begin(), kept.end(), [](const Match& a, const Match& b) {
+      return pair_key(a.gt, a.pred) < pair_key(b.gt, b.pred);
+    });
+    *matches = std::move(kept);
+  }
+}
+
+Evaluator::Evaluator(ClassSet classes, Options options)
+    : classes_(std::move(classes)), opt_(std::move(options)) {
+  if (!(opt_.iou_threshold >= 0.0 && opt_.iou_threshold < 1.0))
+    throw Error("eval: the IoU threshold must be in [0, 1)");
+  if (opt_.vpq_stride < 1) throw Error("eval: the VPQ stride must be >= 1");
+  for (int k : opt_.vpq_k)
+    if (k < 0 || k % opt_.vpq_stride != 0)
+      throw Error("eval: VPQ k=" + std::to_string(k) +
+                  " is not a non-negative multiple of the stride " +
+                  std::to_string(opt_.vpq_stride));
+  stats_.resize(classes_.size());
+  const size_t n1 = classes_.size() + 1;
+  confusion_.assign(n1 * n1, 0);
+}
+
+void Evaluator::add_frame(const std::string& sequence, int64_t frame, const PanopticFrame& gt,
+                          const PanopticFrame& pred) {
+  const std::string where = "sequence '" + sequence + "' frame " + std::to_string(frame);
+  add_pairs(sequence, frame, count_pairs(gt, pred, classes_, where));
+}
+
+void Evaluator::add_pairs(const std::string& sequence, int64_t frame,
+                          std::vector<PairCount> pairs) {
+  Sequence& seq = seqs_[sequence];
+  if (seq.count > 0 && frame <= seq.last_frame)
+    throw Error("eval: sequence '" + sequence + "': frame " + std::to_string(frame) +
+                " comes after frame " + std::to_string(seq.last_frame) +
+                " (frames must be added in increasing order, once each)");
+  const int n = classes_.size();
+  const int64_t pos = seq.count;
+  auto index = [n](uint32_t c) { return c == kVoidClass ? n : static_cast<int>(c); };
+  std::vector<PairCount> norm;
+  norm.reserve(pairs.size());
+  for (const auto& pc : pairs) {
+    const uint32_t gc = key_class(pc.gt), pcl = key_class(pc.pred);
+    if ((gc >= static_cast<uint32_t>(n) && gc != kVoidClass) ||
+        (pcl >= static_cast<uint32_t>(n) && pcl != kVoidClass))
+      throw Error("eval: sequence '" + sequence + "' frame " + std::to_string(frame) +
+                  ": class id outside the class set");
+    confusion_[index(gc) * (n + 1) + index(pcl)] += pc.pixels;
+    const bool gthing = gc != kVoidClass && classes_.is_thing(gc);
+    const bool crowd = gthing && key_track(pc.gt) == 0;
+    const bool pthing = pcl != kVoidClass && classes_.is_thing(pcl);
+    // STQ (deeplab2): crowd is left out of the association term.
+    if (gthing && !crowd) seq.gt_tube[pc.gt] += pc.pixels;
+    if (pthing && !crowd) seq.pred_tube[pc.pred] += pc.pixels;
+    if (gthing && !crowd && pthing) seq.tube_inter[pair_key(pc.gt, pc.pred)] += pc.pixels;
+    // Segment metrics: a thing pixel without a GT track id (crowd) is void.
+    norm.push_back({crowd ? kVoidKey : pc.gt, pc.pred, pc.pixels});
+  }
+  std::vector<Match> matches;
+  match_segments(norm, opt_, stats_, &matches);
+  for (const auto& m : matches) {
+    const uint32_t c = key_class(m.gt);
+    if (!classes_.is_thing(c)) continue;
+    TrackState& st = seq.tracks[m.gt];
+    const int64_t pid = key_track(m.pred);
+    if (st.last_pred >= 0 && pid != st.last_pred &&
+        (opt_.ids_mode == IdsMode::kLastMatched || st.last_pos == pos - 1)) {
+      stats_[c].ids += 1;
+      stats_[c].sids += m.iou;
+    }
+    st.last_pred = pid;
+    st.last_pos = pos;
+  }
+  if (opt_.compute_vpq) seq.frames[frame] = std::move(norm);
+  seq.count += 1;
+  seq.last_frame = frame;
+  frames_ += 1;
+}
+
+namespace {
+
+double safe_div(double a, double b) { return b > 0 ? a / b : 0.0; }
+
+}  // namespace
+
+Results Evaluator::finish() const {
+  Results r;
+  r.options = opt_;
+  r.frames = frames_;
+  r.sequences = static_cast<int64_t>(seqs_.size());
+  const int n = classes_.size();
+  for (int c = 0; c < n; ++c) {
+    ClassResult cr;
+    cr.info = classes_[c];
+    cr.stats = stats_[c];
+    ClassStats& s = cr.stats;
+    int64_t row = 0, col = 0;
+    for (int j = 0; j <= n; ++j) row += confusion_[c * (n + 1) + j];
+    for (int i = 0; i < n; ++i) col += confusion_[i * (n + 1) + c];  // GT void row left out
+    s.sem_tp = confusion_[c * (n + 1) + c];
+    s.sem_fn = row - s.sem_tp;
+    s.sem_fp = col - s.sem_tp;
+    const double den = s.tp + 0.5 * s.fp + 0.5 * s.fn;
+    cr.present = s.tp + s.fp + s.fn > 0;
+    cr.has_gt = s.tp + s.fn > 0;
+    cr.pq = safe_div(s.iou_sum, den);
+    cr.sq = safe_div(s.iou_sum, static_cast<double>(s.tp));
+    cr.rq = safe_div(static_cast<double>(s.tp), den);
+    cr.ptq = safe_div(s.iou_sum - s.ids, den);
+    cr.sptq = safe_div(s.iou_sum - s.sids, den);
+    if (cr.info.is_thing) {
+      const double gts = static_cast<double>(s.tp + s.fn);
+      cr.motsa = safe_div(static_cast<double>(s.tp - s.fp - s.ids), gts);
+      cr.smotsa = safe_div(s.iou_sum - s.fp - s.ids, gts);
+      cr.motsp = cr.sq;
+    }
+    const int64_t uni = s.sem_tp + s.sem_fp + s.sem_fn;
+    cr.has_pixels = uni > 0;
+    cr.iou = safe_div(static_cast<double>(s.sem_tp), static_cast<double>(uni));
+    r.classes.push_back(cr);
+  }
+  auto summarise = [&](int which) {  // 0 all, 1 things, 2 stuff
+    Summary sm;
+    int n_pq = 0, n_mots = 0, n_iou = 0;
+    for (const auto& cr : r.classes) {
+      if ((which == 1 && !cr.info.is_thing) || (which == 2 && cr.info.is_thing)) continue;
+      sm.tp += cr.stats.tp;
+      sm.fp += cr.stats.fp;
+      sm.fn += cr.stats.fn;
+      sm.ids += cr.stats.ids;
+      sm.sids += cr.stats.sids;
+      if (cr.present || opt_.absent_as_zero) {
+        ++n_pq;
+        sm.pq += cr.pq;
+        sm.sq += cr.sq;
+        sm.rq += cr.rq;
+        sm.ptq += cr.ptq;
+        sm.sptq += cr.sptq;
+      }
+      if (cr.info.is_thing && (cr.has_gt || opt_.absent_as_zero)) {
+        ++n_mots;
+        sm.motsa += cr.motsa;
+        sm.smotsa += cr.smotsa;
+        sm.motsp += cr.motsp;
+      }
+      if (cr.has_pixels || opt_.absent_as_zero) {
+        ++n_iou;
+        sm.miou += cr.iou;
+      }
+    }
+    sm.num_classes = n_pq;
+    for (double* v : {&sm.pq, &sm.sq, &sm.rq, &sm.ptq, &sm.sptq}) *v = safe_div(*v, n_pq);
+    for (double* v : {&sm.motsa, &sm.smotsa, &sm.motsp}) *v = safe_div(*v, n_mots);
+    sm.miou = safe_div(sm.miou, n_iou);
+    return sm;
+  };
+  r.all = summarise(0);
+  r.things = summarise(1);
+  r.stuff = summarise(2);
+
+  // STQ = sqrt(AQ * SQ), deeplab2 definition.
+  double aq_sum = 0;
+  int64_t tubes = 0;
+  for (const auto& [name, seq] : seqs_) {
+    tubes += static_cast<int64_t>(seq.gt_tube.size());
+    for (const auto& [k, tpa] : seq.tube_inter) {
+      const SegKey g = static_cast<SegKey>(k >> 32), p = static_cast<SegKey>(k & 0xFFFFFFFFu);
+      const double gs = static_cast<double>(seq.gt_tube.at(g));
+      const double ps = static_cast<double>(seq.pred_tube.at(p));
+      const double t = static_cast<double>(tpa);
+      aq_sum += (1.0 / gs) * t * (t / (ps + gs - t));
+    }
+  }
+  r.aq = safe_div(aq_sum, static_cast<double>(tubes));
+  {
+    double sum = 0;
+    int cnt = 0;
+    for (const auto& cr : r.classes)
+      if (cr.has_pixels) {
+        sum += cr.iou;
+        ++cnt;
+      }
+    r.stq_sq = safe_div(sum, cnt);
+  }
+  r.stq = std::sqrt(r.aq * r.stq_sq);
+
+  if (opt_.compute_vpq) {
+    double vsum = 0;
+    for (int k : opt_.vpq_k) {
+      VpqResult v;
+      v.k = k;
+      std::vector<ClassStats> vs(n);
+      const int nwin = k / opt_.vpq_stride + 1;
+      for (const auto& [name, seq] : seqs_) {
+        for (const auto& [t, first] : seq.frames) {
+          std::unordered_map<uint64_t, int64_t> acc;
+          bool complete = true;
+          for (int j = 0; j < nwin && complete; ++j) {
+            auto it = seq.frames.find(t + static_cast<int64_t>(j) * opt_.vpq_stride);
+            if (it == seq.frames.end()) {
+              complete = false;
+              break;
+            }
+            for (const auto& pc : it->second) acc[pair_key(pc.gt, pc.pred)] += pc.pixels;
+          }
+          if (!complete) {
+            // Only windows that end past the sequence's last frame are expected to be incomplete.
+            if (t + static_cast<int64_t>(nwin - 1) * opt_.vpq_stride <= seq.last_frame)
+              v.windows_skipped += 1;
+            continue;
+          }
+          std::vector<PairCount> window;
+          window.reserve(acc.size());
+          for (const auto& [key, cnt] : acc)
+            window.push_back(
+                {static_cast<SegKey>(key >> 32), static_cast<SegKey>(key & 0xFFFFFFFFu), cnt});
+          match_segments(window, opt_, vs, nullptr);
+          v.windows += 1;
+        }
+      }
+      double sums[3] = {0, 0, 0};
+      int cnts[3] = {0, 0, 0};
+      for (int c = 0; c < n; ++c) {
+        const ClassStats& s = vs[c];
+        const double den = s.tp + 0.5 * s.fp + 0.5 * s.fn;
+        const double pq = safe_div(s.iou_sum, den);
+        v.per_class.push_back(pq);
+        if (den > 0 || opt_.absent_as_zero) {
+          const int grp = classes_.is_thing(c) ? 1 : 2;
+          sums[0] += pq;
+          cnts[0] += 1;
+          sums[grp] += pq;
+          cnts[grp] += 1;
+        }
+      }
+      v.all = safe_div(sums[0], cnts[0]);
+      v.things = safe_div(sums[1], cnts[1]);
+      v.stuff = safe_div(sums[2], cnts[2]);
+      vsum += v.all;
+      r.vpq.push_back(v);
+    }
+    r.vpq_mean = safe_div(vsum, static_cast<double>(r.vpq.size()));
+  }
+  return r;
+}
+
+}  // namespace mopt::eval

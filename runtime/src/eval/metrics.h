@@ -1,0 +1,150 @@
+// MOPT evaluation: sPTQ/PTQ, PQ/SQ/RQ, IDS/sIDS, MOTSA/sMOTSA/MOTSP, mIoU, STQ and VPQ.
+// Exact formulas and conventions: docs/eval.md.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include "eval/classes.h"
+#include "mopt/panoptic.h"
+
+namespace mopt::eval {
+
+enum class IdsMode {
+  kLastMatched,  // paper / official script: compare with the last matched predicted id, gaps
+                 // allowed
+  kConsecutive,  // nuScenes: count only when the GT track was also matched in the previous frame
+};
+
+struct Options {
+  double iou_threshold = 0.5;
+  bool iou_inclusive =
+      false;  // IoU >= threshold (TrackEval) instead of the paper's IoU > threshold
+  IdsMode ids_mode = IdsMode::kLastMatched;
+  bool absent_as_zero =
+      false;  // average classes absent from GT and predictions as 0 (official script)
+  bool compute_vpq = true;
+  std::vector<int> vpq_k = {0, 5, 10, 15};  // VPQ window spans, in frame numbers
+  int vpq_stride = 5;  // frames inside a window are this many frame numbers apart
+};
+
+// Per-frame pixel statistics: one entry per distinct (GT segment, predicted segment) pair.
+// A segment key packs (class << 24) | track; void is class 255.
+using SegKey = uint32_t;
+constexpr SegKey kVoidKey = 255u << 24;
+inline SegKey seg_key(uint32_t cls, uint32_t track) { return (cls << 24) | track; }
+inline uint32_t key_class(SegKey k) { return k >> 24; }
+inline uint32_t key_track(SegKey k) { return k & 0xFFFFFFu; }
+struct PairCount {
+  SegKey gt;
+  SegKey pred;
+  int64_t pixels;
+};
+
+// Counts the (GT, prediction) segment pairs of one frame in O(pixels), parallel over rows (OpenMP).
+// Track ids of stuff pixels are ignored. Throws on bad sizes/types, unknown classes or track ids >=
+// 2^24; `where` names the frame in messages. The result is sorted by (gt, pred).
+std::vector<PairCount> count_pairs(const PanopticFrame& gt, const PanopticFrame& pred,
+                                   const ClassSet& classes, const std::string& where);
+
+struct ClassStats {
+  int64_t tp = 0, fp = 0, fn = 0;
+  double iou_sum = 0;  // sum of IoU over TP
+  int64_t ids = 0;     // ID switches
+  double sids = 0;     // soft ID switches: sum of the IoU of the switching matches
+  int64_t sem_tp = 0, sem_fp = 0, sem_fn = 0;  // pixel counts for the class IoU (mIoU)
+};
+
+struct ClassResult {
+  ClassInfo info;
+  ClassStats stats;
+  bool present = false;     // TP + FP + FN > 0: counts in the PQ-family means
+  bool has_gt = false;      // TP + FN > 0: counts in the MOTS means (things)
+  bool has_pixels = false;  // class IoU union > 0: counts in the mIoU mean
+  double pq = 0, sq = 0, rq = 0, ptq = 0, sptq = 0;
+  double motsa = 0, smotsa = 0, motsp = 0;  // things only
+  double iou = 0;
+};
+
+struct Summary {
+  int num_classes = 0;  // classes averaged for the PQ family
+  double pq = 0, sq = 0, rq = 0, ptq = 0, sptq = 0;
+  double motsa = 0, smotsa = 0, motsp = 0;
+  double miou = 0;
+  int64_t tp = 0, fp = 0, fn = 0, ids = 0;
+  double sids = 0;
+};
+
+struct VpqResult {
+  int k = 0;
+  int64_t windows = 0;          // windows evaluated
+  int64_t windows_skipped = 0;  // windows with a frame that was not evaluated
+  double all = 0, things = 0, stuff = 0;
+  std::vector<double> per_class;  // PQ of the tubes per class (0 where absent)
+};
+
+struct Results {
+  std::vector<ClassResult> classes;
+  Summary all, things, stuff;
+  double stq = 0, aq = 0, stq_sq = 0;
+  std::vector<VpqResult> vpq;
+  double vpq_mean = 0;
+  int64_t frames = 0;
+  int64_t sequences = 0;
+  Options options;
+};
+
+// Takes frames one at a time, in (sequence, frame number) order within each sequence.
+class Evaluator {
+ public:
+  explicit Evaluator(ClassSet classes, Options options = {});
+
+  // Counts the pixels and then accumulates. Throws mopt::Error naming `sequence`/`frame` on bad
+  // input.
+  void add_frame(const std::string& sequence, int64_t frame, const PanopticFrame& gt,
+                 const PanopticFrame& pred);
+  // The same with pairs already counted (count_pairs can run in parallel for several frames).
+  void add_pairs(const std::string& sequence, int64_t frame, std::vector<PairCount> pairs);
+
+  Results finish() const;
+  const ClassSet& classes() const { return classes_; }
+
+ private:
+  struct TrackState {
+    int64_t last_pred = -1;  // last matched predicted track id
+    int64_t last_pos = -1;   // position (within the sequence) of that match
+  };
+  struct Sequence {
+    int64_t last_frame = 0;
+    int64_t count = 0;  // frames so far
+    std::unordered_map<SegKey, TrackState> tracks;
+    // STQ tubes over the whole sequence (things only).
+    std::unordered_map<SegKey, int64_t> gt_tube, pred_tube;
+    std::unordered_map<uint64_t, int64_t> tube_inter;
+    // VPQ: the pairs of every frame (crowd already mapped to void), by frame number.
+    std::map<int64_t, std::vector<PairCount>> frames;
+  };
+
+  ClassSet classes_;
+  Options opt_;
+  std::vector<ClassStats> stats_;
+  std::vector<int64_t> confusion_;  // (N+1)^2, GT rows x predicted columns, index N = void
+  std::map<std::string, Sequence> seqs_;
+  int64_t frames_ = 0;
+};
+
+// Matches segments of one frame (or one VPQ window) and adds TP/FP/FN/IoU to `stats`.
+// GT keys must already have crowd mapped to void. When `matches` is given, it receives (gt, pred,
+// IoU).
+struct Match {
+  SegKey gt, pred;
+  double iou;
+};
+void match_segments(const std::vector<PairCount>& pairs, const Options& opt,
+                    std::vector<ClassStats>& stats, std::vector<Match>* matches);
+
+}  // namespace mopt::eval

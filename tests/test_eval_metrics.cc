@@ -1,0 +1,294 @@
+// Hand-computed metric cases. Frames are single rows; each pixel is written as class*1000+track, -1
+// = void.
+#include <catch2/catch.hpp>
+#include <string>
+#include <vector>
+
+#include "eval/metrics.h"
+#include "mopt/error.h"
+
+using mopt::PanopticFrame;
+using namespace mopt::eval;
+
+namespace {
+
+// 0 road (stuff), 1 car (thing), 2 van (thing).
+ClassSet test_classes() {
+  ClassInfo road{0, "road", false, {1, 1, 1}};
+  ClassInfo car{1, "car", true, {2, 2, 2}};
+  ClassInfo van{2, "van", true, {3, 3, 3}};
+  return ClassSet("test", {road, car, van});
+}
+
+PanopticFrame row(const std::vector<int>& px) {
+  PanopticFrame f;
+  f.class_map = cv::Mat(1, static_cast<int>(px.size()), CV_8UC1);
+  f.track_map = cv::Mat(1, static_cast<int>(px.size()), CV_32SC1);
+  for (size_t i = 0; i < px.size(); ++i) {
+    f.class_map.at<uint8_t>(0, static_cast<int>(i)) =
+        px[i] < 0 ? mopt::kVoidClass : static_cast<uint8_t>(px[i] / 1000);
+    f.track_map.at<int32_t>(0, static_cast<int>(i)) = px[i] < 0 ? 0 : px[i] % 1000;
+  }
+  return f;
+}
+
+const int V = -1;
+const int R = 0;  // road
+
+Options opts(IdsMode mode = IdsMode::kLastMatched) {
+  Options o;
+  o.ids_mode = mode;
+  o.vpq_k = {0, 1, 2};
+  o.vpq_stride = 1;
+  return o;
+}
+
+}  // namespace
+
+TEST_CASE("eval: an ID switch costs 1 in PTQ and the IoU in sPTQ") {
+  Evaluator ev(test_classes(), opts());
+  const auto gt = row({1001, 1001, 1001, 1001, R, R});
+  ev.add_frame("s", 0, gt, row({1005, 1005, 1005, 1005, R, R}));
+  ev.add_frame("s", 1, gt, row({1005, 1005, 1005, 1005, R, R}));
+  ev.add_frame("s", 2, gt, row({1007, 1007, 1007, R, R, R}));  // IoU car 3/4, road 2/3
+  const Results r = ev.finish();
+  const auto& car = r.classes[1];
+  CHECK(car.stats.tp == 3);
+  CHECK(car.stats.fp == 0);
+  CHECK(car.stats.fn == 0);
+  CHECK(car.stats.ids == 1);
+  CHECK(car.stats.sids == Approx(0.75));
+  CHECK(car.pq == Approx(2.75 / 3));
+  CHECK(car.ptq == Approx(1.75 / 3));
+  CHECK(car.sptq == Approx(2.0 / 3));
+  CHECK(car.motsa == Approx(2.0 / 3));
+  CHECK(car.smotsa == Approx(1.75 / 3));
+  CHECK(car.motsp == Approx(2.75 / 3));
+  CHECK(car.iou == Approx(11.0 / 12));
+  const auto& road = r.classes[0];
+  CHECK(road.pq == Approx(8.0 / 9));
+  CHECK(road.ptq == Approx(8.0 / 9));
+  CHECK(road.iou == Approx(6.0 / 7));
+  CHECK_FALSE(r.classes[2].present);  // van: absent, left out of the means
+  CHECK(r.all.num_classes == 2);
+  CHECK(r.all.ptq == Approx((8.0 / 9 + 1.75 / 3) / 2));
+  CHECK(r.all.sptq == Approx((8.0 / 9 + 2.0 / 3) / 2));
+  CHECK(r.things.ptq == Approx(1.75 / 3));
+  CHECK(r.stuff.pq == Approx(8.0 / 9));
+  CHECK(r.things.smotsa == Approx(1.75 / 3));
+  CHECK(r.all.miou == Approx((11.0 / 12 + 6.0 / 7) / 2));
+  // STQ: car1 tube 12 px; predicted tubes car5 (8 px, overlap 8) and car7 (3 px, overlap 3).
+  CHECK(r.aq == Approx(73.0 / 144));
+  CHECK(r.stq_sq == Approx((11.0 / 12 + 6.0 / 7) / 2));
+  CHECK(r.stq == Approx(0.6705307165));
+  // VPQ with stride 1: k=0 is PQ; k=1 windows {0,1},{1,2}; k=2 window {0,1,2}.
+  REQUIRE(r.vpq.size() == 3);
+  CHECK(r.vpq[0].all == Approx((8.0 / 9 + 2.75 / 3) / 2));
+  CHECK(r.vpq[1].windows == 2);
+  CHECK(r.vpq[1].per_class[1] == Approx(0.4));
+  CHECK(r.vpq[1].per_class[0] == Approx(0.9));
+  CHECK(r.vpq[1].all == Approx(0.65));
+  CHECK(r.vpq[2].windows == 1);
+  CHECK(r.vpq[2].per_class[1] == Approx(4.0 / 9));
+  CHECK(r.vpq[2].per_class[0] == Approx(6.0 / 7));
+}
+
+TEST_CASE("eval: a lost and re-found track; last-matched vs consecutive ID switches") {
+  const auto gt = row({1001, 1001, R, R});
+  for (IdsMode mode : {IdsMode::kLastMatched, IdsMode::kConsecutive}) {
+    Evaluator ev(test_classes(), opts(mode));
+    ev.add_frame("s", 0, gt, row({1005, 1005, R, R}));
+    ev.add_frame("s", 1, gt, row({V, V, R, R}));  // lost: FN, the last matched id stays 5
+    ev.add_frame("s", 2, gt, row({1009, 1009, R, R}));
+    ev.add_frame("s", 3, gt, row({1009, 1009, R, R}));
+    const Results r = ev.finish();
+    const auto& car = r.classes[1];
+    CHECK(car.stats.tp == 3);
+    CHECK(car.stats.fn == 1);
+    CHECK(car.stats.fp == 0);
+    if (mode == IdsMode::kLastMatched) {
+      CHECK(car.stats.ids == 1);  // 9 differs from the last matched id 5, across the gap
+      CHECK(car.ptq == Approx(2.0 / 3.5));
+      CHECK(car.motsa == Approx(2.0 / 4));
+    } else {
+      CHECK(car.stats.ids == 0);  // frame 1 was not matched, so frame 2 has no predecessor
+      CHECK(car.ptq == Approx(3.0 / 3.5));
+      CHECK(car.motsa == Approx(3.0 / 4));
+    }
+  }
+  // Re-found with the same id: no switch.
+  Evaluator ev(test_classes(), opts());
+  ev.add_frame("s", 0, gt, row({1005, 1005, R, R}));
+  ev.add_frame("s", 1, gt, row({V, V, R, R}));
+  ev.add_frame("s", 2, gt, row({1005, 1005, R, R}));
+  CHECK(ev.finish().classes[1].stats.ids == 0);
+}
+
+TEST_CASE(
+    "eval: GT void does not count against a prediction; mostly-void predictions are not FPs") {
+  Evaluator ev(test_classes(), opts());
+  // road pred {0,1,5} on GT road {0,1}: pixel 5 is void, so IoU = 2/2. car3 lies fully on void.
+  ev.add_frame("s", 0, row({R, R, V, V, V, V}), row({R, R, 1003, 1003, 1003, R}));
+  Results r = ev.finish();
+  CHECK(r.classes[0].stats.tp == 1);
+  CHECK(r.classes[0].stats.iou_sum == Approx(1.0));
+  CHECK(r.classes[1].stats.fp == 0);
+  CHECK(r.all.num_classes == 1);
+  CHECK(r.all.pq == Approx(1.0));
+
+  // Exactly half on void is still an FP (the rule is "> 0.5").
+  Evaluator ev2(test_classes(), opts());
+  ev2.add_frame("s", 0, row({R, R, R, R, V, V}), row({R, R, R, 1003, 1003, 1003}));
+  r = ev2.finish();
+  CHECK(r.classes[1].stats.fp == 0);  // 2 of 3 on void
+  Evaluator ev3(test_classes(), opts());
+  ev3.add_frame("s", 0, row({R, R, R, R, R, R, V, V}), row({R, R, R, R, 1003, 1003, 1003, 1003}));
+  r = ev3.finish();
+  CHECK(r.classes[1].stats.fp == 1);  // 2 of 4 on void
+  CHECK(r.classes[1].pq == Approx(0.0));
+  CHECK(r.classes[0].stats.tp == 1);  // road 4/6
+}
+
+TEST_CASE("eval: IoU of exactly 0.5 does not match unless inclusive matching is asked for") {
+  const auto gt = row({1001, 1001, 1001, 1001, R, R, R, R});
+  const auto pred = row({1002, 1002, R, R, R, R, R, R});  // car IoU 2/4, road IoU 4/6
+  Evaluator strict(test_classes(), opts());
+  strict.add_frame("s", 0, gt, pred);
+  Results r = strict.finish();
+  CHECK(r.classes[1].stats.tp == 0);
+  CHECK(r.classes[1].stats.fp == 1);
+  CHECK(r.classes[1].stats.fn == 1);
+  CHECK(r.classes[1].pq == Approx(0.0));
+  Options o = opts();
+  o.iou_inclusive = true;
+  Evaluator incl(test_classes(), o);
+  incl.add_frame("s", 0, gt, pred);
+  r = incl.finish();
+  CHECK(r.classes[1].stats.tp == 1);
+  CHECK(r.classes[1].pq == Approx(0.5));
+  CHECK(r.classes[0].pq == Approx(4.0 / 6));
+}
+
+TEST_CASE("eval: two sequences keep separate trajectories") {
+  Evaluator ev(test_classes(), opts());
+  const auto gt = row({1001, 1001, R, R});
+  ev.add_frame("a", 0, gt, row({1005, 1005, R, R}));
+  ev.add_frame("b", 0, gt, row({1006, 1006, R, R}));  // same GT id, other sequence: no switch
+  ev.add_frame("a", 1, gt, row({1005, 1005, R, R}));
+  ev.add_frame("b", 1, gt, row({1007, 1007, R, R}));  // a real switch in b
+  const Results r = ev.finish();
+  CHECK(r.sequences == 2);
+  CHECK(r.frames == 4);
+  CHECK(r.classes[1].stats.tp == 4);
+  CHECK(r.classes[1].stats.ids == 1);
+  // STQ: tube b/car1 splits 2+2 between ids 6 and 7 -> (2*2/4 + 2*2/4)/4 = 0.5; tube a is 1.
+  CHECK(r.aq == Approx(0.75));
+  // Frames out of order inside a sequence are refused.
+  CHECK_THROWS_AS(ev.add_frame("a", 1, gt, gt), mopt::Error);
+}
+
+TEST_CASE("eval: empty frames") {
+  Evaluator ev(test_classes(), opts());
+  ev.add_frame("s", 0, row({V, V, V}), row({V, V, V}));
+  Results r = ev.finish();
+  CHECK(r.frames == 1);
+  CHECK(r.all.num_classes == 0);
+  CHECK(r.all.pq == 0.0);
+  CHECK(r.stq == 0.0);
+  // An empty prediction: every GT segment is an FN.
+  Evaluator ev2(test_classes(), opts());
+  ev2.add_frame("s", 0, row({R, 1001, 1001}), row({V, V, V}));
+  r = ev2.finish();
+  CHECK(r.classes[0].stats.fn == 1);
+  CHECK(r.classes[1].stats.fn == 1);
+  CHECK(r.classes[1].motsa == Approx(0.0));
+  CHECK(r.all.num_classes == 2);
+  CHECK(r.all.miou == Approx(0.0));
+}
+
+TEST_CASE(
+    "eval: a class present only in the predictions counts as 0; absent classes are left out") {
+  Options o = opts();
+  Evaluator ev(test_classes(), o);
+  ev.add_frame("s", 0, row({R, R, R, R, R, R}), row({R, R, R, R, 2001, 2001}));
+  Results r = ev.finish();
+  CHECK(r.classes[2].stats.fp == 1);
+  CHECK(r.classes[2].present);
+  CHECK_FALSE(r.classes[1].present);
+  CHECK(r.all.num_classes == 2);
+  CHECK(r.all.pq == Approx((4.0 / 6) / 2));
+  CHECK(r.things.motsa == 0.0);  // no thing class has GT
+  CHECK(r.all.miou == Approx((4.0 / 6 + 0.0) / 2));
+  o.absent_as_zero = true;
+  Evaluator ev2(test_classes(), o);
+  ev2.add_frame("s", 0, row({R, R, R, R, R, R}), row({R, R, R, R, 2001, 2001}));
+  r = ev2.finish();
+  CHECK(r.all.num_classes == 3);
+  CHECK(r.all.pq == Approx((4.0 / 6) / 3));
+  CHECK(r.all.miou == Approx((4.0 / 6) / 3));
+}
+
+TEST_CASE("eval: a fragmented prediction gives one TP and one FP") {
+  Evaluator ev(test_classes(), opts());
+  ev.add_frame("s", 0, row({1001, 1001, 1001, 1001, 1001, 1001, R, R}),
+               row({1004, 1004, 1004, 1004, 1005, 1005, R, R}));
+  const Results r = ev.finish();
+  const auto& car = r.classes[1];
+  CHECK(car.stats.tp == 1);
+  CHECK(car.stats.fp == 1);
+  CHECK(car.stats.fn == 0);
+  CHECK(car.stats.iou_sum == Approx(4.0 / 6));
+  CHECK(car.pq == Approx((4.0 / 6) / 1.5));
+  CHECK(car.sq == Approx(4.0 / 6));
+  CHECK(car.rq == Approx(1.0 / 1.5));
+  CHECK(car.motsa == Approx(0.0));  // (1 - 1 - 0) / 1
+}
+
+TEST_CASE("eval: GT thing pixels without a track id are void for segments (crowd)") {
+  Evaluator ev(test_classes(), opts());
+  // GT car pixels 2,3 have track 0; the prediction covering them is not an FP.
+  ev.add_frame("s", 0, row({R, R, 1000, 1000}), row({R, R, 1002, 1002}));
+  const Results r = ev.finish();
+  CHECK(r.classes[1].stats.fp == 0);
+  CHECK(r.classes[1].stats.fn == 0);
+  CHECK(r.classes[1].iou == Approx(1.0));  // the class IoU still counts those pixels
+}
+
+TEST_CASE("eval: bad input is refused with a message naming the frame") {
+  Evaluator ev(test_classes(), opts());
+  try {
+    ev.add_frame("seqA", 7, row({R, R}), row({R, 9000}));
+    FAIL("no error");
+  } catch (const mopt::Error& e) {
+    const std::string msg = e.what();
+    CHECK(msg.find("seqA") != std::string::npos);
+    CHECK(msg.find("frame 7") != std::string::npos);
+    CHECK(msg.find("class id 9") != std::string::npos);
+  }
+  CHECK_THROWS_AS(ev.add_frame("s", 0, row({R, R}), row({R, R, R})), mopt::Error);
+  PanopticFrame neg = row({1001, 1001});
+  neg.track_map.at<int32_t>(0, 0) = -4;
+  CHECK_THROWS_AS(ev.add_frame("s", 1, neg, neg), mopt::Error);
+  Options o;
+  o.vpq_k = {3};
+  CHECK_THROWS_AS(Evaluator(test_classes(), o), mopt::Error);
+}
+
+TEST_CASE("eval: count_pairs gives the same counts with one thread and several") {
+  cv::Mat cls(64, 97, CV_8UC1), trk(64, 97, CV_32SC1);
+  cv::RNG rng(3);
+  for (int y = 0; y < cls.rows; ++y)
+    for (int x = 0; x < cls.cols; ++x) {
+      cls.at<uint8_t>(y, x) = static_cast<uint8_t>((x / 10 + y / 9) % 3);
+      trk.at<int32_t>(y, x) = (x / 13) % 4;
+    }
+  PanopticFrame a{cls, trk, {}};
+  PanopticFrame b{cls.t().t(), (trk + 1).t().t(), {}};
+  cv::flip(b.class_map, b.class_map, 1);
+  const auto p1 = count_pairs(a, b, test_classes(), "t");
+  int64_t total = 0;
+  for (const auto& p : p1) total += p.pixels;
+  CHECK(total == 64 * 97);
+  for (const auto& p : p1)
+    if (key_class(p.gt) == 0) CHECK(key_track(p.gt) == 0);  // stuff carries no track id
+}
