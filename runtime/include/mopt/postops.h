@@ -1,11 +1,14 @@
 // Post-ops that run on the host after the graph: MOPT panoptic fusion and track association.
-// The exact rules are in docs/postops.md; exporter/mopt_export/fusion_ref.py implements the same fusion.
+// The exact rules are in docs/postops.md; exporter/mopt_export/fusion_ref.py implements the same
+// fusion.
 //
 // Per frame:
 //   fusion.run(semantic, height, width, detections, result);  // segments, class map, segment map
-//   tracker.update(detections, result);                       // track ids, track map, tracker state
-// Fusion never reads track ids, so this is the same as "associate first, then fuse": the embedding tracker
-// matches every detection with score > u_s, and only the segments that survive fusion update its state.
+//   tracker.update(detections, result);                       // track ids, track map, tracker
+//   state
+// Fusion never reads track ids, so this is the same as "associate first, then fuse": the embedding
+// tracker matches every detection with score > u_s, and only the segments that survive fusion
+// update its state.
 #pragma once
 
 #include <cstdint>
@@ -31,10 +34,11 @@ struct FusionParams {
 };
 
 struct TrackerParams {
-  float u_s = 0.5f;            // detections with score > u_s are matched against existing tracks
-  int window = 3;              // N_T: tracks seen in the last N_T frames are candidates
-  float distance_gate = 0.0f;  // embedding tracker: max Euclidean distance of a match; <= 0 = no gate
-  float min_iou = 0.1f;        // mask-IoU tracker: min IoU of a match (IoU 0 never matches)
+  float u_s = 0.5f;  // detections with score > u_s are matched against existing tracks
+  int window = 3;    // N_T: tracks seen in the last N_T frames are candidates
+  float distance_gate =
+      0.0f;              // embedding tracker: max Euclidean distance of a match; <= 0 = no gate
+  float min_iou = 0.1f;  // mask-IoU tracker: min IoU of a match (IoU 0 never matches)
 };
 
 struct PostopsParams {
@@ -42,17 +46,18 @@ struct PostopsParams {
   TrackerParams tracker;
 };
 
-// Sets one parameter by its metadata key ("u_p", "overlap_thr", "mask_logit_scale", "u_a", "u_s", "n_t",
-// "distance_gate", "min_iou"; an optional "postops." prefix is accepted). Throws mopt::Error for an unknown key
-// or an out-of-range value.
+// Sets one parameter by its metadata key ("u_p", "overlap_thr", "mask_logit_scale", "u_a", "u_s",
+// "n_t", "distance_gate", "min_iou"; an optional "postops." prefix is accepted). Throws mopt::Error
+// for an unknown key or an out-of-range value.
 void set_postops_param(PostopsParams& params, const std::string& key, double value);
-// Applies every key of `values` (e.g. the graph's metadata params) that set_postops_param knows; other keys are
-// ignored unless they start with "postops.", which must be known.
+// Applies every key of `values` (e.g. the graph's metadata params) that set_postops_param knows;
+// other keys are ignored unless they start with "postops.", which must be known.
 void apply_postops_params(PostopsParams& params, const std::map<std::string, double>& values);
 // Parses "key=value" (a command-line override) and applies it.
 void apply_postops_override(PostopsParams& params, const std::string& key_equals_value);
 
-// Semantic logits as the graph gives them: NHWC float32 [H_pad, W_pad, C], C = num_stuff + num_thing.
+// Semantic logits as the graph gives them: NHWC float32 [H_pad, W_pad, C], C = num_stuff +
+// num_thing.
 struct SemanticLogits {
   const float* data = nullptr;
   int height = 0;  // padded
@@ -63,18 +68,19 @@ struct SemanticLogits {
 // The detections of one frame. The arrays are borrowed, not owned.
 struct Detections {
   int count = 0;
-  const float* boxes = nullptr;          // [count, 4] x1, y1, x2, y2 in input pixels (pixels 0..9: 0, 10)
-  const float* scores = nullptr;         // [count]
-  const int32_t* classes = nullptr;      // [count] thing labels 0..num_thing-1
-  const float* mask_logits = nullptr;    // [count, 28, 28] of the detection's class
-  const float* embeddings = nullptr;     // [count, embedding_dim]; only the embedding tracker needs them
+  const float* boxes = nullptr;   // [count, 4] x1, y1, x2, y2 in input pixels (pixels 0..9: 0, 10)
+  const float* scores = nullptr;  // [count]
+  const int32_t* classes = nullptr;    // [count] thing labels 0..num_thing-1
+  const float* mask_logits = nullptr;  // [count, 28, 28] of the detection's class
+  const float* embeddings =
+      nullptr;  // [count, embedding_dim]; only the embedding tracker needs them
   int embedding_dim = 32;
 };
 
 struct FusionResult {
-  PanopticFrame frame;            // things first (score order), then stuff (class order); track ids still 0
-  cv::Mat segment_map;            // CV_32SC1: index into frame.segments, -1 for void
-  std::vector<int> detection;     // per segment: index of its detection, -1 for stuff
+  PanopticFrame frame;  // things first (score order), then stuff (class order); track ids still 0
+  cv::Mat segment_map;  // CV_32SC1: index into frame.segments, -1 for void
+  std::vector<int> detection;  // per segment: index of its detection, -1 for stuff
 };
 
 // MOPT fusion. Keeps its buffers between frames; not thread-safe (one per session).
@@ -88,10 +94,10 @@ class Fusion {
 
  private:
   FusionParams params_;
-  std::vector<float> pasted_;         // pasted mask logits of the current detection, box region only
-  std::vector<uint8_t> occupied_;     // H x W
-  std::vector<double> best_;          // H x W: best fused logit so far
-  std::vector<int> winner_;           // H x W: -1 stuff, else index into kept_
+  std::vector<float> pasted_;      // pasted mask logits of the current detection, box region only
+  std::vector<uint8_t> occupied_;  // H x W
+  std::vector<double> best_;       // H x W: best fused logit so far
+  std::vector<int> winner_;        // H x W: -1 stuff, else index into kept_
   std::vector<int> order_, kept_;
   std::vector<int64_t> area_;
   std::vector<int> seg_of_;
@@ -101,20 +107,20 @@ class Fusion {
 class Tracker {
  public:
   virtual ~Tracker() = default;
-  // Gives every thing segment of `fused` a track id >= 1, paints fused.frame.track_map and updates the state
-  // with the surviving segments only.
+  // Gives every thing segment of `fused` a track id >= 1, paints fused.frame.track_map and updates
+  // the state with the surviving segments only.
   virtual void update(const Detections& dets, FusionResult& fused) = 0;
   // Starts a new sequence. Ids keep counting: an id is never given twice by one tracker.
   virtual void reset() = 0;
 };
 
-// Hungarian on the Euclidean distance between embeddings, per class, against the most recent embedding of
-// every track seen in the last N_T frames.
+// Hungarian on the Euclidean distance between embeddings, per class, against the most recent
+// embedding of every track seen in the last N_T frames.
 class EmbeddingTracker : public Tracker {
  public:
   explicit EmbeddingTracker(const TrackerParams& params);
-  // Before fusion: tentative track id per detection (> 0 = matched an existing track, 0 = none: score <= u_s
-  // or unmatched). Valid until the next call.
+  // Before fusion: tentative track id per detection (> 0 = matched an existing track, 0 = none:
+  // score <= u_s or unmatched). Valid until the next call.
   const std::vector<int>& propose(const Detections& dets);
   // After fusion: surviving segments take their proposed id or a new one; the state is updated.
   void commit(const Detections& dets, FusionResult& fused);
@@ -136,8 +142,8 @@ class EmbeddingTracker : public Tracker {
   int dim_ = -1;
 };
 
-// Needs no embeddings: Hungarian on mask IoU (per class) with the last mask of every track seen in the last
-// N_T frames. The "panoptic segmentation + separate tracker" baseline.
+// Needs no embeddings: Hungarian on mask IoU (per class) with the last mask of every track seen in
+// the last N_T frames. The "panoptic segmentation + separate tracker" baseline.
 class MaskIouTracker : public Tracker {
  public:
   explicit MaskIouTracker(const TrackerParams& params);
@@ -161,8 +167,8 @@ class MaskIouTracker : public Tracker {
 // Writes track ids into fused.frame.track_map from the segments' track_id and the segment map.
 void paint_track_map(FusionResult& fused);
 
-// Minimum-cost assignment of a rows x cols cost matrix (row-major). Returns, per row, its column or -1;
-// exactly min(rows, cols) rows are assigned. Costs must be finite.
+// Minimum-cost assignment of a rows x cols cost matrix (row-major). Returns, per row, its column or
+// -1; exactly min(rows, cols) rows are assigned. Costs must be finite.
 std::vector<int> hungarian(const std::vector<double>& cost, int rows, int cols);
 
 }  // namespace mopt

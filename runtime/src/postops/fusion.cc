@@ -1,6 +1,6 @@
-// MOPT panoptic fusion (network_spec.md section 6, with the project's decisions in docs/postops.md).
-// exporter/mopt_export/fusion_ref.py implements the same arithmetic, operation for operation, so that the
-// parity test can require identical maps: keep the two in step.
+// MOPT panoptic fusion (network_spec.md section 6, with the project's decisions in
+// docs/postops.md). exporter/mopt_export/fusion_ref.py implements the same arithmetic, operation
+// for operation, so that the parity test can require identical maps: keep the two in step.
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -13,8 +13,8 @@
 namespace mopt {
 namespace {
 
-// First pixel index whose centre (index + 0.5) is >= edge, clamped to [0, size]. Exact: index + 0.5 is exact in
-// float and double, and ceil(edge - 0.5) in double is the smallest such integer.
+// First pixel index whose centre (index + 0.5) is >= edge, clamped to [0, size]. Exact: index + 0.5
+// is exact in float and double, and ceil(edge - 0.5) in double is the smallest such integer.
 int first_centre_at_or_after(float edge, int size) {
   const double e = std::clamp(static_cast<double>(edge), -1.0, static_cast<double>(size) + 1.0);
   return std::clamp(static_cast<int>(std::ceil(e - 0.5)), 0, size);
@@ -33,7 +33,8 @@ void validate(const FusionParams& p, const SemanticLogits& sem, int height, int 
   }
   if (!(p.mask_logit_scale > 0) || !(p.overlap_thr >= 0) || p.min_stuff_area < 0 ||
       !std::isfinite(p.u_p)) {
-    throw Error("fusion: bad parameters (mask_logit_scale > 0, overlap_thr >= 0, u_a >= 0, finite u_p)");
+    throw Error(
+        "fusion: bad parameters (mask_logit_scale > 0, overlap_thr >= 0, u_a >= 0, finite u_p)");
   }
   if (sem.data == nullptr) throw Error("fusion: semantic logits are missing");
   if (sem.channels != p.num_stuff + p.num_thing) {
@@ -52,7 +53,8 @@ void validate(const FusionParams& p, const SemanticLogits& sem, int height, int 
                 " detections but boxes, scores, classes or mask logits are missing");
   }
   for (int d = 0; d < dets.count; ++d) {
-    if (!std::isfinite(dets.scores[d])) throw Error("fusion: " + det_name(d) + " has a non-finite score");
+    if (!std::isfinite(dets.scores[d]))
+      throw Error("fusion: " + det_name(d) + " has a non-finite score");
     for (int k = 0; k < 4; ++k) {
       if (!std::isfinite(dets.boxes[4 * d + k])) {
         throw Error("fusion: " + det_name(d) + " has a non-finite box");
@@ -64,7 +66,8 @@ void validate(const FusionParams& p, const SemanticLogits& sem, int height, int 
     }
     const float* m = dets.mask_logits + static_cast<size_t>(d) * kMaskSize * kMaskSize;
     for (int k = 0; k < kMaskSize * kMaskSize; ++k) {
-      if (!std::isfinite(m[k])) throw Error("fusion: " + det_name(d) + " has non-finite mask logits");
+      if (!std::isfinite(m[k]))
+        throw Error("fusion: " + det_name(d) + " has non-finite mask logits");
     }
   }
 }
@@ -91,8 +94,9 @@ void Fusion::run(const SemanticLogits& sem, int height, int width, const Detecti
   winner_.resize(N);
   occupied_.assign(N, 0);
 
-  // Stuff pass: the best stuff logit per pixel (the instances must beat it), and the full semantic argmax,
-  // which gives the class of the pixels that stuff wins. The logits are cropped, not resized.
+  // Stuff pass: the best stuff logit per pixel (the instances must beat it), and the full semantic
+  // argmax, which gives the class of the pixels that stuff wins. The logits are cropped, not
+  // resized.
   uint8_t* cls = frame.class_map.ptr<uint8_t>();
 #pragma omp parallel for schedule(static)
   for (int i = 0; i < H; ++i) {
@@ -112,7 +116,8 @@ void Fusion::run(const SemanticLogits& sem, int height, int width, const Detecti
     }
   }
 
-  // Candidates: score > u_p and a box of positive width and height, by descending score (ties: lower index).
+  // Candidates: score > u_p and a box of positive width and height, by descending score (ties:
+  // lower index).
   order_.clear();
   for (int d = 0; d < dets.count; ++d) {
     const float* b = dets.boxes + 4 * d;
@@ -132,7 +137,8 @@ void Fusion::run(const SemanticLogits& sem, int height, int width, const Detecti
     const int rw = std::max(c1 - c0, 0), rh = std::max(r1 - r0, 0);
     pasted_.resize(static_cast<size_t>(rw) * rh);
 
-    // Paste: bilinear sampling of the 28x28 logits at u = 28 * (centre - x1) / w - 0.5, cells outside read 0.
+    // Paste: bilinear sampling of the 28x28 logits at u = 28 * (centre - x1) / w - 0.5, cells
+    // outside read 0.
     const float* m = dets.mask_logits + static_cast<size_t>(d) * kMaskSize * kMaskSize;
     auto cell = [m](int k, int l) {
       return (k < 0 || k >= kMaskSize || l < 0 || l >= kMaskSize) ? 0.0f : m[k * kMaskSize + l];
@@ -185,7 +191,8 @@ void Fusion::run(const SemanticLogits& sem, int height, int width, const Detecti
     }
   }
 
-  // Areas: instances by the fused argmax; stuff by the semantic argmax, where a thing class is void.
+  // Areas: instances by the fused argmax; stuff by the semantic argmax, where a thing class is
+  // void.
   const int K = static_cast<int>(kept_.size());
   area_.assign(static_cast<size_t>(K) + S, 0);
   for (size_t p = 0; p < N; ++p) {
@@ -266,7 +273,8 @@ void paint_track_map(FusionResult& fused) {
   const int num_segments = static_cast<int>(frame.segments.size());
   for (size_t p = 0; p < n; ++p) {
     const int k = s[p];
-    t[p] = (k >= 0 && k < num_segments && frame.segments[k].is_thing) ? frame.segments[k].track_id : 0;
+    t[p] =
+        (k >= 0 && k < num_segments && frame.segments[k].is_thing) ? frame.segments[k].track_id : 0;
   }
 }
 

@@ -1,5 +1,6 @@
-// Minimum-cost rectangular assignment (Kuhn-Munkres with potentials, O(n^2 m)). Debian ships no maintained
-// C++ implementation, so this one is tested against brute force (tests/test_postops_hungarian.cc).
+// Minimum-cost rectangular assignment (Kuhn-Munkres with potentials, O(n^2 m)). Debian ships no
+// maintained C++ implementation, so this one is tested against brute force
+// (tests/test_postops_hungarian.cc).
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -11,7 +12,8 @@
 namespace mopt {
 
 std::vector<int> hungarian(const std::vector<double>& cost, int rows, int cols) {
-  if (rows < 0 || cols < 0 || cost.size() != static_cast<size_t>(rows) * static_cast<size_t>(cols)) {
+  if (rows < 0 || cols < 0 ||
+      cost.size() != static_cast<size_t>(rows) * static_cast<size_t>(cols)) {
     throw Error("hungarian: cost matrix size does not match " + std::to_string(rows) + "x" +
                 std::to_string(cols));
   }

@@ -56,8 +56,9 @@ void set_postops_param(PostopsParams& params, const std::string& raw_key, double
     require(value >= 0 && value <= 1, raw_key, value, "must be in [0, 1]");
     params.tracker.min_iou = static_cast<float>(value);
   } else {
-    throw Error("unknown post-op parameter '" + raw_key +
-                "' (known: u_p, overlap_thr, mask_logit_scale, u_a, u_s, n_t, distance_gate, min_iou)");
+    throw Error(
+        "unknown post-op parameter '" + raw_key +
+        "' (known: u_p, overlap_thr, mask_logit_scale, u_a, u_s, n_t, distance_gate, min_iou)");
   }
 }
 

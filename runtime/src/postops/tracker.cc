@@ -1,4 +1,5 @@
-// Track association: the embedding tracker (MOPT) and the mask-IoU baseline. Rules: docs/postops.md.
+// Track association: the embedding tracker (MOPT) and the mask-IoU baseline. Rules:
+// docs/postops.md.
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -10,8 +11,10 @@ namespace mopt {
 namespace {
 
 void validate_params(const TrackerParams& p) {
-  if (p.window < 1) throw Error("tracker: window N_T must be >= 1, got " + std::to_string(p.window));
-  if (!std::isfinite(p.u_s) || !std::isfinite(p.distance_gate) || !(p.min_iou >= 0 && p.min_iou <= 1)) {
+  if (p.window < 1)
+    throw Error("tracker: window N_T must be >= 1, got " + std::to_string(p.window));
+  if (!std::isfinite(p.u_s) || !std::isfinite(p.distance_gate) ||
+      !(p.min_iou >= 0 && p.min_iou <= 1)) {
     throw Error("tracker: bad parameters (finite u_s and distance_gate, min_iou in [0, 1])");
   }
 }
@@ -22,7 +25,8 @@ void validate_dets(const Detections& dets, const FusionResult& fused, const char
     throw Error(std::string(who) + ": detection scores or classes are missing");
   }
   if (fused.detection.size() != fused.frame.segments.size()) {
-    throw Error(std::string(who) + ": fusion result is inconsistent (segments vs detection indices)");
+    throw Error(std::string(who) +
+                ": fusion result is inconsistent (segments vs detection indices)");
   }
   for (size_t s = 0; s < fused.detection.size(); ++s) {
     const int d = fused.detection[s];
@@ -34,8 +38,9 @@ void validate_dets(const Detections& dets, const FusionResult& fused, const char
   }
 }
 
-// Minimum total cost with as many allowed pairs as possible: a disallowed pair costs more than all allowed
-// pairs together, so the solver uses one only when it must, and such pairs are then dropped.
+// Minimum total cost with as many allowed pairs as possible: a disallowed pair costs more than all
+// allowed pairs together, so the solver uses one only when it must, and such pairs are then
+// dropped.
 void assign(std::vector<double>& cost, const std::vector<char>& allowed, int rows, int cols,
             std::vector<int>& match) {
   double total = 1.0;
@@ -65,8 +70,8 @@ void EmbeddingTracker::reset() {
 }
 
 const std::vector<int>& EmbeddingTracker::propose(const Detections& dets) {
+  proposed_.clear();  // a failed propose() leaves nothing for commit()
   if (dets.count < 0) throw Error("embedding tracker: negative detection count");
-  proposed_.assign(dets.count, 0);
   if (dets.count == 0) return proposed_;
   if (!dets.scores || !dets.classes || !dets.embeddings) {
     throw Error("embedding tracker: detection scores, classes or embeddings are missing");
@@ -76,15 +81,17 @@ const std::vector<int>& EmbeddingTracker::propose(const Detections& dets) {
     throw Error("embedding tracker: embedding_dim changed from " + std::to_string(dim_) + " to " +
                 std::to_string(dets.embedding_dim));
   }
-  dim_ = dets.embedding_dim;
-  const int E = dim_;
+  const int E = dets.embedding_dim;
   for (int d = 0; d < dets.count; ++d) {
     for (int e = 0; e < E; ++e) {
       if (!std::isfinite(dets.embeddings[static_cast<size_t>(d) * E + e])) {
-        throw Error("embedding tracker: detection " + std::to_string(d) + " has a non-finite embedding");
+        throw Error("embedding tracker: detection " + std::to_string(d) +
+                    " has a non-finite embedding");
       }
     }
   }
+  dim_ = E;
+  proposed_.assign(dets.count, 0);
   std::vector<int> rows, cols, match;
   std::vector<double> cost;
   std::vector<char> allowed;
@@ -101,7 +108,8 @@ const std::vector<int>& EmbeddingTracker::propose(const Detections& dets) {
       if (dets.scores[d] > params_.u_s && dets.classes[d] == c) rows.push_back(d);
     }
     for (int t = 0; t < static_cast<int>(tracks_.size()); ++t) {
-      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window) cols.push_back(t);
+      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window)
+        cols.push_back(t);
     }
     if (cols.empty()) continue;
     const int R = static_cast<int>(rows.size()), K = static_cast<int>(cols.size());
@@ -162,9 +170,10 @@ void EmbeddingTracker::commit(const Detections& dets, FusionResult& fused) {
   }
   ++frame_;
   // Tracks that can no longer be candidates (last seen before the next frame's window) are dropped.
-  tracks_.erase(std::remove_if(tracks_.begin(), tracks_.end(),
-                               [&](const Track& t) { return t.last_seen < frame_ - params_.window; }),
-                tracks_.end());
+  tracks_.erase(
+      std::remove_if(tracks_.begin(), tracks_.end(),
+                     [&](const Track& t) { return t.last_seen < frame_ - params_.window; }),
+      tracks_.end());
   proposed_.clear();
   paint_track_map(fused);
 }
@@ -192,9 +201,10 @@ void MaskIouTracker::update(const Detections& dets, FusionResult& fused) {
     throw Error("mask-IoU tracker: the segment map must be a continuous CV_32SC1 image");
   }
   if (height_ >= 0 && !tracks_.empty() && (segmap.rows != height_ || segmap.cols != width_)) {
-    throw Error("mask-IoU tracker: frame size changed within a sequence (" + std::to_string(height_) +
-                "x" + std::to_string(width_) + " -> " + std::to_string(segmap.rows) + "x" +
-                std::to_string(segmap.cols) + "); call reset() between sequences");
+    throw Error("mask-IoU tracker: frame size changed within a sequence (" +
+                std::to_string(height_) + "x" + std::to_string(width_) + " -> " +
+                std::to_string(segmap.rows) + "x" + std::to_string(segmap.cols) +
+                "); call reset() between sequences");
   }
   height_ = segmap.rows;
   width_ = segmap.cols;
@@ -226,7 +236,8 @@ void MaskIouTracker::update(const Detections& dets, FusionResult& fused) {
       }
     }
     for (int t = 0; t < static_cast<int>(tracks_.size()); ++t) {
-      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window) cols.push_back(t);
+      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window)
+        cols.push_back(t);
     }
     if (cols.empty()) continue;
     const int R = static_cast<int>(rows.size()), K = static_cast<int>(cols.size());
@@ -277,12 +288,14 @@ void MaskIouTracker::update(const Detections& dets, FusionResult& fused) {
   const size_t n = static_cast<size_t>(height_) * width_;
   for (size_t p = 0; p < n; ++p) {
     const int s = seg[p];
-    if (s >= 0 && segments[s].is_thing) tracks_[track_of[s]].pixels.push_back(static_cast<int32_t>(p));
+    if (s >= 0 && segments[s].is_thing)
+      tracks_[track_of[s]].pixels.push_back(static_cast<int32_t>(p));
   }
   ++frame_;
-  tracks_.erase(std::remove_if(tracks_.begin(), tracks_.end(),
-                               [&](const Track& t) { return t.last_seen < frame_ - params_.window; }),
-                tracks_.end());
+  tracks_.erase(
+      std::remove_if(tracks_.begin(), tracks_.end(),
+                     [&](const Track& t) { return t.last_seen < frame_ - params_.window; }),
+      tracks_.end());
   paint_track_map(fused);
 }
 
