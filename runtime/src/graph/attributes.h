@@ -1,6 +1,7 @@
 // Op types and their typed attributes: the in-memory form of graphs/schema/mopt.fbs's OpAttributes union.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <variant>
 #include <vector>
@@ -41,7 +42,9 @@ struct FusedActivation {
   float leaky_slope = 0.01f;
 };
 
-enum class BoxConvention : uint8_t { Aligned = 0, LegacyPlusOne = 1 };
+// Aligned = torchvision (half-pixel RoIAlign); LegacyPlusOne = mmdetection v1 (+1 widths);
+// TorchUnaligned = torchvision with roi_align(aligned=False). graphs/README.md gives the rules.
+enum class BoxConvention : uint8_t { Aligned = 0, LegacyPlusOne = 1, TorchUnaligned = 2 };
 
 struct Padding {
   int top = 0, left = 0, bottom = 0, right = 0;

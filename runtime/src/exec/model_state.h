@@ -1,0 +1,25 @@
+// What a loaded Model holds: the mapped file, the optimised graph, the memory plan and one kernel per node.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "exec/planner.h"
+#include "format/loader.h"
+#include "graph/graph.h"
+#include "ops/op.h"
+
+namespace mopt {
+
+struct ModelState {
+  std::shared_ptr<format::MappedFile> file;
+  Graph graph;
+  MemoryPlan plan;
+  KernelConfig config;
+  std::vector<std::unique_ptr<OpKernel>> kernels;  // one per graph.nodes[i]
+  std::vector<double> node_flops;
+  size_t scratch_bytes = 0;
+  double load_ms = 0;
+};
+
+}  // namespace mopt
