@@ -222,7 +222,7 @@ Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name) {
   return graph;
 }
 
-std::vector<uint8_t> write_graph(const Graph& graph) {
+std::vector<uint8_t> write_graph(const Graph& graph, uint32_t version) {
   flatbuffers::FlatBufferBuilder fbb(1 << 20);
   std::vector<flatbuffers::Offset<fb::Buffer>> buffers;
   std::vector<flatbuffers::Offset<fb::Tensor>> tensors;
@@ -267,7 +267,7 @@ std::vector<uint8_t> write_graph(const Graph& graph) {
       params.push_back(fb::CreateParamDirect(fbb, key.c_str(), fb::ParamType::String, 0, 0,
                                              std::get<std::string>(value).c_str()));
   }
-  auto root = fb::CreateGraphDirect(fbb, kFormatVersion, graph.info.name.c_str(),
+  auto root = fb::CreateGraphDirect(fbb, version, graph.info.name.c_str(),
                                     static_cast<fb::Modality>(graph.info.modality), &tensors, &nodes,
                                     &buffers, &inputs, &graph.output_tensors, &classes, &params);
   fb::FinishGraphBuffer(fbb, root);

@@ -39,8 +39,8 @@ class MappedFile {
 // `bytes`, which must outlive it.
 Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name);
 
-// Serialises a Graph (constants included) to .mopt bytes.
-std::vector<uint8_t> write_graph(const Graph& graph);
+// Serialises a Graph (constants included) to .mopt bytes. `version` is only changed by tests.
+std::vector<uint8_t> write_graph(const Graph& graph, uint32_t version = kFormatVersion);
 // write_graph to `path`, atomically (temp file + rename).
 void save_graph(const Graph& graph, const std::string& path);
 

@@ -1,0 +1,294 @@
+// `mopt bench MODEL`: end-to-end latency with TFLite benchmark_model semantics, and an optional separate
+// profiled pass per node (table, CSV, JSON, Chrome trace).
+#include <omp.h>
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "command.h"
+#include "exec/model_state.h"
+#include "format/npy.h"
+#include "mopt/error.h"
+#include "mopt/model.h"
+#include "mopt/session.h"
+
+namespace {
+
+struct BenchOptions {
+  std::string model;
+  int threads = 0;
+  int warmup_runs = 1;
+  double warmup_min_secs = 0.5;
+  int runs = 50;
+  double min_secs = 1.0;
+  double max_secs = 150.0;
+  uint32_t seed = 0;
+  std::vector<std::string> inputs;
+  bool per_op = false;
+  int per_op_runs = 5;
+  std::string csv, json, trace, isa;
+  bool no_optimize = false, reference = false;
+};
+
+struct Stats {
+  double min = 0, max = 0, mean = 0, median = 0, p90 = 0, p99 = 0, std = 0;
+};
+
+Stats stats_of(std::vector<double> v) {
+  Stats s;
+  if (v.empty()) return s;
+  std::sort(v.begin(), v.end());
+  auto pct = [&](double p) {
+    double pos = p * (v.size() - 1);
+    size_t lo = static_cast<size_t>(pos);
+    size_t hi = std::min(lo + 1, v.size() - 1);
+    return v[lo] + (v[hi] - v[lo]) * (pos - lo);
+  };
+  s.min = v.front();
+  s.max = v.back();
+  double sum = 0;
+  for (double x : v) sum += x;
+  s.mean = sum / v.size();
+  double var = 0;
+  for (double x : v) var += (x - s.mean) * (x - s.mean);
+  s.std = v.size() > 1 ? std::sqrt(var / (v.size() - 1)) : 0;
+  s.median = pct(0.5);
+  s.p90 = pct(0.9);
+  s.p99 = pct(0.99);
+  return s;
+}
+
+void write_atomic(const std::string& path, const std::string& text) {
+  std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    if (!out) throw mopt::Error(path + ": cannot write");
+    out << text;
+    if (!out.flush()) throw mopt::Error(path + ": write failed");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw mopt::Error(path + ": rename failed");
+}
+
+void fill_inputs(mopt::Session& session, const BenchOptions& o) {
+  const auto& info = session.model().info();
+  std::map<std::string, std::string> files;
+  for (const auto& spec : o.inputs) {
+    auto eq = spec.find('=');
+    if (eq == std::string::npos) {
+      if (info.inputs.size() != 1) throw mopt::Error("--input " + spec + ": use NAME=FILE (the graph has several inputs)");
+      files[info.inputs[0].name] = spec;
+    } else {
+      files[spec.substr(0, eq)] = spec.substr(eq + 1);
+    }
+  }
+  std::mt19937 rng(o.seed);
+  std::uniform_real_distribution<float> dist(-1.f, 1.f);
+  for (const auto& in : info.inputs) {
+    auto view = session.input(in.name);
+    size_t count = static_cast<size_t>(view.num_elements());
+    auto it = files.find(in.name);
+    if (it != files.end()) {
+      auto arr = mopt::format::read_npy(it->second);
+      auto values = arr.as_f32();
+      if (values.size() != count)
+        throw mopt::Error(it->second + ": " + mopt::shape_to_string(arr.shape) + " does not fit input '" + in.name +
+                          "' " + mopt::shape_to_string(in.shape));
+      session.set_input(in.name, values.data(), count);
+      files.erase(it);
+    } else {
+      float* dst = session.input_data(in.name);
+      for (size_t i = 0; i < count; ++i) dst[i] = dist(rng);
+    }
+  }
+  if (!files.empty()) throw mopt::Error("--input: the graph has no input named '" + files.begin()->first + "'");
+}
+
+double peak_rss_mb() {
+  struct rusage ru {};
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_maxrss / 1024.0;
+}
+
+int run_bench(const BenchOptions& o) {
+  using clock = std::chrono::steady_clock;
+  auto ms_since = [](clock::time_point t) {
+    return std::chrono::duration<double, std::milli>(clock::now() - t).count();
+  };
+  mopt::LoadOptions lo;
+  lo.optimize = !o.no_optimize;
+  lo.reference_kernels = o.reference;
+  lo.isa = o.isa;
+  auto t0 = clock::now();
+  auto model = mopt::Model::load(o.model, lo);
+  double load_ms = ms_since(t0);
+  mopt::SessionOptions so;
+  so.num_threads = o.threads;
+  t0 = clock::now();
+  mopt::Session session(model, so);
+  double session_ms = ms_since(t0);
+  fill_inputs(session, o);
+
+  t0 = clock::now();
+  session.run();
+  double first_ms = ms_since(t0);
+
+  // Warm-up: at least warmup_runs and at least warmup_min_secs.
+  int warm = 0;
+  auto warm_start = clock::now();
+  while (warm < o.warmup_runs || ms_since(warm_start) < o.warmup_min_secs * 1000) {
+    session.run();
+    ++warm;
+    if (o.max_secs > 0 && ms_since(warm_start) > o.max_secs * 1000) break;
+  }
+  // Timed runs: at least `runs` and at least min_secs, but never past max_secs (0 = no cap).
+  std::vector<double> times;
+  auto bench_start = clock::now();
+  while (static_cast<int>(times.size()) < o.runs || ms_since(bench_start) < o.min_secs * 1000) {
+    auto t = clock::now();
+    session.run();
+    times.push_back(ms_since(t));
+    if (o.max_secs > 0 && ms_since(bench_start) > o.max_secs * 1000) break;
+  }
+  Stats s = stats_of(times);
+  const auto& st = model->state();
+  double total_flops = 0;
+  for (double f : st.node_flops) total_flops += f;
+
+  std::printf("model: %s\n", o.model.c_str());
+  std::printf("kernels: %s%s\n", mopt::kernels::isa_name(st.config.isa), st.config.reference ? " (reference)" : "");
+  std::printf("threads: %d\n", o.threads > 0 ? o.threads : omp_get_max_threads());
+  std::printf("load_ms: %.3f\n", load_ms);
+  std::printf("session_ms: %.3f\n", session_ms);
+  std::printf("first_run_ms: %.3f\n", first_ms);
+  std::printf("warmup_runs: %d\n", warm);
+  std::printf("runs: %zu\n", times.size());
+  std::printf("min_ms: %.3f\nmedian_ms: %.3f\nmean_ms: %.3f\np90_ms: %.3f\np99_ms: %.3f\nmax_ms: %.3f\nstd_ms: %.3f\n",
+              s.min, s.median, s.mean, s.p90, s.p99, s.max, s.std);
+  std::printf("gflops_per_run: %.3f\n", total_flops / 1e9);
+  std::printf("gflops_per_s: %.2f\n", s.median > 0 ? total_flops / 1e6 / s.median : 0.0);
+  std::printf("arena_bytes: %zu\n", model->arena_bytes());
+  std::printf("peak_rss_mb: %.1f\n", peak_rss_mb());
+  double cov = s.mean > 0 ? s.std / s.mean : 0;
+  if (cov > 0.1)
+    std::printf("warning: high variation (coefficient of variation %.0f%%): the machine may be busy\n", cov * 100);
+
+  nlohmann::json j;
+  j["model"] = o.model;
+  j["kernels"] = mopt::kernels::isa_name(st.config.isa);
+  j["threads"] = o.threads > 0 ? o.threads : omp_get_max_threads();
+  j["load_ms"] = load_ms;
+  j["first_run_ms"] = first_ms;
+  j["runs"] = times.size();
+  j["latency_ms"] = {{"min", s.min}, {"median", s.median}, {"mean", s.mean}, {"p90", s.p90},
+                     {"p99", s.p99}, {"max", s.max}, {"std", s.std}};
+  j["gflops_per_run"] = total_flops / 1e9;
+  j["arena_bytes"] = model->arena_bytes();
+
+  if (o.per_op) {
+    // A separate profiled pass, so profiling never slows the timed runs above.
+    const size_t num_nodes = st.graph.nodes.size();
+    std::vector<double> node_ms(num_nodes, 0);
+    std::vector<mopt::NodeProfile> profile, last;
+    int runs = std::max(1, o.per_op_runs);
+    for (int r = 0; r < runs; ++r) {
+      session.run(&profile);
+      for (size_t i = 0; i < num_nodes; ++i) node_ms[i] += profile[i].ms / runs;
+      last = profile;
+    }
+    double total = 0;
+    for (double m : node_ms) total += m;
+    std::printf("\nper-op profile (%d profiled runs, mean ms per node)\n", runs);
+    std::printf("%-5s %-44s %-18s %-22s %10s %7s %7s %9s\n", "#", "node", "op", "shape", "mean_ms", "%", "cum%",
+                "GFLOP/s");
+    std::string csv = "index,node,op,shape,mean_ms,percent,cumulative_percent,gflops,gflop_per_s,bytes\n";
+    double cum = 0;
+    nlohmann::json nodes = nlohmann::json::array();
+    std::map<std::string, std::tuple<int, double, double>> by_op;
+    for (size_t i = 0; i < num_nodes; ++i) {
+      const auto& p = last[i];
+      cum += node_ms[i];
+      double pct = total > 0 ? 100 * node_ms[i] / total : 0;
+      double gfs = node_ms[i] > 0 ? p.flops / 1e6 / node_ms[i] : 0;
+      std::printf("%-5zu %-44s %-18s %-22s %10.3f %7.2f %7.2f %9.2f\n", i, p.name.c_str(), p.op.c_str(),
+                  p.output_shape.c_str(), node_ms[i], pct, total > 0 ? 100 * cum / total : 0, gfs);
+      char line[512];
+      std::snprintf(line, sizeof line, "%zu,%s,%s,\"%s\",%.6f,%.4f,%.4f,%.6f,%.3f,%.0f\n", i, p.name.c_str(), p.op.c_str(),
+                    p.output_shape.c_str(), node_ms[i], pct, total > 0 ? 100 * cum / total : 0, p.flops / 1e9, gfs,
+                    p.bytes);
+      csv += line;
+      nodes.push_back({{"index", i}, {"name", p.name}, {"op", p.op}, {"shape", p.output_shape}, {"mean_ms", node_ms[i]},
+                       {"percent", pct}, {"gflops", p.flops / 1e9}, {"bytes", p.bytes}});
+      auto& [count, ms, flops] = by_op[p.op];
+      count++;
+      ms += node_ms[i];
+      flops += p.flops;
+    }
+    std::printf("\nsummary by op type\n%-18s %6s %10s %7s %9s\n", "op", "count", "total_ms", "%", "GFLOP/s");
+    std::vector<std::pair<std::string, std::tuple<int, double, double>>> ops(by_op.begin(), by_op.end());
+    std::sort(ops.begin(), ops.end(), [](auto& a, auto& b) { return std::get<1>(a.second) > std::get<1>(b.second); });
+    nlohmann::json summary = nlohmann::json::array();
+    for (const auto& [op, v] : ops) {
+      auto [count, ms, flops] = v;
+      std::printf("%-18s %6d %10.3f %7.2f %9.2f\n", op.c_str(), count, ms, total > 0 ? 100 * ms / total : 0,
+                  ms > 0 ? flops / 1e6 / ms : 0);
+      summary.push_back({{"op", op}, {"count", count}, {"total_ms", ms}, {"gflops", flops / 1e9}});
+    }
+    std::printf("profiled_total_ms: %.3f\n", total);
+    j["per_op"] = nodes;
+    j["per_op_summary"] = summary;
+    if (!o.csv.empty()) write_atomic(o.csv, csv);
+    if (!o.trace.empty()) {
+      nlohmann::json events = nlohmann::json::array();
+      for (const auto& p : last)
+        events.push_back({{"name", p.name}, {"cat", p.op}, {"ph", "X"}, {"ts", p.start_ms * 1000}, {"dur", p.ms * 1000},
+                          {"pid", 1}, {"tid", 1}, {"args", {{"op", p.op}, {"shape", p.output_shape}, {"flops", p.flops}}}});
+      write_atomic(o.trace, nlohmann::json({{"traceEvents", events}, {"displayTimeUnit", "ms"}}).dump());
+    }
+  } else if (!o.csv.empty() || !o.trace.empty()) {
+    throw mopt::Error("--csv and --trace need --per-op");
+  }
+  if (!o.json.empty()) write_atomic(o.json, j.dump(2));
+  return 0;
+}
+
+std::function<int()> setup(CLI::App& app) {
+  auto* cmd = app.add_subcommand("bench", "Benchmark a graph end to end, and op by op with --per-op");
+  auto o = std::make_shared<BenchOptions>();
+  cmd->add_option("model", o->model, "the .mopt graph file")->required();
+  cmd->add_option("--threads", o->threads, "threads per run (0 = all cores)");
+  cmd->add_option("--warmup", o->warmup_runs, "warm-up runs (at least)")->capture_default_str();
+  cmd->add_option("--warmup-min-secs", o->warmup_min_secs, "warm up for at least this long")->capture_default_str();
+  cmd->add_option("--runs", o->runs, "timed runs (at least; see --min-secs and --max-secs)")->capture_default_str();
+  cmd->add_option("--min-secs", o->min_secs, "keep running until this many seconds have passed")->capture_default_str();
+  cmd->add_option("--max-secs", o->max_secs, "stop after this many seconds even if --runs is not reached (0 = no cap)")
+      ->capture_default_str();
+  cmd->add_option("--seed", o->seed, "seed of the random inputs")->capture_default_str();
+  cmd->add_option("--input", o->inputs, "NAME=FILE.npy (or FILE.npy for a single-input graph) instead of random data");
+  cmd->add_flag("--per-op", o->per_op, "run a separate profiled pass and print per-node timings");
+  cmd->add_option("--per-op-runs", o->per_op_runs, "profiled runs to average")->capture_default_str();
+  cmd->add_option("--csv", o->csv, "write the per-op table as CSV");
+  cmd->add_option("--json", o->json, "write every number as JSON");
+  cmd->add_option("--trace", o->trace, "write a Chrome-trace JSON of one profiled run (opens in Perfetto)");
+  cmd->add_option("--isa", o->isa, "cap the kernel ISA: scalar, avx2 or avx512");
+  cmd->add_flag("--no-optimize", o->no_optimize, "skip the load-time graph passes");
+  cmd->add_flag("--reference", o->reference, "use the reference kernels");
+  return [o]() {
+    if (o->runs < 1) throw mopt::Error("--runs must be at least 1");
+    if (o->threads < 0) throw mopt::Error("--threads must be >= 0");
+    return run_bench(*o);
+  };
+}
+
+MOPT_REGISTER_COMMAND(setup);
+
+}  // namespace

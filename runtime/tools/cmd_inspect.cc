@@ -1,0 +1,102 @@
+// `mopt inspect MODEL`: metadata, the node table, totals and the verification result.
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "command.h"
+#include "exec/model_state.h"
+#include "mopt/model.h"
+
+namespace {
+
+const char* modality_name(mopt::Modality m) { return m == mopt::Modality::Lidar ? "lidar" : "camera"; }
+const char* order_name(mopt::ChannelOrder o) {
+  switch (o) {
+    case mopt::ChannelOrder::RGB: return "RGB";
+    case mopt::ChannelOrder::BGR: return "BGR";
+    case mopt::ChannelOrder::Lidar5: return "range,x,y,z,remission";
+  }
+  return "?";
+}
+
+std::string floats(const std::vector<float>& v) {
+  std::string s;
+  for (size_t i = 0; i < v.size(); ++i) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%s%.4g", i ? ", " : "", v[i]);
+    s += buf;
+  }
+  return "[" + s + "]";
+}
+
+std::function<int()> setup(CLI::App& app) {
+  auto* cmd = app.add_subcommand("inspect", "Print a graph's metadata, nodes, totals and verification result");
+  auto path = std::make_shared<std::string>();
+  auto raw = std::make_shared<bool>(false);
+  cmd->add_option("model", *path, "the .mopt graph file")->required();
+  cmd->add_flag("--no-optimize", *raw, "show the graph as stored, without the load-time passes");
+  return [path, raw]() {
+    mopt::LoadOptions options;
+    options.optimize = !*raw;
+    auto model = mopt::Model::load(*path, options);
+    const auto& info = model->info();
+    const auto& st = model->state();
+    const auto& g = st.graph;
+    std::printf("model: %s\n", path->c_str());
+    std::printf("name: %s\n", info.name.c_str());
+    std::printf("modality: %s\n", modality_name(info.modality));
+    for (const auto& in : info.inputs)
+      std::printf("input: %s %s order=%s mean=%s std=%s image=%dx%d\n", in.name.c_str(),
+                  mopt::shape_to_string(in.shape).c_str(), order_name(in.channel_order), floats(in.mean).c_str(),
+                  floats(in.std).c_str(), in.image_h, in.image_w);
+    for (const auto& out : info.outputs)
+      std::printf("output: %s %s%s%s\n", out.name.c_str(), mopt::dtype_name(out.dtype),
+                  mopt::shape_to_string(out.shape).c_str(),
+                  out.variable_dim >= 0 ? (" (dim " + std::to_string(out.variable_dim) + " variable)").c_str() : "");
+    for (size_t c = 0; c < info.classes.size(); ++c) {
+      const auto& k = info.classes[c];
+      std::printf("class %zu: %s %s rgb=(%d,%d,%d)\n", c, k.name.c_str(), k.is_thing ? "thing" : "stuff", k.r, k.g,
+                  k.b);
+    }
+    for (const auto& [key, value] : info.params) {
+      if (auto* d = std::get_if<double>(&value)) std::printf("param %s: %g\n", key.c_str(), *d);
+      else if (auto* i = std::get_if<int64_t>(&value)) std::printf("param %s: %lld\n", key.c_str(), static_cast<long long>(*i));
+      else std::printf("param %s: %s\n", key.c_str(), std::get<std::string>(value).c_str());
+    }
+    std::printf("\n%-5s %-44s %-18s %-22s %12s %12s\n", "#", "node", "op", "output", "params", "MFLOPs");
+    int64_t total_params = 0;
+    double total_flops = 0;
+    for (size_t i = 0; i < g.nodes.size(); ++i) {
+      const auto& n = g.nodes[i];
+      int64_t params = 0;
+      for (int t : n.inputs)
+        if (t >= 0 && g.tensors[t].is_constant()) params += g.tensors[t].num_elements();
+      const auto& out = g.tensors[n.outputs[0]];
+      std::string shape = mopt::shape_to_string(out.shape) + (out.variable_dim >= 0 ? "*" : "");
+      std::printf("%-5zu %-44s %-18s %-22s %12lld %12.2f\n", i, n.name.c_str(), mopt::op_type_name(n.op),
+                  shape.c_str(), static_cast<long long>(params), st.node_flops[i] / 1e6);
+      total_flops += st.node_flops[i];
+    }
+    // Parameters are counted once per constant tensor (weights shared between nodes count once).
+    std::vector<bool> seen(g.tensors.size(), false);
+    for (const auto& n : g.nodes)
+      for (int t : n.inputs)
+        if (t >= 0 && g.tensors[t].is_constant() && !seen[t]) {
+          seen[t] = true;
+          total_params += g.tensors[t].num_elements();
+        }
+    std::printf("\nnodes: %zu\n", g.nodes.size());
+    std::printf("parameters: %lld\n", static_cast<long long>(total_params));
+    std::printf("gflops: %.3f\n", total_flops / 1e9);
+    std::printf("arena_bytes: %zu\n", model->arena_bytes());
+    std::printf("activation_bytes: %zu\n", model->activation_bytes());
+    std::printf("in_place_outputs: %d\n", st.plan.in_place);
+    std::printf("kernels: %s%s\n", mopt::kernels::isa_name(st.config.isa), st.config.reference ? " (reference)" : "");
+    std::printf("verification: OK\n");
+    return 0;
+  };
+}
+
+MOPT_REGISTER_COMMAND(setup);
+
+}  // namespace

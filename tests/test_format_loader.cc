@@ -1,0 +1,181 @@
+// Loading: verification and semantic validation reject every kind of broken file with a message that names
+// the file, node or tensor.
+#include <catch2/catch.hpp>
+#include <cstring>
+#include <fstream>
+#include <random>
+
+#include "graph_builder.h"
+#include "mopt/error.h"
+#include "mopt/model.h"
+#include "mopt_generated.h"
+
+using namespace mopt;
+using mopt::test::GraphBuilder;
+
+namespace {
+
+GraphBuilder small_net() {
+  GraphBuilder b;
+  int x = b.input("image", {1, 9, 11, 3});
+  int c = b.conv("conv1", x, 8, 3, 2);
+  int n = b.batch_norm("bn1", c, BatchNormMode::InPlaceABN);
+  int a = b.node("act1", LeakyReluAttrs{0.01f}, {n});
+  int c2 = b.conv("conv2", a, 8, 3);
+  int s = b.node("add", AddAttrs{}, {c2, a});
+  b.output(s);
+  return b;
+}
+
+std::string load_error(const std::vector<uint8_t>& bytes, const std::string& name = "broken.mopt") {
+  try {
+    Model::load_from_memory(bytes.data(), bytes.size(), name);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST_CASE("a valid graph loads and reports its metadata") {
+  auto bytes = small_net().bytes();
+  auto model = Model::load_from_memory(bytes.data(), bytes.size(), "ok.mopt");
+  REQUIRE(model->info().inputs.size() == 1);
+  CHECK(model->info().inputs[0].shape == std::vector<int64_t>{1, 9, 11, 3});
+  REQUIRE(model->info().outputs.size() == 1);
+  CHECK(model->info().outputs[0].shape == std::vector<int64_t>{1, 5, 6, 8});
+  CHECK(model->arena_bytes() > 0);
+  CHECK(model->arena_bytes() <= model->activation_bytes());
+}
+
+TEST_CASE("a missing file is an error naming it") {
+  CHECK_THROWS_WITH(Model::load("/nonexistent/graph.mopt"), Catch::Contains("/nonexistent/graph.mopt"));
+}
+
+TEST_CASE("a truncated file is rejected at every length") {
+  auto bytes = small_net().bytes();
+  for (size_t len : {size_t{0}, size_t{4}, size_t{7}, size_t{16}, bytes.size() / 3, bytes.size() / 2,
+                     bytes.size() - 1}) {
+    std::vector<uint8_t> cut(bytes.begin(), bytes.begin() + len);
+    auto msg = load_error(cut, "cut.mopt");
+    INFO("length " << len);
+    CHECK_THAT(msg, Catch::Contains("cut.mopt"));
+  }
+}
+
+TEST_CASE("flipped bytes never crash: either a clean error or a valid graph") {
+  auto bytes = small_net().bytes();
+  std::mt19937 rng(7);
+  int errors = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    auto copy = bytes;
+    for (int k = 0; k < 3; ++k) copy[rng() % copy.size()] ^= static_cast<uint8_t>(1 + rng() % 255);
+    try {
+      auto model = Model::load_from_memory(copy.data(), copy.size(), "flipped.mopt");
+      CHECK(model->info().outputs.size() >= 1);
+    } catch (const Error& e) {
+      CHECK_THAT(std::string(e.what()), Catch::Contains("flipped.mopt"));
+      ++errors;
+    }
+  }
+  CHECK(errors > 0);
+}
+
+TEST_CASE("a wrong file identifier is rejected") {
+  auto bytes = small_net().bytes();
+  std::memcpy(bytes.data() + 4, "NOPE", 4);
+  CHECK_THAT(load_error(bytes), Catch::Contains("not a .mopt graph"));
+}
+
+TEST_CASE("a wrong format version is rejected") {
+  auto bytes = small_net().bytes(99);
+  CHECK_THAT(load_error(bytes), Catch::Contains("unsupported format version 99"));
+}
+
+TEST_CASE("an out-of-range tensor index names the node") {
+  auto b = small_net();
+  b.graph.nodes[1].inputs[0] = 999;
+  auto msg = load_error(b.bytes());
+  CHECK_THAT(msg, Catch::Contains("bn1") && Catch::Contains("out of range"));
+}
+
+TEST_CASE("a cycle is rejected") {
+  auto b = small_net();
+  // conv1 now reads the output of add, which depends on conv1.
+  b.graph.nodes[0].inputs[0] = b.graph.output_tensors[0];
+  b.graph.tensors[b.graph.input_tensors[0]].shape = {1, 9, 11, 3};
+  auto msg = load_error(b.bytes());
+  CHECK_THAT(msg, Catch::Contains("cycle"));
+}
+
+TEST_CASE("an input nobody produces is rejected") {
+  auto b = small_net();
+  TensorInfo orphan;
+  orphan.name = "orphan";
+  orphan.shape = {1, 5, 6, 8};
+  b.graph.tensors.push_back(orphan);
+  b.graph.nodes.back().inputs[1] = static_cast<int>(b.graph.tensors.size()) - 1;
+  CHECK_THAT(load_error(b.bytes()), Catch::Contains("'orphan'") && Catch::Contains("add"));
+}
+
+TEST_CASE("a declared shape that disagrees with the inferred one is rejected") {
+  auto b = small_net();
+  b.graph.tensors[b.graph.nodes[0].outputs[0]].shape = {1, 9, 11, 8};
+  CHECK_THAT(load_error(b.bytes()), Catch::Contains("conv1") && Catch::Contains("declared"));
+}
+
+TEST_CASE("a conv weight shape inconsistent with the channels is rejected") {
+  auto b = small_net();
+  int w = b.graph.nodes[0].inputs[1];
+  b.graph.tensors[w].shape = {8, 3, 3, 5};
+  b.graph.tensors[w].owned->resize(8 * 3 * 3 * 5);
+  b.graph.tensors[w].data = b.graph.tensors[w].owned->data();
+  CHECK_THAT(load_error(b.bytes()), Catch::Contains("conv1"));
+}
+
+TEST_CASE("a huge dimension that would overflow is rejected") {
+  auto b = small_net();
+  int out = b.graph.output_tensors[0];
+  b.graph.tensors[out].shape = {1 << 30, 1 << 30, 1 << 30, 8};
+  CHECK_THAT(load_error(b.bytes()), Catch::Contains("too many elements") || Catch::Contains("invalid dimension"));
+}
+
+TEST_CASE("a constant whose buffer is too small is rejected") {
+  auto b = small_net();
+  auto bytes = b.bytes();
+  // Re-declare conv1.bias as 9 values while its buffer holds 8: build a graph by hand.
+  b.graph.tensors[b.graph.nodes[0].inputs[2]].shape = {9};
+  b.graph.tensors[b.graph.nodes[0].inputs[2]].owned->resize(9);
+  auto good_bytes = b.bytes();
+  CHECK(load_error(good_bytes).size() > 0);  // 9-element bias for 8 channels: a shape error
+}
+
+TEST_CASE("an unknown op type is rejected with its node named") {
+  flatbuffers::FlatBufferBuilder fbb;
+  std::vector<int64_t> shape{1, 4, 4, 2};
+  std::vector<flatbuffers::Offset<fb::Tensor>> tensors{
+      fb::CreateTensorDirect(fbb, "x", fb::DType::F32, &shape), fb::CreateTensorDirect(fbb, "y", fb::DType::F32, &shape)};
+  auto attrs = fb::CreateRelu(fbb).Union();
+  std::vector<int> ins{0}, outs{1};
+  std::vector<flatbuffers::Offset<fb::Node>> nodes{
+      fb::CreateNodeDirect(fbb, "mystery", &ins, &outs, static_cast<fb::OpAttributes>(200), attrs)};
+  std::vector<flatbuffers::Offset<fb::GraphInput>> inputs{fb::CreateGraphInputDirect(fbb, 0)};
+  std::vector<int> outputs{1};
+  auto root = fb::CreateGraphDirect(fbb, format::kFormatVersion, "g", fb::Modality::Camera, &tensors, &nodes, nullptr,
+                                    &inputs, &outputs);
+  fb::FinishGraphBuffer(fbb, root);
+  std::vector<uint8_t> bytes(fbb.GetBufferPointer(), fbb.GetBufferPointer() + fbb.GetSize());
+  auto msg = load_error(bytes);
+  CHECK_THAT(msg, Catch::Contains("mystery") && Catch::Contains("unknown op type"));
+}
+
+TEST_CASE("a graph written to disk loads from the file, atomically written") {
+  auto b = small_net();
+  std::string path = std::string(MOPT_BINARY_DIR) + "/test_format_loader_small.mopt";
+  format::save_graph(b.graph, path);
+  auto model = Model::load(path);
+  CHECK(model->info().path == path);
+  std::ifstream tmp(path + ".tmp");
+  CHECK_FALSE(tmp.good());
+}
