@@ -98,6 +98,8 @@ class Fusion {
   std::vector<uint8_t> occupied_;  // H x W
   std::vector<double> best_;       // H x W: best fused logit so far
   std::vector<int> winner_;        // H x W: -1 stuff, else index into kept_
+  std::vector<int> col_cell_;      // per box column: left cell of the padded grid
+  std::vector<float> col_dx_;
   std::vector<int> order_, kept_;
   std::vector<int64_t> area_;
   std::vector<int> seg_of_;

@@ -107,8 +107,10 @@ void Fusion::run(const SemanticLogits& sem, int height, int width, const Detecti
       for (int c = 1; c < C; ++c) {
         if (l[c] > l[arg]) arg = c;
       }
-      double stuff_best = neg_inf;
-      for (int c = 0; c < S; ++c) stuff_best = std::max(stuff_best, static_cast<double>(l[c]));
+      // Max in float, then widened: the same value as a max over the widened logits.
+      float stuff_max = S > 0 ? l[0] : 0.0f;
+      for (int c = 1; c < S; ++c) stuff_max = std::max(stuff_max, l[c]);
+      const double stuff_best = S > 0 ? static_cast<double>(stuff_max) : neg_inf;
       const size_t p = static_cast<size_t>(i) * W + j;
       best_[p] = stuff_best;
       winner_[p] = -1;
@@ -138,31 +140,43 @@ void Fusion::run(const SemanticLogits& sem, int height, int width, const Detecti
     pasted_.resize(static_cast<size_t>(rw) * rh);
 
     // Paste: bilinear sampling of the 28x28 logits at u = 28 * (centre - x1) / w - 0.5, cells
-    // outside read 0.
+    // outside read 0 (a zero border around a copy of the grid). The column terms do not depend on
+    // the row: computed once.
     const float* m = dets.mask_logits + static_cast<size_t>(d) * kMaskSize * kMaskSize;
-    auto cell = [m](int k, int l) {
-      return (k < 0 || k >= kMaskSize || l < 0 || l >= kMaskSize) ? 0.0f : m[k * kMaskSize + l];
-    };
+    constexpr int P = kMaskSize + 2;
+    float grid[P * P] = {};
+    for (int k = 0; k < kMaskSize; ++k) {
+      std::copy(m + k * kMaskSize, m + (k + 1) * kMaskSize, grid + (k + 1) * P + 1);
+    }
+    col_cell_.resize(rw);
+    col_dx_.resize(rw);
+    for (int j = c0; j < c1; ++j) {
+      const float u = 28.0f * ((static_cast<float>(j) + 0.5f) - x1) / bw - 0.5f;
+      const float lf = std::floor(u);
+      col_cell_[j - c0] = std::clamp(static_cast<int>(lf) + 1, 0, P - 2);  // u in [-0.5, 27.5)
+      col_dx_[j - c0] = u - lf;
+    }
     int64_t area = 0, inter = 0;
     for (int i = r0; i < r1; ++i) {
       const float v = 28.0f * ((static_cast<float>(i) + 0.5f) - y1) / bh - 0.5f;
       const float kf = std::floor(v);
-      const int k = static_cast<int>(kf);
+      const int k = std::clamp(static_cast<int>(kf) + 1, 0, P - 2);
       const float dy = v - kf;
-      for (int j = c0; j < c1; ++j) {
-        const float u = 28.0f * ((static_cast<float>(j) + 0.5f) - x1) / bw - 0.5f;
-        const float lf = std::floor(u);
-        const int l = static_cast<int>(lf);
-        const float dx = u - lf;
-        const float top = (1.0f - dx) * cell(k, l) + dx * cell(k, l + 1);
-        const float bot = (1.0f - dx) * cell(k + 1, l) + dx * cell(k + 1, l + 1);
+      const float* g0 = grid + k * P;
+      const float* g1 = g0 + P;
+      float* out_row = pasted_.data() + static_cast<size_t>(i - r0) * rw;
+      const uint8_t* occ = occupied_.data() + static_cast<size_t>(i) * W + c0;
+      for (int q = 0; q < rw; ++q) {
+        const int l = col_cell_[q];
+        const float dx = col_dx_[q];
+        const float top = (1.0f - dx) * g0[l] + dx * g0[l + 1];
+        const float bot = (1.0f - dx) * g1[l] + dx * g1[l + 1];
         const float val = (1.0f - dy) * top + dy * bot;
-        pasted_[static_cast<size_t>(i - r0) * rw + (j - c0)] = val;
+        out_row[q] = val;
         // sigmoid(val) > 0.5 is tested as val > 0: exact, and the same in the Python reference.
-        if (val > 0.0f) {
-          ++area;
-          inter += occupied_[static_cast<size_t>(i) * W + j];
-        }
+        const bool on = val > 0.0f;
+        area += on;
+        inter += on & occ[q];
       }
     }
     // Overlap rule. An empty mask has ratio 0/0: the test is false and the instance is kept.
@@ -181,7 +195,12 @@ void Fusion::run(const SemanticLogits& sem, int height, int width, const Detecti
         const double bd = static_cast<double>(params_.mask_logit_scale * val);
         const double bs = static_cast<double>(
             sem.data[(static_cast<size_t>(i) * sem.width + j) * C + sem_channel]);
-        const double fused = (sigmoid(bd) + sigmoid(bs)) * (bd + bs);
+        // Skip the exps where the instance cannot win: sigmoid sum <= 2 (also after rounding), so
+        // fused <= 2 (bd + bs) when bd + bs > 0, and fused <= 0 otherwise. Exact: it changes no
+        // result.
+        const double sum = bd + bs;
+        if (sum > 0 ? 2.0 * sum <= best_[p] : best_[p] >= 0) continue;
+        const double fused = (sigmoid(bd) + sigmoid(bs)) * sum;
         // Strict '>': on ties stuff wins, then the earlier (higher-scoring) instance, like argmax.
         if (fused > best_[p]) {
           best_[p] = fused;
