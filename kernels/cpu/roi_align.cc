@@ -1,0 +1,32 @@
+#include "kernels/cpu/roi_align.h"
+
+#include "kernels/cpu/roi_align_impl.h"
+
+namespace mopt::kernels::cpu {
+
+void roi_align_row_scalar(const reference::RoIFeatureLevel& f, int channels,
+                          const reference::RoIGeometry& g, int ph, int out_w, float* out) {
+  roi_align_row_impl(f, channels, g, ph, out_w, out);
+}
+
+void multi_level_roi_align(Isa isa, const MultiLevelRoIAlignAttrs& attrs,
+                           const reference::RoIFeatureLevel* levels, int num_levels, int channels,
+                           const float* boxes, int64_t num_boxes, float* output, int num_threads) {
+  const RoIRowFn row = isa == Isa::Avx512 ? roi_align_row_avx512
+                       : isa == Isa::Avx2 ? roi_align_row_avx2
+                                          : roi_align_row_scalar;
+  const int OH = attrs.output_h, OW = attrs.output_w;
+  const int64_t rows = num_boxes * OH;
+  const int64_t row_size = static_cast<int64_t>(OW) * channels;
+#pragma omp parallel for schedule(static) num_threads(num_threads)
+  for (int64_t t = 0; t < rows; ++t) {
+    const int64_t r = t / OH;
+    const int ph = static_cast<int>(t % OH);
+    const reference::Box box{boxes[r * 4], boxes[r * 4 + 1], boxes[r * 4 + 2], boxes[r * 4 + 3]};
+    const int l = reference::roi_level(attrs, num_levels, box);
+    const reference::RoIGeometry g = reference::roi_geometry(attrs, attrs.strides[l], box);
+    row(levels[l], channels, g, ph, OW, output + t * row_size);
+  }
+}
+
+}  // namespace mopt::kernels::cpu
