@@ -1,0 +1,155 @@
+#include "eval/report.h"
+
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "mopt/error.h"
+
+namespace mopt::eval {
+
+namespace {
+
+std::string fmt(const char* f, double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), f, v);
+  return buf;
+}
+
+std::string pct(double v) { return fmt("%7.2f", 100.0 * v); }
+
+nlohmann::json summary_json(const Summary& s) {
+  return {{"sPTQ", s.sptq},   {"PTQ", s.ptq},     {"PQ", s.pq},
+          {"SQ", s.sq},       {"RQ", s.rq},       {"sMOTSA", s.smotsa},
+          {"MOTSA", s.motsa}, {"MOTSP", s.motsp}, {"mIoU", s.miou},
+          {"TP", s.tp},       {"FP", s.fp},       {"FN", s.fn},
+          {"IDS", s.ids},     {"sIDS", s.sids},   {"num_classes", s.num_classes}};
+}
+
+}  // namespace
+
+std::string results_table(const Results& r, bool per_class) {
+  std::string out;
+  out +=
+      "            sPTQ    PTQ  sMOTSA   MOTSA   MOTSP |     PQ     SQ     RQ  PQ_Th  PQ_St   "
+      "mIoU\n";
+  out += "All      " + pct(r.all.sptq) + pct(r.all.ptq) + " " + pct(r.things.smotsa) + " " +
+         pct(r.things.motsa) + " " + pct(r.things.motsp) + " |" + pct(r.all.pq) + pct(r.all.sq) +
+         pct(r.all.rq) + pct(r.things.pq) + pct(r.stuff.pq) + pct(r.all.miou) + "\n";
+  out += "Things   " + pct(r.things.sptq) + pct(r.things.ptq) + "                         |" +
+         pct(r.things.pq) + pct(r.things.sq) + pct(r.things.rq) + "              " +
+         pct(r.things.miou) + "\n";
+  out += "Stuff    " + pct(r.stuff.sptq) + pct(r.stuff.ptq) + "                         |" +
+         pct(r.stuff.pq) + pct(r.stuff.sq) + pct(r.stuff.rq) + "              " +
+         pct(r.stuff.miou) + "\n";
+  out += "\nSTQ " + pct(r.stq) + "   AQ " + pct(r.aq) + "   SQ " + pct(r.stq_sq) + "\n";
+  if (!r.vpq.empty()) {
+    out += "VPQ";
+    for (const auto& v : r.vpq) out += "   k=" + std::to_string(v.k) + pct(v.all);
+    out += "   mean" + pct(r.vpq_mean) + "\n";
+  }
+  out += "frames " + std::to_string(r.frames) + ", sequences " + std::to_string(r.sequences) +
+         ", classes in the means " + std::to_string(r.all.num_classes) + "\n";
+  if (per_class) {
+    out +=
+        "\nClass            T/S   sPTQ    PTQ     PQ     SQ     RQ    IoU  sMOTSA  MOTSA  MOTSP"
+        "      TP      FP      FN    IDS\n";
+    for (const auto& c : r.classes) {
+      char name[32];
+      std::snprintf(name, sizeof(name), "%-16.16s", c.info.name.c_str());
+      std::string line = std::string(name) + (c.info.is_thing ? " Th " : " St ");
+      line += pct(c.sptq) + pct(c.ptq) + pct(c.pq) + pct(c.sq) + pct(c.rq) + pct(c.iou);
+      if (c.info.is_thing)
+        line += " " + pct(c.smotsa) + pct(c.motsa) + pct(c.motsp);
+      else
+        line += "      -      -      -";
+      char counts[96];
+      std::snprintf(counts, sizeof(counts), " %7lld %7lld %7lld %6lld",
+                    static_cast<long long>(c.stats.tp), static_cast<long long>(c.stats.fp),
+                    static_cast<long long>(c.stats.fn), static_cast<long long>(c.stats.ids));
+      line += counts;
+      if (!c.present) line += "  (absent)";
+      out += line + "\n";
+    }
+  }
+  return out;
+}
+
+std::string results_json(const Results& r, const std::map<std::string, std::string>& info) {
+  nlohmann::json j;
+  j["all"] = summary_json(r.all);
+  j["things"] = summary_json(r.things);
+  j["stuff"] = summary_json(r.stuff);
+  j["PQ_Th"] = r.things.pq;
+  j["PQ_St"] = r.stuff.pq;
+  j["STQ"] = {{"STQ", r.stq}, {"AQ", r.aq}, {"SQ", r.stq_sq}};
+  nlohmann::json vpq = nlohmann::json::array();
+  for (const auto& v : r.vpq)
+    vpq.push_back({{"k", v.k},
+                   {"VPQ", v.all},
+                   {"VPQ_Th", v.things},
+                   {"VPQ_St", v.stuff},
+                   {"windows", v.windows},
+                   {"windows_skipped", v.windows_skipped},
+                   {"per_class", v.per_class}});
+  j["VPQ"] = {{"windows", vpq}, {"mean", r.vpq_mean}};
+  nlohmann::json classes = nlohmann::json::array();
+  for (const auto& c : r.classes) {
+    nlohmann::json e = {{"id", c.info.id},
+                        {"name", c.info.name},
+                        {"thing", c.info.is_thing},
+                        {"present", c.present},
+                        {"sPTQ", c.sptq},
+                        {"PTQ", c.ptq},
+                        {"PQ", c.pq},
+                        {"SQ", c.sq},
+                        {"RQ", c.rq},
+                        {"IoU", c.iou},
+                        {"TP", c.stats.tp},
+                        {"FP", c.stats.fp},
+                        {"FN", c.stats.fn},
+                        {"IoU_sum", c.stats.iou_sum},
+                        {"IDS", c.stats.ids},
+                        {"sIDS", c.stats.sids},
+                        {"pixels_TP", c.stats.sem_tp},
+                        {"pixels_FP", c.stats.sem_fp},
+                        {"pixels_FN", c.stats.sem_fn}};
+    if (c.info.is_thing) {
+      e["MOTSA"] = c.motsa;
+      e["sMOTSA"] = c.smotsa;
+      e["MOTSP"] = c.motsp;
+    }
+    classes.push_back(e);
+  }
+  j["classes"] = classes;
+  j["frames"] = r.frames;
+  j["sequences"] = r.sequences;
+  const Options& o = r.options;
+  j["options"] = {{"iou_threshold", o.iou_threshold},
+                  {"iou_inclusive", o.iou_inclusive},
+                  {"ids", o.ids_mode == IdsMode::kLastMatched ? "last-matched" : "consecutive"},
+                  {"absent_as_zero", o.absent_as_zero},
+                  {"vpq_k", o.vpq_k},
+                  {"vpq_stride", o.vpq_stride}};
+  nlohmann::json inf = nlohmann::json::object();
+  for (const auto& [k, v] : info) inf[k] = v;
+  j["info"] = inf;
+  return j.dump(2) + "\n";
+}
+
+void write_file_atomic(const std::string& path, const std::string& text) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw Error(path + ": cannot write (" + tmp + ")");
+    out << text;
+    out.flush();
+    if (!out) throw Error(path + ": write failed");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::remove(tmp.c_str());
+    throw Error(path + ": cannot rename " + tmp + " into place");
+  }
+}
+
+}  // namespace mopt::eval

@@ -1,0 +1,247 @@
+// `mopt eval`: compares predicted panoptic-tracking labels with ground truth (docs/eval.md).
+#include <omp.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <set>
+
+#include "command.h"
+#include "eval/metrics.h"
+#include "eval/readers.h"
+#include "eval/report.h"
+#include "mopt/error.h"
+
+namespace fs = std::filesystem;
+using namespace mopt::eval;
+
+namespace {
+
+struct EvalArgs {
+  std::string gt, pred, gt_format = "vkitti2", pred_format, classes, label_map, json;
+  std::string missing = "error", ids = "last-matched";
+  int camera = 0, threads = 0, vpq_stride = 5;
+  double iou = 0.5;
+  bool iou_inclusive = false, absent_as_zero = false, no_vpq = false, no_per_class = false;
+  bool quiet = false;
+};
+
+std::string default_classes(Format f) {
+  switch (f) {
+    case Format::kKittiMotsPng:
+    case Format::kKittiMotsTxt:
+      return "kitti-mots";
+    case Format::kSemanticKitti:
+      return "semantickitti";
+    default:
+      return "vkitti2";
+  }
+}
+
+// Reads one side of a frame pair.
+class Side {
+ public:
+  Side(Format f, std::string root, const ClassSet& classes, const LabelMap* label_map)
+      : f_(f), root_(std::move(root)), classes_(classes), label_map_(label_map) {}
+
+  // Loads what a sequence needs once (colors.txt, txt files) before frames are read in parallel.
+  void prepare(const FrameRef& r) {
+    if (f_ == Format::kVkitti2 && !colors_.count(r.sequence)) {
+      const fs::path c = fs::path(root_) / r.sequence / "colors.txt";
+      colors_[r.sequence] =
+          fs::exists(c) ? load_vkitti2_colors(c.string(), classes_) : colors_from_classes(classes_);
+    }
+    if (f_ == Format::kKittiMotsTxt && !txt_.count(r.path))
+      txt_[r.path] = std::make_unique<KittiMotsTxt>(r.path);
+  }
+
+  mopt::PanopticFrame read(const FrameRef& r, int rows, int cols) const {
+    switch (f_) {
+      case Format::kMopt:
+        return read_mopt_png(r.path);
+      case Format::kVkitti2:
+        return read_vkitti2(r.path, r.path2, colors_.at(r.sequence), classes_);
+      case Format::kKittiMotsPng:
+        return read_kitti_mots_png(r.path);
+      case Format::kKittiMotsTxt:
+        return txt_.at(r.path)->frame(r.frame, rows, cols);
+      case Format::kSemanticKitti:
+        return read_semantickitti_label(r.path, *label_map_);
+    }
+    throw mopt::Error("unreachable");
+  }
+
+ private:
+  Format f_;
+  std::string root_;
+  const ClassSet& classes_;
+  const LabelMap* label_map_;
+  std::map<std::string, ColorMap> colors_;
+  std::map<std::string, std::unique_ptr<KittiMotsTxt>> txt_;
+};
+
+int run_eval(const EvalArgs& a) {
+  const Format gf = parse_format(a.gt_format);
+  const Format pf = parse_format(a.pred_format.empty()
+                                     ? (gf == Format::kSemanticKitti || gf == Format::kKittiMotsTxt
+                                            ? a.gt_format
+                                            : std::string("mopt"))
+                                     : a.pred_format);
+  if (gf == Format::kMopt && a.classes.empty() && !a.quiet)
+    std::fprintf(stderr, "mopt eval: note: --classes not given, using vkitti2\n");
+  const ClassSet classes = ClassSet::from_spec(a.classes.empty() ? default_classes(gf) : a.classes);
+  const LabelMap label_map =
+      a.label_map.empty() ? builtin_semantickitti_map() : load_label_map(a.label_map);
+  Options opt;
+  opt.iou_threshold = a.iou;
+  opt.iou_inclusive = a.iou_inclusive;
+  opt.absent_as_zero = a.absent_as_zero;
+  opt.compute_vpq = !a.no_vpq;
+  opt.vpq_stride = a.vpq_stride;
+  opt.vpq_k = {0, a.vpq_stride, 2 * a.vpq_stride, 3 * a.vpq_stride};
+  if (a.ids == "last-matched")
+    opt.ids_mode = IdsMode::kLastMatched;
+  else if (a.ids == "consecutive")
+    opt.ids_mode = IdsMode::kConsecutive;
+  else
+    throw mopt::Error("--ids must be last-matched or consecutive, not '" + a.ids + "'");
+  if (a.missing != "error" && a.missing != "empty")
+    throw mopt::Error("--missing must be error or empty, not '" + a.missing + "'");
+  if (a.threads > 0) omp_set_num_threads(a.threads);
+
+  const std::vector<FrameRef> gt = list_frames(gf, a.gt, a.camera);
+  if (gt.empty()) throw mopt::Error(a.gt + ": no ground-truth frames found");
+  std::vector<FrameRef> pred = list_frames(pf, a.pred, a.camera);
+  if (pf == Format::kKittiMotsTxt) {
+    // A sequence's txt file lists only frames with objects: the other frames are empty, not
+    // missing.
+    std::map<std::string, std::string> files;
+    for (const auto& r : pred) files[r.sequence] = r.path;
+    std::set<std::pair<std::string, int64_t>> have;
+    for (const auto& r : pred) have.insert({r.sequence, r.frame});
+    const bool single = files.size() == 1;
+    for (const auto& g : gt) {
+      auto it = single ? files.begin() : files.find(g.sequence);
+      if (it == files.end()) continue;
+      if (!have.count({it->first, g.frame})) pred.push_back({it->first, g.frame, it->second, ""});
+    }
+  }
+  const Pairing pairing = pair_frames(gt, pred, a.missing == "empty");
+  if (!a.quiet) {
+    for (const auto& n : pairing.notes) std::fprintf(stderr, "mopt eval: note: %s\n", n.c_str());
+    if (pairing.missing)
+      std::fprintf(stderr, "mopt eval: %lld GT frame(s) without a prediction counted as empty\n",
+                   static_cast<long long>(pairing.missing));
+    if (pairing.unpaired_predictions)
+      std::fprintf(stderr, "mopt eval: %lld prediction(s) without GT ignored\n",
+                   static_cast<long long>(pairing.unpaired_predictions));
+  }
+
+  Side gside(gf, a.gt, classes, &label_map), pside(pf, a.pred, classes, &label_map);
+  Evaluator ev(classes, opt);
+  const size_t n = pairing.pairs.size();
+  const size_t batch = 32;
+  for (size_t begin = 0; begin < n;) {
+    // A batch stays inside one sequence, so that per-sequence files are loaded once, in order.
+    size_t end = begin;
+    while (end < n && end - begin < batch &&
+           pairing.pairs[end].gt->sequence == pairing.pairs[begin].gt->sequence)
+      ++end;
+    for (size_t i = begin; i < end; ++i) {
+      gside.prepare(*pairing.pairs[i].gt);
+      if (pairing.pairs[i].pred) pside.prepare(*pairing.pairs[i].pred);
+    }
+    std::vector<std::vector<PairCount>> counted(end - begin);
+    std::vector<std::string> errors(end - begin);
+#pragma omp parallel for schedule(dynamic, 1)
+    for (long i = static_cast<long>(begin); i < static_cast<long>(end); ++i) {
+      const FramePair& fp = pairing.pairs[i];
+      try {
+        const mopt::PanopticFrame g = gside.read(*fp.gt, 0, 0);
+        const mopt::PanopticFrame p = fp.pred
+                                          ? pside.read(*fp.pred, g.class_map.rows, g.class_map.cols)
+                                          : void_frame(g.class_map.rows, g.class_map.cols);
+        const std::string where = "sequence '" + fp.gt->sequence + "' frame " +
+                                  std::to_string(fp.gt->frame) + " (gt " + fp.gt->path +
+                                  (fp.pred ? ", prediction " + fp.pred->path : "") + ")";
+        counted[i - begin] = count_pairs(g, p, classes, where);
+      } catch (const std::exception& e) {
+        errors[i - begin] = e.what();
+      }
+    }
+    for (size_t i = begin; i < end; ++i) {
+      if (!errors[i - begin].empty()) throw mopt::Error(errors[i - begin]);
+      ev.add_pairs(pairing.pairs[i].gt->sequence, pairing.pairs[i].gt->frame,
+                   std::move(counted[i - begin]));
+    }
+    begin = end;
+  }
+  const Results r = ev.finish();
+  std::printf("%s", results_table(r, !a.no_per_class).c_str());
+  if (!a.json.empty()) {
+    std::map<std::string, std::string> info = {
+        {"gt", a.gt},
+        {"pred", a.pred},
+        {"gt_format", format_name(gf)},
+        {"pred_format", format_name(pf)},
+        {"classes", classes.name()},
+        {"missing", a.missing},
+        {"missing_predictions", std::to_string(pairing.missing)},
+        {"unpaired_predictions", std::to_string(pairing.unpaired_predictions)}};
+    for (size_t i = 0; i < pairing.notes.size(); ++i)
+      info["note" + std::to_string(i)] = pairing.notes[i];
+    write_file_atomic(a.json, results_json(r, info));
+  }
+  return 0;
+}
+
+std::function<int()> setup_eval(CLI::App& app) {
+  auto a = std::make_shared<EvalArgs>();
+  auto* cmd = app.add_subcommand(
+      "eval",
+      "Evaluate panoptic-tracking predictions against ground truth: sPTQ, PTQ, PQ/SQ/RQ, IDS, "
+      "MOTSA/sMOTSA/MOTSP, mIoU, STQ and VPQ (formulas and conventions: docs/eval.md). Frames are "
+      "paired by (sequence, frame number), never by position.");
+  cmd->add_option("--gt", a->gt, "ground-truth folder")->required();
+  cmd->add_option("--pred", a->pred, "prediction folder")->required();
+  cmd->add_option("--gt-format", a->gt_format,
+                  "vkitti2 (default: <scene>/<variation>/frames/classSegmentation/Camera_N/"
+                  "classgt_*.png + instanceSegmentation, colors.txt), mopt, kitti-mots-png, "
+                  "kitti-mots-txt, semantickitti");
+  cmd->add_option("--pred-format", a->pred_format,
+                  "mopt (16-bit PNG, class*1000+track, 65535 void; the default), kitti-mots-png, "
+                  "kitti-mots-txt, semantickitti (default for semantickitti/kitti-mots-txt GT)");
+  cmd->add_option("--classes", a->classes,
+                  "class set: vkitti2, kitti-mots, semantickitti or a JSON file "
+                  "(default: from --gt-format)");
+  cmd->add_option("--label-map", a->label_map,
+                  "SemanticKITTI raw-label -> class JSON map (default: the MOPT ordering)");
+  cmd->add_option("--camera", a->camera, "Virtual KITTI 2 camera (default 0)");
+  cmd->add_option("--missing", a->missing,
+                  "a GT frame without a prediction: 'error' (default) or 'empty' (count it as an "
+                  "all-void prediction)");
+  cmd->add_flag("--absent-as-zero", a->absent_as_zero,
+                "average classes absent from GT and predictions as 0, like the official MOPT "
+                "script (default: leave them out of the means)");
+  cmd->add_option("--iou-threshold", a->iou, "match threshold (default 0.5)");
+  cmd->add_flag("--iou-inclusive", a->iou_inclusive,
+                "match when IoU >= threshold (TrackEval) instead of the paper's IoU > threshold");
+  cmd->add_option("--ids", a->ids,
+                  "ID switches: 'last-matched' (paper and official script: compare with the last "
+                  "matched predicted id, across gaps; default) or 'consecutive' (nuScenes: only "
+                  "when the GT track was matched in the previous frame too)");
+  cmd->add_option("--vpq-stride", a->vpq_stride,
+                  "VPQ windows hold frames this many frame numbers apart; k = 0, s, 2s, 3s "
+                  "(default 5: k = 0, 5, 10, 15 as in Cityscapes-VPS)");
+  cmd->add_flag("--no-vpq", a->no_vpq, "skip VPQ (it keeps per-frame pair counts in memory)");
+  cmd->add_option("--json", a->json, "write every number (fractions, not percent) to this file");
+  cmd->add_flag("--no-per-class", a->no_per_class, "print only the summary table");
+  cmd->add_option("--threads", a->threads, "OpenMP threads (default: all cores)");
+  cmd->add_flag("--quiet", a->quiet, "no notes on stderr");
+  return [a]() { return run_eval(*a); };
+}
+
+}  // namespace
+
+MOPT_REGISTER_COMMAND(setup_eval);
