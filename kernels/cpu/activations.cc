@@ -1,0 +1,85 @@
+#include "kernels/cpu/activations.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace mopt::kernels::cpu {
+
+namespace {
+
+// Chunks of 16K floats: big enough to amortise the OpenMP overhead, small enough to balance.
+constexpr int64_t kChunk = 16384;
+
+void sigmoid_scalar(const float* x, float* y, int64_t count) {
+  for (int64_t i = 0; i < count; ++i) y[i] = 1.f / (1.f + std::exp(-x[i]));
+}
+
+void sigmoid_chunk(Isa isa, const float* x, float* y, int64_t count) {
+  switch (isa) {
+    case Isa::Avx512:
+      detail::sigmoid_avx512(x, y, count);
+      return;
+    case Isa::Avx2:
+      detail::sigmoid_avx2(x, y, count);
+      return;
+    case Isa::Scalar:
+      sigmoid_scalar(x, y, count);
+      return;
+  }
+}
+
+}  // namespace
+
+void relu(const float* x, float* y, int64_t count, int num_threads) {
+#pragma omp parallel for num_threads(num_threads) schedule(static)
+  for (int64_t b = 0; b < count; b += kChunk) {
+    int64_t e = std::min(count, b + kChunk);
+    for (int64_t i = b; i < e; ++i) y[i] = x[i] > 0.f ? x[i] : 0.f;
+  }
+}
+
+void leaky_relu(const float* x, float* y, int64_t count, float slope, int num_threads) {
+#pragma omp parallel for num_threads(num_threads) schedule(static)
+  for (int64_t b = 0; b < count; b += kChunk) {
+    int64_t e = std::min(count, b + kChunk);
+    for (int64_t i = b; i < e; ++i) y[i] = x[i] >= 0.f ? x[i] : slope * x[i];
+  }
+}
+
+void sigmoid(Isa isa, const float* x, float* y, int64_t count, int num_threads) {
+#pragma omp parallel for num_threads(num_threads) schedule(static)
+  for (int64_t b = 0; b < count; b += kChunk)
+    sigmoid_chunk(isa, x + b, y + b, std::min(kChunk, count - b));
+}
+
+void activate_inplace(Isa isa, float* y, int64_t count, Activation act, float slope) {
+  switch (act) {
+    case Activation::None:
+      return;
+    case Activation::Relu:
+      for (int64_t i = 0; i < count; ++i) y[i] = y[i] > 0.f ? y[i] : 0.f;
+      return;
+    case Activation::LeakyRelu:
+      for (int64_t i = 0; i < count; ++i) y[i] = y[i] >= 0.f ? y[i] : slope * y[i];
+      return;
+    case Activation::Sigmoid:
+      sigmoid_chunk(isa, y, y, count);
+      return;
+  }
+}
+
+void exp_f32(Isa isa, const float* x, float* y, int64_t count) {
+  switch (isa) {
+    case Isa::Avx512:
+      detail::exp_avx512(x, y, count);
+      return;
+    case Isa::Avx2:
+      detail::exp_avx2(x, y, count);
+      return;
+    case Isa::Scalar:
+      for (int64_t i = 0; i < count; ++i) y[i] = std::exp(x[i]);
+      return;
+  }
+}
+
+}  // namespace mopt::kernels::cpu

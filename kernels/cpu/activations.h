@@ -1,0 +1,32 @@
+// Fast elementwise activations. Relu and LeakyRelu are one portable file (memory-bound; the
+// compiler vectorises them at baseline SSE2). Sigmoid has AVX2 and AVX-512 variants with a vector
+// exp (activations_avx2.cc, activations_avx512.cc); the scalar path uses std::exp. y may alias x
+// (the ops run in place).
+#pragma once
+
+#include <cstdint>
+
+#include "graph/attributes.h"
+#include "kernels/isa.h"
+
+namespace mopt::kernels::cpu {
+
+void relu(const float* x, float* y, int64_t count, int num_threads);
+void leaky_relu(const float* x, float* y, int64_t count, float slope, int num_threads);
+void sigmoid(Isa isa, const float* x, float* y, int64_t count, int num_threads);
+
+// Single-threaded, in place: y = act(y). For fused activations, called on a chunk a thread owns.
+void activate_inplace(Isa isa, float* y, int64_t count, Activation act, float slope);
+
+// y = exp(x) with the ISA's vector exp (max relative error about 2e-7 on [-87, 88]); exposed for
+// tests.
+void exp_f32(Isa isa, const float* x, float* y, int64_t count);
+
+namespace detail {
+void sigmoid_avx2(const float* x, float* y, int64_t count);
+void sigmoid_avx512(const float* x, float* y, int64_t count);
+void exp_avx2(const float* x, float* y, int64_t count);
+void exp_avx512(const float* x, float* y, int64_t count);
+}  // namespace detail
+
+}  // namespace mopt::kernels::cpu

@@ -1,0 +1,38 @@
+// The Add loop, included by add{,_avx2,_avx512}.cc; internal linkage keeps each ISA's code apart.
+#pragma once
+
+#include <cstdint>
+
+#include "graph/attributes.h"
+
+namespace mopt::kernels::cpu {
+namespace {
+
+template <Activation A>
+inline void add_t(const float* a, const float* b, float* y, int64_t count, float slope) {
+  for (int64_t i = 0; i < count; ++i) {
+    float v = a[i] + b[i];
+    if constexpr (A == Activation::Relu) v = v > 0.f ? v : 0.f;
+    if constexpr (A == Activation::LeakyRelu) v = v >= 0.f ? v : v * slope;
+    y[i] = v;
+  }
+}
+
+// Sigmoid is applied by the caller afterwards.
+inline void add_impl(const float* a, const float* b, float* y, int64_t count, Activation act,
+                     float slope) {
+  switch (act) {
+    case Activation::Relu:
+      add_t<Activation::Relu>(a, b, y, count, slope);
+      return;
+    case Activation::LeakyRelu:
+      add_t<Activation::LeakyRelu>(a, b, y, count, slope);
+      return;
+    default:
+      add_t<Activation::None>(a, b, y, count, slope);
+      return;
+  }
+}
+
+}  // namespace
+}  // namespace mopt::kernels::cpu

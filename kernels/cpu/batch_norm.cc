@@ -1,0 +1,36 @@
+#include "kernels/cpu/batch_norm.h"
+
+#include <algorithm>
+
+#include "kernels/cpu/activations.h"
+#include "kernels/cpu/batch_norm_impl.h"
+
+namespace mopt::kernels::cpu {
+
+namespace detail {
+void batch_norm_rows_scalar(const float* x, float* y, int64_t rows, int64_t channels,
+                            const float* scale, const float* shift, Activation act, float slope) {
+  batch_norm_rows_impl(x, y, rows, channels, scale, shift, act, slope);
+}
+}  // namespace detail
+
+void batch_norm(Isa isa, const float* x, float* y, int64_t rows, int64_t channels,
+                const float* scale, const float* shift, Activation act, float slope,
+                int num_threads) {
+  if (rows <= 0 || channels <= 0) return;
+  // Blocks of about 16K elements per task.
+  const int64_t block = std::max<int64_t>(1, 16384 / channels);
+  const int64_t blocks = (rows + block - 1) / block;
+  auto rows_fn = isa == Isa::Avx512 ? detail::batch_norm_rows_avx512
+                 : isa == Isa::Avx2 ? detail::batch_norm_rows_avx2
+                                    : detail::batch_norm_rows_scalar;
+#pragma omp parallel for num_threads(num_threads) schedule(static)
+  for (int64_t b = 0; b < blocks; ++b) {
+    int64_t r0 = b * block, nr = std::min(block, rows - r0);
+    rows_fn(x + r0 * channels, y + r0 * channels, nr, channels, scale, shift, act, slope);
+    if (act == Activation::Sigmoid)
+      activate_inplace(isa, y + r0 * channels, nr * channels, act, slope);
+  }
+}
+
+}  // namespace mopt::kernels::cpu
