@@ -119,10 +119,8 @@ TEST_CASE("embedding tracker: classes never swap ids; Hungarian beats greedy") {
   const auto f1 = step(tr, {Obj{0, kR1, kE2}, Obj{1, kR2, kE1}});
   CHECK(f1 == f0);
 
-  // Two tracks of one class at 0 and 5 (1-d). Detections at 2 and 7: greedy would match 5-7? No:
-  // the closest pair is (det 2.4 -> track at 0? 2.4) ... use the classic case: tracks 0, 5;
-  // detections 4.9, 9. Greedy takes (4.9 -> 5, 0.1) then (9 -> 0, 9): 9.1. Hungarian: (4.9 ->
-  // 0, 4.9) + (9 -> 5, 4): 8.9.
+  // Two tracks of one class at 0 and 5 (first coordinate), detections at 4.9 and 9. Greedy takes
+  // (4.9 -> 5, 0.1) then (9 -> 0, 9): 9.1. Hungarian: (4.9 -> 0, 4.9) + (9 -> 5, 4): 8.9.
   mopt::EmbeddingTracker h(params());
   const auto g0 = step(h, {Obj{0, kR1, {0, 0, 0, 0}}, Obj{0, kR2, {5, 0, 0, 0}}});
   const auto g1 = step(h, {Obj{0, kR1, {4.9f, 0, 0, 0}}, Obj{0, kR2, {9, 0, 0, 0}}});
@@ -244,9 +242,8 @@ TEST_CASE("mask-IoU tracker: moving objects keep ids, occlusion window, classes,
 TEST_CASE(
     "mask-IoU tracker: overlapping candidates are assigned by Hungarian, size change is an error") {
   mopt::MaskIouTracker tr(params());
-  // Tracks A = cols 0..9, B = cols 10..19 (rows 0..7). Detections: X = cols 4..13, Y = cols 14..23.
-  // IoU(X,A) = 6/14, IoU(X,B) = 4/16... greedy takes X->A; Y->B (6/14). Both ways X->A, Y->B is
-  // optimal.
+  // Tracks A = cols 0..9, B = cols 10..19 (rows 0..7). Detections X = cols 4..13 (IoU 6/14 with A,
+  // 4/16 with B) and Y = cols 14..23 (IoU 6/14 with B, 0 with A): X continues A and Y continues B.
   const auto f0 = step(tr, {Obj{0, cv::Rect(0, 0, 10, 8), {}}, Obj{0, cv::Rect(10, 0, 10, 8), {}}});
   const auto f1 = step(tr, {Obj{0, cv::Rect(4, 0, 10, 8), {}}, Obj{0, cv::Rect(14, 0, 10, 8), {}}});
   CHECK(f1 == f0);
