@@ -1,0 +1,2 @@
+"""mopt_export: PanopticTrackNet in PyTorch, export to .mopt (and ONNX), golden fixtures, checkpoint loading."""
+from .config import ExportError, ModelConfig  # noqa: F401

@@ -514,7 +514,7 @@ def serialize(ex: Exporter) -> bytes:
         b.StartVector(1, raw.size, 64)
         b.head = b.head - raw.size
         b.Bytes[b.head:b.head + raw.size] = raw.tobytes()
-        vec = b.EndVector(raw.size) if _endvector_takes_len() else b.EndVector()
+        vec = _end_vector(b, raw.size)
         Buffer.BufferStart(b)
         Buffer.BufferAddData(b, vec)
         buf_offs.append(Buffer.BufferEnd(b))
@@ -585,7 +585,7 @@ def serialize(ex: Exporter) -> bytes:
         b.StartVector(4, len(offs), 4)
         for o in reversed(offs):
             b.PrependUOffsetTRelative(o)
-        return b.EndVector(len(offs)) if _endvector_takes_len() else b.EndVector()
+        return _end_vector(b, len(offs))
 
     tensors_v, nodes_v, bufs_v = table_vector(t_offs), table_vector(n_offs), table_vector(buf_offs)
     inputs_v, classes_v, params_v = table_vector([gin]), table_vector(c_offs), table_vector(p_offs)
@@ -610,12 +610,14 @@ def serialize(ex: Exporter) -> bytes:
 _EV = None
 
 
-def _endvector_takes_len():
+def _end_vector(b, n):
+    """flatbuffers < 2 needs the element count in EndVector; 2.x takes it from StartVector."""
     global _EV
     if _EV is None:
         import inspect
-        _EV = len(inspect.signature(flatbuffers.Builder.EndVector).parameters) > 1
-    return _EV
+        params = list(inspect.signature(flatbuffers.Builder.EndVector).parameters.values())
+        _EV = len(params) > 1 and params[1].default is inspect.Parameter.empty
+    return b.EndVector(n) if _EV else b.EndVector()
 
 
 def export_graph(model, path, debug_outputs=False):

@@ -1,0 +1,68 @@
+"""python3 -m mopt_export --arch b5 --classes vkitti2 --input 384x1248 --random-seed 0 --out ptn_b5.mopt"""
+import argparse
+import os
+import sys
+import time
+
+from .config import BACKBONE_VARIANTS, CLASS_SETS, ExportError, ModelConfig, parse_size
+
+
+def add_model_args(p):
+    p.add_argument("--arch", default="b5", choices=sorted(BACKBONE_VARIANTS), help="backbone variant (b5)")
+    p.add_argument("--classes", default="vkitti2", choices=sorted(CLASS_SETS), help="class set (vkitti2)")
+    p.add_argument("--input", default="384x1248", help="unpadded input HxW; the graph pads to /32 (384x1248)")
+    p.add_argument("--in-channels", type=int, choices=(3, 5), help="input channels (default: from the class set)")
+    p.add_argument("--num-stuff", type=int, help="override the number of stuff classes")
+    p.add_argument("--num-thing", type=int, help="override the number of thing classes")
+    p.add_argument("--max-det", type=int, default=100, help="maximum detections (100)")
+    p.add_argument("--fpn-conv", default="separable", choices=("separable", "regular"),
+                   help="FPN output convs: separable (paper) or regular (EfficientPS code/checkpoints)")
+    p.add_argument("--u-a", type=int, help="minimum stuff area (default: the class set's, scaled by input area)")
+    p.add_argument("--distance-gate", type=float, default=0.0, help="embedding distance gate (<= 0: none)")
+    p.add_argument("--random-seed", type=int, default=0, help="seed of the random weights (0)")
+    p.add_argument("--weights", help="a state dict / EfficientPS checkpoint to load (.pt)")
+
+
+def config_from_args(a):
+    h, w = parse_size(a.input)
+    return ModelConfig(arch=a.arch, classes=a.classes, in_channels=a.in_channels, num_stuff=a.num_stuff,
+                       num_thing=a.num_thing, input_h=h, input_w=w, max_det=a.max_det, fpn_conv=a.fpn_conv,
+                       u_a=a.u_a, distance_gate=a.distance_gate)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python3 -m mopt_export", description="Export PanopticTrackNet to .mopt")
+    add_model_args(p)
+    p.add_argument("--out", required=True, help="output .mopt file")
+    p.add_argument("--onnx", help="also write the dense part as ONNX to this file")
+    p.add_argument("--debug-outputs", action="store_true",
+                   help="add the intermediate tensors (backbone stages, FPN, proposals) to the graph outputs")
+    p.add_argument("--save-state-dict", help="also save the model's state dict (.pt)")
+    a = p.parse_args(argv)
+    try:
+        import torch
+        from .export import export_graph
+        from .model import build_model
+        cfg = config_from_args(a)
+        t0 = time.time()
+        model = build_model(cfg, a.random_seed, a.weights)
+        t1 = time.time()
+        ex = export_graph(model, a.out, debug_outputs=a.debug_outputs)
+        t2 = time.time()
+        print(f"mopt_export: wrote {a.out}: {len(ex.g.nodes)} nodes, {len(ex.g.tensors)} tensors, "
+              f"{os.path.getsize(a.out) / 1e6:.1f} MB (model {t1 - t0:.1f} s, export {t2 - t1:.1f} s)")
+        if a.onnx:
+            from .onnx_export import export_onnx
+            export_onnx(model, a.onnx)
+            print(f"mopt_export: wrote {a.onnx}")
+        if a.save_state_dict:
+            torch.save(model.state_dict(), a.save_state_dict)
+            print(f"mopt_export: wrote {a.save_state_dict}")
+    except ExportError as e:
+        print(f"mopt_export: error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,245 @@
+"""The .mopt export: read back through the generated FlatBuffers code, metadata, wiring, errors."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+import torch.nn as nn
+
+from mopt_export import model as M
+from mopt_export.config import ExportError, ModelConfig, make_divisible, scaled_stages
+from mopt_export.export import CONTAINERS, EMITTERS, export_graph
+from mopt_export.reader import read_graph, run_graph
+
+EXPORTER = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    # 50x100 is padded to 64x128, so the semantic crop and the clipping size are exercised.
+    cfg = ModelConfig(arch="tiny", classes="vkitti2", input_h=50, input_w=100, max_det=20)
+    return M.build_model(cfg, seed=3)
+
+
+@pytest.fixture(scope="module")
+def tiny_graph(tiny, tmp_path_factory):
+    path = str(tmp_path_factory.mktemp("g") / "tiny.mopt")
+    ex = export_graph(tiny, path, debug_outputs=True)
+    return path, ex, read_graph(path)
+
+
+def test_reads_back_with_metadata(tiny_graph):
+    path, ex, g = tiny_graph
+    with open(path, "rb") as f:
+        assert f.read(8)[4:8] == b"MOPT"
+    assert g["format_version"] == 1
+    assert g["name"] == "PanopticTrackNet-tiny-vkitti2-50x100"
+    assert len(g["tensors"]) == len(ex.g.tensors) and len(g["nodes"]) == len(ex.g.nodes)
+    names = [t["name"] for t in g["tensors"]]
+    img = g["tensors"][g["inputs"][0]["tensor"]]
+    assert img["name"] == "image" and img["shape"] == [1, 64, 128, 3]
+    gi = g["inputs"][0]
+    assert (gi["image_h"], gi["image_w"]) == (50, 100)
+    assert gi["channel_order"] == 0  # RGB
+    np.testing.assert_allclose(gi["mean"], [123.675, 116.28, 103.53], rtol=1e-6)
+    np.testing.assert_allclose(gi["std"], [58.395, 57.12, 57.375], rtol=1e-6)
+    assert [c["name"] for c in g["classes"]] == [
+        "Terrain", "Sky", "Tree", "Vegetation", "Building", "Road", "GuardRail", "TrafficSign", "TrafficLight",
+        "Pole", "Misc", "Truck", "Car", "Van"]
+    assert [c["is_thing"] for c in g["classes"]] == [False] * 11 + [True] * 3
+    assert g["classes"][12]["color"] == [255, 127, 80]  # Car
+    assert g["classes"][0]["color"] == [210, 0, 200]    # Terrain
+    assert g["param_keys"] == sorted(g["param_keys"])
+    p = g["params"]
+    assert p["u_s"] == 0.5 and p["u_p"] == 0.5 and p["n_t"] == 3 and p["overlap_thr"] == 0.5
+    assert p["mask_logit_scale"] == 4.0 and p["distance_gate"] == 0.0
+    assert p["num_stuff"] == 11 and p["num_thing"] == 3
+    # u_a: 375 px at 375x1242, scaled by the input area: 375 * 5000 / 465750 = 4.03 -> 4.
+    assert p["u_a"] == 4
+    outs = [names[i] for i in g["outputs"]]
+    assert outs[-6:] == ["semantic_logits", "det_boxes", "det_scores", "det_classes", "mask_logits", "embeddings"]
+    for n in ["backbone.stem", "backbone.stage0", "backbone.stage6", "backbone.head", "fpn.p4", "fpn.p32",
+              "rpn.proposals", "rpn.scores"]:
+        assert n in outs
+    t = {x["name"]: x for x in g["tensors"]}
+    assert t["semantic_logits"]["shape"] == [1, 50, 100, 14]
+    assert t["det_classes"]["dtype"] == "I32" and t["det_classes"]["variable_dim"] == 0
+    assert t["det_boxes"]["shape"] == [20, 4] and t["det_boxes"]["variable_dim"] == 0
+    assert t["mask_logits"]["shape"] == [20, 28, 28, 1]
+    assert t["embeddings"]["shape"] == [20, 32]
+    assert t["rpn.proposals"]["shape"] == [1000, 4] and t["rpn.proposals"]["variable_dim"] == 0
+    assert t["fpn.p4"]["shape"] == [1, 16, 32, 32]
+
+
+def test_buffers_are_64_byte_aligned(tiny_graph):
+    _, _, g = tiny_graph
+    assert len(g["buffer_offsets"]) > 100
+    assert all(o % 64 == 0 for o in g["buffer_offsets"])
+
+
+def test_weights_are_ohwi_and_pads_tf_same(tiny, tiny_graph):
+    _, _, g = tiny_graph
+    nodes = {n["name"]: n for n in g["nodes"]}
+    stem = nodes["backbone.conv_stem"]
+    assert stem["op"] == "Conv2d"
+    a = stem["attrs"]
+    # k3 s2 on an even size: TF 'same' pads (top/left 0, bottom/right 1).
+    assert (a["pad_top"], a["pad_left"], a["pad_bottom"], a["pad_right"]) == (0, 0, 1, 1)
+    w = g["tensors"][stem["inputs"][1]]
+    assert w["shape"] == [8, 3, 3, 3]
+    raw = np.frombuffer(g["buffers"][w["buffer"]].tobytes(), np.float32).reshape(8, 3, 3, 3)
+    np.testing.assert_array_equal(raw, tiny.backbone.conv_stem.weight.detach().permute(0, 2, 3, 1).numpy())
+    dw5 = nodes["backbone.blocks.2.0.conv_dw"]["attrs"]  # k5 s2
+    assert (dw5["pad_top"], dw5["pad_left"], dw5["pad_bottom"], dw5["pad_right"]) == (1, 1, 2, 2)
+    assert dw5["groups"] > 1
+    bn = nodes["backbone.bn1"]
+    assert bn["op"] == "BatchNorm" and bn["attrs"]["mode"] == "InPlaceABN"
+    assert abs(bn["attrs"]["epsilon"] - 1e-3) < 1e-9 and bn["attrs"]["activation"] == "LeakyRelu"
+    assert nodes["backbone.blocks.1.0.bn3"]["attrs"]["activation"] == "None"  # linear bottleneck
+    assert abs(nodes["neck.lateral_convs_top.0.bn"]["attrs"]["epsilon"] - 1e-5) < 1e-12
+    dpc = [nodes[f"semantic_head.lateral_convs_ss.0.convs.{i}.depthwise_conv.conv"]["attrs"] for i in range(5)]
+    assert [(d["dilation_h"], d["dilation_w"]) for d in dpc] == [(1, 6), (1, 1), (6, 21), (18, 15), (6, 3)]
+    assert [(d["pad_top"], d["pad_left"]) for d in dpc] == [(1, 6), (1, 1), (6, 21), (18, 15), (6, 3)]
+    # The RPN convs of all levels share one set of constant tensors.
+    rpn = [nodes[f"rpn_head.rpn_conv@p{s}"] for s in (4, 8, 16, 32)]
+    assert len({n["inputs"][1] for n in rpn}) == 1 and rpn[0]["attrs"]["activation"] == "Relu"
+    ap = nodes["rpn.proposals"]
+    assert ap["op"] == "AnchorProposals" and len(ap["inputs"]) == 8
+    assert ap["attrs"]["strides"] == [4, 8, 16, 32] and ap["attrs"]["anchor_sizes"] == [32, 64, 128, 256]
+    assert ap["attrs"]["ratios"] == [0.5, 1.0, 2.0] and ap["attrs"]["convention"] == "Aligned"
+    assert (ap["attrs"]["image_h"], ap["attrs"]["image_w"]) == (50, 100)
+    do = nodes["detection_output"]["attrs"]
+    assert do["num_classes"] == 4 and do["box_weights"] == [10, 10, 5, 5] and do["max_detections"] == 20
+    crop = nodes["semantic_head.crop"]
+    assert crop["op"] == "Slice" and crop["attrs"]["end"] == [1, 50, 100, 14]
+    fc6 = nodes["bbox_head.shared_fcs.0"]
+    w6 = np.frombuffer(g["buffers"][g["tensors"][fc6["inputs"][1]]["buffer"]].tobytes(), np.float32)
+    w6 = w6.reshape(64, 7, 7, 32)  # NHWC order of the 7x7x32 RoI features
+    ref = tiny.bbox_head.shared_fcs[0].weight.detach().view(64, 32, 7, 7)
+    np.testing.assert_array_equal(w6[5, 2, 3, 7], ref[5, 7, 2, 3].item())
+
+
+def test_graph_computes_the_model(tiny, tiny_graph):
+    """Interpreting the exported graph op by op gives the model's outputs."""
+    _, _, g = tiny_graph
+    x = torch.randn((1, 3, 64, 128), generator=torch.Generator().manual_seed(5))
+    with torch.no_grad():
+        ref = tiny(x)
+        got = run_graph(g, x.permute(0, 2, 3, 1).contiguous(), tiny)
+    assert ref["det_boxes"].shape[0] > 0, "the seeded model should detect something"
+    for name in ["backbone.stem", "backbone.stage3", "backbone.head", "fpn.p4", "fpn.p32", "semantic_logits",
+                 "rpn.proposals", "det_boxes", "det_scores", "det_classes", "mask_logits", "embeddings"]:
+        r = ref[name]
+        if r.dim() == 4:
+            r = r.permute(0, 2, 3, 1)
+        assert tuple(got[name].shape) == tuple(r.shape), name
+        tol = 1e-4 * max(1.0, float(r.float().abs().max()))
+        assert float((got[name].float() - r.float()).abs().max()) <= tol, name
+
+
+def test_every_module_type_is_mapped():
+    for arch, fpn in (("b5", "separable"), ("tiny", "regular"), ("b0", "separable")):
+        model = M.PanopticTrackNet(ModelConfig(arch=arch, input_h=64, input_w=128, fpn_conv=fpn))
+        types = {type(m) for m in model.modules()}
+        unmapped = [t.__name__ for t in types if t not in EMITTERS and t not in CONTAINERS]
+        assert unmapped == []
+    ex = export_graph(M.build_model(ModelConfig(arch="tiny", input_h=64, input_w=128)), _tmp("ops.mopt"))
+    ops = {n["op"] for n in ex.g.nodes}
+    assert ops == {"Conv2d", "BatchNorm", "Add", "Concat", "ResizeNearest", "ResizeBilinear", "Slice",
+                   "AnchorProposals", "MultiLevelRoIAlign", "Linear", "DetectionOutput", "ConvTranspose2d",
+                   "MaskSelect", "MaskPool", "ClassSlice"}
+
+
+def _tmp(name):
+    import tempfile
+    return os.path.join(tempfile.mkdtemp(), name)
+
+
+def test_unknown_module_is_a_clear_error():
+    model = M.build_model(ModelConfig(arch="tiny", input_h=64, input_w=128))
+    model.backbone.blocks[1][0].bn2 = nn.GELU()
+    with pytest.raises(ExportError, match=r"unsupported module type 'GELU' at 'backbone\.blocks\.1\.0\.bn2'"):
+        export_graph(model, _tmp("bad.mopt"))
+    model = M.build_model(ModelConfig(arch="tiny", input_h=64, input_w=128))
+    model.extra = nn.Hardswish()  # not reached by the walk, still refused
+    with pytest.raises(ExportError, match="Hardswish"):
+        export_graph(model, _tmp("bad2.mopt"))
+
+
+def test_b5_block_table():
+    stem, stages, head = scaled_stages(1.6, 2.2)
+    assert stem == 48 and head == 2048
+    assert [s.out_ch for s in stages] == [24, 40, 64, 128, 176, 304, 512]
+    assert [s.repeats for s in stages] == [3, 5, 5, 7, 7, 9, 3]
+    assert make_divisible(176 * 6) == 1056 and make_divisible(304 * 6) == 1824
+    bb = M.EfficientNetBackbone("b5", 3)
+    assert bb.out_channels == [40, 64, 176, 2048]
+    assert sum(len(s) for s in bb.blocks) == 39
+    assert not any(hasattr(m, "se") for m in bb.modules())
+    assert bb.blocks[1][0].conv_pw.out_channels == 144 and bb.blocks[1][1].conv_pw.out_channels == 240
+    assert [b.has_residual for b in bb.blocks[3]] == [False] + [True] * 6
+    assert M.tf_same_pads(384, 1248, 3, 2) == (0, 0, 1, 1)
+    assert M.tf_same_pads(96, 312, 5, 2) == (1, 1, 2, 2)
+    assert M.EfficientNetBackbone("b5", 5).conv_stem.in_channels == 5
+
+
+def test_iabn_uses_abs_gamma_plus_eps():
+    bn = M.InPlaceABN(2, eps=1e-3).eval()
+    with torch.no_grad():
+        bn.weight.copy_(torch.tensor([-2.0, 0.5]))
+        bn.bias.copy_(torch.tensor([0.25, -1.0]))
+        bn.running_mean.copy_(torch.tensor([1.0, 0.0]))
+        bn.running_var.copy_(torch.tensor([3.999, 0.249]))
+    y = bn(torch.tensor([3.0, 1.0]).view(1, 2, 1, 1)).flatten()
+    # (|-2| + 1e-3)/sqrt(4) * (3 - 1) + 0.25 = 2.251; (0.5 + 1e-3)/0.5 * 1 - 1 = 0.002 (positive: no leak)
+    assert abs(y[0].item() - 2.251) < 1e-5 and abs(y[1].item() - 0.002) < 1e-5
+    y = bn(torch.tensor([0.0, 0.0]).view(1, 2, 1, 1)).flatten()
+    # channel 1: -1 -> leaky 0.01 * -1 = -0.01
+    assert abs(y[1].item() + 0.01) < 1e-6
+
+
+def test_lidar_class_set():
+    cfg = ModelConfig(arch="tiny", classes="semantickitti", input_h=64, input_w=256)
+    path = _tmp("l.mopt")
+    export_graph(M.build_model(cfg), path)
+    g = read_graph(path)
+    assert g["modality"] == 1
+    assert g["tensors"][g["inputs"][0]["tensor"]]["shape"] == [1, 64, 256, 5]
+    assert g["inputs"][0]["channel_order"] == 2  # Lidar5
+    np.testing.assert_allclose(g["inputs"][0]["mean"], [12.12, 10.88, 0.23, -1.04, 0.21], rtol=1e-6)
+    assert [c["name"] for c in g["classes"]][11] == "car" and g["params"]["num_thing"] == 8
+    assert g["params"]["u_a"] == 32 * 64 * 256 // (64 * 2048)
+
+
+def test_onnx_dense_part():
+    onnx = pytest.importorskip("onnx")
+    from mopt_export.onnx_export import export_onnx, output_names
+    model = M.build_model(ModelConfig(arch="tiny", input_h=64, input_w=128))
+    path = _tmp("tiny.onnx")
+    export_onnx(model, path)
+    m = onnx.load(path)
+    onnx.checker.check_model(m)
+    assert [o.name for o in m.graph.output] == output_names()
+    dims = [d.dim_value for d in m.graph.input[0].type.tensor_type.shape.dim]
+    assert m.graph.input[0].name == "image" and dims == [1, 3, 64, 128]
+
+
+def _cli(*args):
+    env = dict(os.environ, PYTHONPATH=EXPORTER)
+    return subprocess.run([sys.executable, "-m", "mopt_export", *args], capture_output=True, text=True, env=env,
+                          cwd=EXPORTER)
+
+
+def test_cli_exports_and_reports_errors():
+    out = _tmp("cli.mopt")
+    r = _cli("--arch", "tiny", "--classes", "cityscapes", "--input", "64x128", "--out", out, "--max-det", "7")
+    assert r.returncode == 0, r.stderr
+    g = read_graph(out)
+    assert g["params"]["num_thing"] == 8 and len(g["classes"]) == 19
+    assert g["tensors"][g["outputs"][1]]["shape"] == [7, 4]
+    r = _cli("--arch", "tiny", "--input", "64by128", "--out", _tmp("x.mopt"))
+    assert r.returncode == 1 and "input size '64by128'" in r.stderr
+    r = _cli("--arch", "tiny", "--input", "64x128", "--weights", "/nonexistent.pt", "--out", _tmp("x.mopt"))
+    assert r.returncode == 1 and "/nonexistent.pt" in r.stderr
