@@ -88,7 +88,9 @@ def convert_state_dict(src, model, path="<state dict>"):
     return mapped, unused, missing
 
 
-def load_checkpoint(model, path_or_dict, allow_missing_prefixes=("track_head.",), log=sys.stderr):
+def load_checkpoint(model, path_or_dict, allow_missing_prefixes=("track_head.",), log="stderr"):
+    if log == "stderr":
+        log = sys.stderr  # looked up at call time (tests capture it)
     if isinstance(path_or_dict, str):
         try:
             obj = torch.load(path_or_dict, map_location="cpu")
