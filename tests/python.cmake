@@ -1,0 +1,15 @@
+# The exporter's pytest suite as one ctest test. It needs python3-torch/torchvision (scripts/setup.sh installs
+# them); the generated FlatBuffers Python code comes from this build (target mopt_schema).
+find_program(MOPT_PYTHON3 NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT MOPT_PYTHON3)
+  find_program(MOPT_PYTHON3 python3)
+endif()
+if(MOPT_PYTHON3)
+  add_test(NAME pytest_exporter
+    COMMAND ${MOPT_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/exporter/tests
+    WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}/exporter)
+  set_tests_properties(pytest_exporter PROPERTIES
+    ENVIRONMENT "PYTHONPATH=${CMAKE_SOURCE_DIR}/exporter;MOPT_FB_PYTHON=${CMAKE_BINARY_DIR}/generated/python"
+    TIMEOUT 1200
+    LABELS "python")
+endif()
