@@ -1,0 +1,120 @@
+#include "kernels/cpu/conv2d.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cstring>
+
+namespace mopt::kernels::cpu {
+
+namespace {
+constexpr int64_t kTilesPerBlock = 8;  // micro-tiles along a row per work item
+int64_t kc_max(int64_t cin_g) { return std::min(cin_g, kKc); }
+size_t per_thread_floats(int mr, int64_t cin_g) {
+  return (static_cast<size_t>(mr) * kc_max(cin_g) + 15) / 16 * 16;  // 64-byte multiples
+}
+}  // namespace
+
+Conv2dGemm::Conv2dGemm(const reference::Conv2dParams& p, const float* w, Isa isa)
+    : p_(p), g_(gemm_kernel(isa)), max_threads_(std::max(1, omp_get_max_threads())) {
+  const int64_t cin_g = p.cin / p.groups, cout_g = p.cout / p.groups;
+  const int64_t k = int64_t(p.kh) * p.kw * cin_g;
+  for (int g = 0; g < p.groups; ++g)
+    packed_.push_back(pack_b(w + g * cout_g * k, cout_g, k, k, g_));
+}
+
+size_t Conv2dGemm::scratch_bytes() const {
+  return per_thread_floats(g_.mr, p_.cin / p_.groups) * max_threads_ * sizeof(float);
+}
+
+void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const float* bias,
+                     const float* residual, float* y, int num_threads, float* scratch) const {
+  if (p.n <= 0) return;
+  const int threads = std::max(1, std::min(num_threads, max_threads_));
+  const int64_t cin_g = p.cin / p.groups, cout_g = p.cout / p.groups;
+  const int mr = g_.mr;
+  const int64_t block_w = mr * kTilesPerBlock;
+  const int64_t bx = (p.ow + block_w - 1) / block_w;
+  const int64_t items = p.n * p.oh * bx;
+  const size_t buf_floats = per_thread_floats(mr, cin_g);
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+  for (int64_t item = 0; item < items; ++item) {
+    float* buf = scratch + buf_floats * omp_get_thread_num();
+    const int64_t n = item / (p.oh * bx), oy = (item / bx) % p.oh, xb = item % bx;
+    const int64_t ox_begin = xb * block_w, ox_end = std::min(p.ow, ox_begin + block_w);
+    float* yrow = y + (n * p.oh + oy) * p.ow * p.cout;
+    const float* rrow = residual ? residual + (n * p.oh + oy) * p.ow * p.cout : nullptr;
+    for (int g = 0; g < p.groups; ++g) {
+      const PackedB& pb = packed_[g];
+      for (int64_t pi = 0; pi < pb.num_panels(); ++pi) {
+        const int pw = pb.panel_width(pi);
+        const int nr = static_cast<int>(std::min<int64_t>(pb.nr, pb.n - pi * pb.nr));
+        const int64_t col0 = g * cout_g + pi * pb.nr;
+        for (int64_t ox0 = ox_begin; ox0 < ox_end; ox0 += mr) {
+          const int rows = static_cast<int>(std::min<int64_t>(mr, ox_end - ox0));
+          Epilogue epi;
+          epi.bias = bias ? bias + col0 : nullptr;
+          epi.residual = rrow ? rrow + ox0 * p.cout + col0 : nullptr;
+          epi.ldr = p.cout;
+          epi.act = p.act;
+          epi.slope = p.leaky_slope;
+          float* c = yrow + ox0 * p.cout + col0;
+          // Taps that touch no input pixel of this tile are skipped; first/last mark the
+          // accumulation.
+          auto valid = [&](int tap) {
+            const int ky = tap / p.kw, kx = tap % p.kw;
+            const int64_t iy = oy * p.stride_h + ky * p.dilation_h - p.pad_top;
+            if (iy < 0 || iy >= p.h) return false;
+            const int64_t ix0 = ox0 * p.stride_w + kx * p.dilation_w - p.pad_left;
+            return ix0 + int64_t(rows - 1) * p.stride_w >= 0 && ix0 < p.w;
+          };
+          const int num_taps = p.kh * p.kw;
+          int first_tap = -1, last_tap = -1;
+          for (int tap = 0; tap < num_taps; ++tap)
+            if (valid(tap)) {
+              if (first_tap < 0) first_tap = tap;
+              last_tap = tap;
+            }
+          if (first_tap < 0) {  // only padding under this tile: y = act(bias) + residual
+            g_.ukernel(rows, nr, 0, buf, 0, pb.panel(pi), c, p.cout, true, &epi);
+            continue;
+          }
+          for (int tap = first_tap; tap <= last_tap; ++tap) {
+            if (!valid(tap)) continue;
+            const int ky = tap / p.kw, kx = tap % p.kw;
+            const int64_t iy = oy * p.stride_h + ky * p.dilation_h - p.pad_top;
+            const int64_t ix0 = ox0 * p.stride_w + kx * p.dilation_w - p.pad_left;
+            const int64_t ix_last = ix0 + int64_t(rows - 1) * p.stride_w;
+            const bool inside = ix0 >= 0 && ix_last < p.w;
+            const float* xrow = x + (n * p.h + iy) * p.w * p.cin + g * cin_g;
+            for (int64_t k0 = 0; k0 < cin_g; k0 += kKc) {
+              const int64_t kc = std::min(kKc, cin_g - k0);
+              const float* a;
+              int64_t lda;
+              if (inside) {
+                a = xrow + ix0 * p.cin + k0;
+                lda = p.stride_w * p.cin;
+              } else {  // border tile: gather the rows, zeros for the padding
+                for (int r = 0; r < rows; ++r) {
+                  const int64_t ix = ix0 + int64_t(r) * p.stride_w;
+                  if (ix >= 0 && ix < p.w)
+                    std::memcpy(buf + r * kc, xrow + ix * p.cin + k0, kc * sizeof(float));
+                  else
+                    std::memset(buf + r * kc, 0, kc * sizeof(float));
+                }
+                a = buf;
+                lda = kc;
+              }
+              const bool first = tap == first_tap && k0 == 0;
+              const bool last = tap == last_tap && k0 + kc >= cin_g;
+              const float* b = pb.panel(pi) + (int64_t(tap) * cin_g + k0) * pw;
+              g_.ukernel(rows, nr, kc, a, lda, b, c, p.cout, first, last ? &epi : nullptr);
+            }
+          }
+        }
+      }
+    }
+  }
+}
+
+}  // namespace mopt::kernels::cpu

@@ -1,0 +1,115 @@
+#include "kernels/cpu/conv_transpose2d.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <cstring>
+
+namespace mopt::kernels::cpu {
+
+namespace {
+size_t per_thread_floats(int mr, int64_t cin) {
+  return (static_cast<size_t>(mr) * std::min(cin, kKc) + 15) / 16 * 16;
+}
+// floor division for possibly negative a (b > 0)
+int64_t floor_div(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
+}  // namespace
+
+ConvTranspose2dGemm::ConvTranspose2dGemm(const reference::ConvTranspose2dParams& p, const float* w,
+                                         Isa isa)
+    : p_(p), g_(gemm_kernel(isa)), max_threads_(std::max(1, omp_get_max_threads())) {
+  const int64_t k = int64_t(p.kh) * p.kw * p.cin;
+  packed_ = pack_b(w, p.cout, k, k, g_);
+}
+
+size_t ConvTranspose2dGemm::scratch_bytes() const {
+  return per_thread_floats(g_.mr, p_.cin) * max_threads_ * sizeof(float);
+}
+
+void ConvTranspose2dGemm::run(const reference::ConvTranspose2dParams& p, const float* x,
+                              const float* bias, float* y, int num_threads, float* scratch) const {
+  if (p.n <= 0) return;
+  const int threads = std::max(1, std::min(num_threads, max_threads_));
+  const int mr = g_.mr;
+  const int64_t sh = p.stride_h, sw = p.stride_w;
+  const int64_t items = p.n * p.oh * sw;
+  const size_t buf_floats = per_thread_floats(mr, p.cin);
+  const PackedB& pb = packed_;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+  for (int64_t item = 0; item < items; ++item) {
+    float* buf = scratch + buf_floats * omp_get_thread_num();
+    const int64_t n = item / (p.oh * sw), oy = (item / sw) % p.oh, q = item % sw;
+    if (q >= p.ow) continue;
+    const int64_t count = (p.ow - q + sw - 1) / sw;  // output pixels ox = q + j*sw of this phase
+    float* yrow = y + (n * p.oh + oy) * p.ow * p.cout;
+    for (int64_t pi = 0; pi < pb.num_panels(); ++pi) {
+      const int pw = pb.panel_width(pi);
+      const int nr = static_cast<int>(std::min<int64_t>(pb.nr, pb.n - pi * pb.nr));
+      const int64_t col0 = pi * pb.nr;
+      for (int64_t j0 = 0; j0 < count; j0 += mr) {
+        const int rows = static_cast<int>(std::min<int64_t>(mr, count - j0));
+        const int64_t ox0 = q + j0 * sw;
+        Epilogue epi;
+        epi.bias = bias ? bias + col0 : nullptr;
+        epi.act = p.act;
+        epi.slope = p.leaky_slope;
+        float* c = yrow + ox0 * p.cout + col0;
+        const int64_t ldc = sw * p.cout;
+        // Tap (ky, kx) reaches this tile when oy + pad_top - ky and ox0 + pad_left - kx are stride
+        // multiples; the tile's rows then read input pixels ix0 .. ix0 + rows - 1.
+        auto source = [&](int tap, int64_t* iy, int64_t* ix0) {
+          const int ky = tap / p.kw, kx = tap % p.kw;
+          const int64_t ty = oy + p.pad_top - ky, tx = ox0 + p.pad_left - kx;
+          if (((ty % sh) + sh) % sh != 0 || ((tx % sw) + sw) % sw != 0) return false;
+          *iy = floor_div(ty, sh);
+          *ix0 = floor_div(tx, sw);
+          return *iy >= 0 && *iy < p.h && *ix0 + rows - 1 >= 0 && *ix0 < p.w;
+        };
+        const int num_taps = p.kh * p.kw;
+        int first_tap = -1, last_tap = -1;
+        for (int tap = 0; tap < num_taps; ++tap) {
+          int64_t iy, ix0;
+          if (source(tap, &iy, &ix0)) {
+            if (first_tap < 0) first_tap = tap;
+            last_tap = tap;
+          }
+        }
+        if (first_tap < 0) {
+          g_.ukernel(rows, nr, 0, buf, 0, pb.panel(pi), c, ldc, true, &epi);
+          continue;
+        }
+        for (int tap = first_tap; tap <= last_tap; ++tap) {
+          int64_t iy, ix0;
+          if (!source(tap, &iy, &ix0)) continue;
+          const bool inside = ix0 >= 0 && ix0 + rows - 1 < p.w;
+          const float* xrow = x + (n * p.h + iy) * p.w * p.cin;
+          for (int64_t k0 = 0; k0 < p.cin; k0 += kKc) {
+            const int64_t kc = std::min(kKc, p.cin - k0);
+            const float* a;
+            int64_t lda;
+            if (inside) {
+              a = xrow + ix0 * p.cin + k0;
+              lda = p.cin;
+            } else {
+              for (int r = 0; r < rows; ++r) {
+                const int64_t ix = ix0 + r;
+                if (ix >= 0 && ix < p.w)
+                  std::memcpy(buf + r * kc, xrow + ix * p.cin + k0, kc * sizeof(float));
+                else
+                  std::memset(buf + r * kc, 0, kc * sizeof(float));
+              }
+              a = buf;
+              lda = kc;
+            }
+            const bool first = tap == first_tap && k0 == 0;
+            const bool last = tap == last_tap && k0 + kc >= p.cin;
+            const float* b = pb.panel(pi) + (int64_t(tap) * p.cin + k0) * pw;
+            g_.ukernel(rows, nr, kc, a, lda, b, c, ldc, first, last ? &epi : nullptr);
+          }
+        }
+      }
+    }
+  }
+}
+
+}  // namespace mopt::kernels::cpu

@@ -1,0 +1,102 @@
+// The SIMD depthwise row template, instantiated in depthwise_conv2d_avx2.cc / _avx512.cc with their
+// TU-local V.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+
+#include "kernels/cpu/depthwise_conv2d.h"
+
+template <class V>
+inline typename V::T dw_epilogue(typename V::T x, const mopt::kernels::reference::Conv2dParams& p) {
+  if (p.act == mopt::Activation::Relu) return V::max(x, V::zero());
+  if (p.act == mopt::Activation::LeakyRelu)
+    return V::fma(V::set1(p.leaky_slope), V::min(x, V::zero()), V::max(x, V::zero()));
+  return x;
+}
+
+// KH, KW > 0: unrolled taps with weights in registers; 0: generic sizes (weights loaded per tap).
+template <class V, int KH, int KW>
+inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_t oy) {
+  using T = typename V::T;
+  constexpr int W = V::kWidth;
+  const auto& p = a.p;
+  const int kh = KH > 0 ? KH : p.kh, kw = KW > 0 ? KW : p.kw;
+  const int64_t C = p.cin;
+  const int64_t sw = p.stride_w, dw = p.dilation_w;
+  // Rows of the input under each ky (nullptr = padding).
+  constexpr int kMaxKh = 16;
+  const float* xrows[kMaxKh];
+  for (int ky = 0; ky < kh; ++ky) {
+    const int64_t iy = oy * p.stride_h + int64_t(ky) * p.dilation_h - p.pad_top;
+    xrows[ky] = iy >= 0 && iy < p.h ? a.x + (n * p.h + iy) * p.w * C : nullptr;
+  }
+  float* yrow = a.y + (n * p.oh + oy) * p.ow * C;
+  const float* rrow = a.residual ? a.residual + (n * p.oh + oy) * p.ow * C : nullptr;
+  // Interior: every kx tap inside [0, W).
+  const int64_t span = int64_t(kw - 1) * dw;
+  int64_t ox_lo = (p.pad_left + sw - 1) / sw;
+  int64_t ox_hi = p.w - 1 - span + p.pad_left >= 0 ? (p.w - 1 - span + p.pad_left) / sw + 1 : 0;
+  ox_lo = std::min<int64_t>(ox_lo, p.ow);
+  ox_hi = std::max(ox_lo, std::min<int64_t>(ox_hi, p.ow));
+  constexpr int64_t kTile = 32;
+  for (int64_t t0 = 0; t0 < p.ow; t0 += kTile) {
+    const int64_t t1 = std::min(p.ow, t0 + kTile);
+    for (int64_t cb = 0; cb < C; cb += W) {
+      const int cols = static_cast<int>(std::min<int64_t>(W, C - cb));
+      const bool full = cols == W;
+      auto ld = [&](const float* q) { return full ? V::load(q) : V::load_partial(q, cols); };
+      const T bias = ld(a.bias + cb);
+      constexpr int kRegTaps = KH > 0 ? KH * KW : 1;
+      T wr[kRegTaps];
+      if (KH > 0)
+        for (int t = 0; t < kRegTaps; ++t) wr[t] = ld(a.w + t * C + cb);
+      auto wtap = [&](int t) { return KH > 0 ? wr[t] : ld(a.w + t * C + cb); };
+      for (int64_t ox = t0; ox < t1; ++ox) {
+        const int64_t ix0 = ox * sw - p.pad_left;
+        T acc = bias;
+        if (ox >= ox_lo && ox < ox_hi) {
+          for (int ky = 0; ky < kh; ++ky) {
+            if (!xrows[ky]) continue;
+            const float* xp = xrows[ky] + ix0 * C + cb;
+            for (int kx = 0; kx < kw; ++kx)
+              acc = V::fma(ld(xp + kx * dw * C), wtap(ky * kw + kx), acc);
+          }
+        } else {
+          for (int ky = 0; ky < kh; ++ky) {
+            if (!xrows[ky]) continue;
+            for (int kx = 0; kx < kw; ++kx) {
+              const int64_t ix = ix0 + kx * dw;
+              if (ix < 0 || ix >= p.w) continue;
+              acc = V::fma(ld(xrows[ky] + ix * C + cb), wtap(ky * kw + kx), acc);
+            }
+          }
+        }
+        acc = dw_epilogue<V>(acc, p);
+        float* yp = yrow + ox * C + cb;
+        if (p.act == mopt::Activation::Sigmoid) {
+          alignas(64) float tmp[W];
+          V::store(tmp, acc);
+          for (int j = 0; j < cols; ++j)
+            yp[j] = 1.f / (1.f + std::exp(-tmp[j])) + (rrow ? rrow[ox * C + cb + j] : 0.f);
+          continue;
+        }
+        if (rrow) acc = V::add(acc, ld(rrow + ox * C + cb));
+        if (full)
+          V::store(yp, acc);
+        else
+          V::store_partial(yp, acc, cols);
+      }
+    }
+  }
+}
+
+template <class V>
+inline void dw_row_dispatch(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_t oy) {
+  if (a.p.kh == 3 && a.p.kw == 3)
+    dw_row<V, 3, 3>(a, n, oy);
+  else if (a.p.kh == 5 && a.p.kw == 5)
+    dw_row<V, 5, 5>(a, n, oy);
+  else
+    dw_row<V, 0, 0>(a, n, oy);
+}

@@ -1,0 +1,29 @@
+// The avx2 vector traits used by the GEMM and depthwise templates. Include only from *_avx2.cc
+// files.
+#pragma once
+
+#include <immintrin.h>
+
+namespace {
+
+struct V8 {
+  using T = __m256;
+  static constexpr int kWidth = 8;
+  static __m256i mask(int n) {
+    return _mm256_cmpgt_epi32(_mm256_set1_epi32(n), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+  }
+  static T load(const float* p) { return _mm256_loadu_ps(p); }
+  static T load_partial(const float* p, int n) {
+    return n >= 8 ? _mm256_loadu_ps(p) : _mm256_maskload_ps(p, mask(n));
+  }
+  static void store(float* p, T v) { _mm256_storeu_ps(p, v); }
+  static void store_partial(float* p, T v, int n) { _mm256_maskstore_ps(p, mask(n), v); }
+  static T set1(float x) { return _mm256_set1_ps(x); }
+  static T zero() { return _mm256_setzero_ps(); }
+  static T fma(T a, T b, T c) { return _mm256_fmadd_ps(a, b, c); }
+  static T add(T a, T b) { return _mm256_add_ps(a, b); }
+  static T max(T a, T b) { return _mm256_max_ps(a, b); }
+  static T min(T a, T b) { return _mm256_min_ps(a, b); }
+};
+
+}  // namespace

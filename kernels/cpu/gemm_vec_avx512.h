@@ -1,0 +1,34 @@
+// The avx512 vector traits used by the GEMM and depthwise templates. Include only from *_avx512.cc
+// files.
+#pragma once
+
+#include <immintrin.h>
+
+// GCC 12 reports its own _mm512_undefined_ps (used by _mm512_max_ps/_min_ps) as maybe-uninitialized
+// at every inlined call site: a false positive of the header, silenced for the AVX-512 translation
+// units only.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+
+namespace {
+
+struct V16 {
+  using T = __m512;
+  static constexpr int kWidth = 16;
+  static __mmask16 mask(int n) { return static_cast<__mmask16>((1u << n) - 1u); }
+  static T load(const float* p) { return _mm512_loadu_ps(p); }
+  static T load_partial(const float* p, int n) {
+    return n >= 16 ? _mm512_loadu_ps(p) : _mm512_maskz_loadu_ps(mask(n), p);
+  }
+  static void store(float* p, T v) { _mm512_storeu_ps(p, v); }
+  static void store_partial(float* p, T v, int n) { _mm512_mask_storeu_ps(p, mask(n), v); }
+  static T set1(float x) { return _mm512_set1_ps(x); }
+  static T zero() { return _mm512_setzero_ps(); }
+  static T fma(T a, T b, T c) { return _mm512_fmadd_ps(a, b, c); }
+  static T add(T a, T b) { return _mm512_add_ps(a, b); }
+  static T max(T a, T b) { return _mm512_max_ps(a, b); }
+  static T min(T a, T b) { return _mm512_min_ps(a, b); }
+};
+
+}  // namespace

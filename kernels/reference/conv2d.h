@@ -1,0 +1,41 @@
+// Reference (oracle) Conv2d: NHWC input, OHWI weights, plain loops, single-threaded.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+#include "graph/attributes.h"
+
+namespace mopt::kernels::reference {
+
+// The fused activation of conv-like ops, applied before the residual add.
+inline float activate(float v, Activation act, float slope) {
+  switch (act) {
+    case Activation::None:
+      return v;
+    case Activation::Relu:
+      return v > 0.f ? v : 0.f;
+    case Activation::LeakyRelu:
+      return v >= 0.f ? v : slope * v;
+    case Activation::Sigmoid:
+      return 1.f / (1.f + std::exp(-v));
+  }
+  return v;
+}
+
+struct Conv2dParams {
+  int64_t n = 1, h = 1, w = 1, cin = 1;  // input [n, h, w, cin]
+  int64_t oh = 1, ow = 1, cout = 1;      // output [n, oh, ow, cout]
+  int kh = 1, kw = 1;                    // weight [cout, kh, kw, cin / groups]
+  int stride_h = 1, stride_w = 1, dilation_h = 1, dilation_w = 1;
+  int pad_top = 0, pad_left = 0;  // bottom/right padding only shape oh/ow
+  int groups = 1;
+  Activation act = Activation::None;
+  float leaky_slope = 0.01f;
+};
+
+// y = act(conv(x, w) + bias) + residual; bias and residual may be null.
+void conv2d(const Conv2dParams& p, const float* x, const float* w, const float* bias,
+            const float* residual, float* y);
+
+}  // namespace mopt::kernels::reference
