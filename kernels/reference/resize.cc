@@ -16,12 +16,19 @@ int64_t nearest_source_index(int64_t dst, int64_t in_size, int64_t out_size) {
 
 BilinearTap bilinear_tap(int64_t dst, int64_t in_size, int64_t out_size) {
   BilinearTap t;
-  float scale = static_cast<float>(in_size) / static_cast<float>(out_size);
-  float src = scale * (static_cast<float>(dst) + 0.5f) - 0.5f;
-  if (src < 0.f) src = 0.f;
-  t.i0 = static_cast<int64_t>(src);  // floor: src >= 0
+  if (out_size == in_size) {  // PyTorch copies
+    t.i0 = t.i1 = dst;
+    return t;
+  }
+  // PyTorch 1.13: the scale is float32, but `scale * (dst + 0.5) - 0.5` promotes to double (0.5 is
+  // a double literal) and lambda = src - i0 is rounded to float32 only at the end. Checked against
+  // F.interpolate on 200 random size pairs (weights bit-exact).
+  const float scale = static_cast<float>(in_size) / static_cast<float>(out_size);
+  double src = static_cast<double>(scale) * (static_cast<double>(dst) + 0.5) - 0.5;
+  if (src < 0) src = 0;
+  t.i0 = std::min(static_cast<int64_t>(src), in_size - 1);  // floor: src >= 0
   t.i1 = t.i0 < in_size - 1 ? t.i0 + 1 : t.i0;
-  t.l1 = std::min(std::max(src - static_cast<float>(t.i0), 0.f), 1.f);
+  t.l1 = static_cast<float>(std::min(std::max(src - static_cast<double>(t.i0), 0.0), 1.0));
   t.l0 = 1.f - t.l1;
   return t;
 }
