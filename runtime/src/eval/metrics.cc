@@ -344,6 +344,7 @@ Results Evaluator::finish() const {
 
   if (opt_.compute_vpq) {
     double vsum = 0;
+    int vcount = 0;
     for (int k : opt_.vpq_k) {
       VpqResult v;
       v.k = k;
@@ -394,10 +395,14 @@ Results Evaluator::finish() const {
       v.all = safe_div(sums[0], cnts[0]);
       v.things = safe_div(sums[1], cnts[1]);
       v.stuff = safe_div(sums[2], cnts[2]);
-      vsum += v.all;
+      // A span longer than every sequence has no window: it is reported, not averaged in.
+      if (v.windows > 0) {
+        vsum += v.all;
+        vcount += 1;
+      }
       r.vpq.push_back(v);
     }
-    r.vpq_mean = safe_div(vsum, static_cast<double>(r.vpq.size()));
+    r.vpq_mean = safe_div(vsum, vcount);
   }
   return r;
 }

@@ -92,7 +92,7 @@ struct Results {
   Summary all, things, stuff;
   double stq = 0, aq = 0, stq_sq = 0;
   std::vector<VpqResult> vpq;
-  double vpq_mean = 0;
+  double vpq_mean = 0;  // over the k values that had at least one window
   int64_t frames = 0;
   int64_t sequences = 0;
   Options options;

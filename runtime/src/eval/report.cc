@@ -45,7 +45,8 @@ std::string results_table(const Results& r, bool per_class) {
   out += "\nSTQ " + pct(r.stq) + "   AQ " + pct(r.aq) + "   SQ " + pct(r.stq_sq) + "\n";
   if (!r.vpq.empty()) {
     out += "VPQ";
-    for (const auto& v : r.vpq) out += "   k=" + std::to_string(v.k) + pct(v.all);
+    for (const auto& v : r.vpq)
+      out += "   k=" + std::to_string(v.k) + (v.windows ? pct(v.all) : std::string("      -"));
     out += "   mean" + pct(r.vpq_mean) + "\n";
   }
   out += "frames " + std::to_string(r.frames) + ", sequences " + std::to_string(r.sequences) +
