@@ -1,0 +1,118 @@
+// `mopt inspect` and `mopt bench` as a user runs them: stable labels, output files, and errors.
+#include <catch2/catch.hpp>
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+
+#include "graph_builder.h"
+
+using namespace mopt;
+using mopt::test::GraphBuilder;
+
+namespace {
+
+struct Result {
+  int code;
+  std::string out;
+};
+
+Result run(const std::string& args) {
+  std::string cmd = std::string(MOPT_CLI) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  REQUIRE(p != nullptr);
+  std::string out;
+  char buf[4096];
+  while (size_t n = fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+  int status = pclose(p);
+  return {WEXITSTATUS(status), out};
+}
+
+std::string dir() { return std::string(MOPT_BINARY_DIR) + "/cli_test"; }
+
+std::string make_graph() {
+  std::system(("mkdir -p " + dir()).c_str());
+  GraphBuilder b(2);
+  int x = b.input("image", {1, 24, 32, 3});
+  int c = b.conv("stem", x, 16, 3, 2);
+  int n = b.batch_norm("stem.bn", c, BatchNormMode::InPlaceABN, {Activation::LeakyRelu, 0.01f});
+  int d = b.conv("dw", n, 16, 3, 1, 16);
+  int s = b.node("sum", AddAttrs{}, {d, n});
+  b.output(s);
+  b.graph.info.classes.push_back({"road", false, 100, 60, 100});
+  b.graph.info.classes.push_back({"car", true, 255, 127, 80});
+  b.graph.info.params["u_s"] = 0.5;
+  std::string path = dir() + "/small.mopt";
+  format::save_graph(b.graph, path);
+  return path;
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace
+
+TEST_CASE("inspect prints metadata, nodes, totals and the verification result") {
+  auto path = make_graph();
+  auto r = run("inspect " + path);
+  REQUIRE(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("input: image [1,24,32,3]"));
+  CHECK_THAT(r.out, Catch::Contains("class 1: car thing rgb=(255,127,80)"));
+  CHECK_THAT(r.out, Catch::Contains("param u_s: 0.5"));
+  CHECK_THAT(r.out, Catch::Contains("nodes: 2"));  // BN, LeakyReLU and the Add are fused into the convs
+  CHECK_THAT(r.out, !Catch::Contains("BatchNorm"));
+  CHECK_THAT(r.out, Catch::Contains("arena_bytes: "));
+  CHECK_THAT(r.out, Catch::Contains("activation_bytes: "));
+  CHECK_THAT(r.out, Catch::Contains("verification: OK"));
+  auto raw = run("inspect --no-optimize " + path);
+  CHECK_THAT(raw.out, Catch::Contains("BatchNorm"));
+}
+
+TEST_CASE("inspect on a corrupt file exits non-zero with a message naming it") {
+  std::system(("mkdir -p " + dir()).c_str());
+  std::string path = dir() + "/corrupt.mopt";
+  {
+    std::ofstream out(path, std::ios::binary);
+    out << "this is not a graph at all";
+  }
+  auto r = run("inspect " + path);
+  CHECK(r.code != 0);
+  CHECK_THAT(r.out, Catch::Contains("mopt: error:") && Catch::Contains("corrupt.mopt"));
+  auto missing = run("inspect " + dir() + "/missing.mopt");
+  CHECK(missing.code != 0);
+  CHECK_THAT(missing.out, Catch::Contains("missing.mopt"));
+}
+
+TEST_CASE("bench prints stable labels and writes JSON, CSV and a Chrome trace") {
+  auto path = make_graph();
+  std::string json = dir() + "/bench.json", csv = dir() + "/bench.csv", trace = dir() + "/trace.json";
+  auto r = run("bench " + path + " --threads 1 --runs 5 --min-secs 0 --warmup 1 --warmup-min-secs 0 --per-op --json " +
+               json + " --csv " + csv + " --trace " + trace);
+  REQUIRE(r.code == 0);
+  for (const char* label : {"load_ms: ", "first_run_ms: ", "runs: 5", "min_ms: ", "median_ms: ", "mean_ms: ",
+                            "p90_ms: ", "p99_ms: ", "max_ms: ", "std_ms: ", "summary by op type"})
+    CHECK_THAT(r.out, Catch::Contains(label));
+  auto j = nlohmann::json::parse(slurp(json));
+  CHECK(j["runs"] == 5);
+  CHECK(j["latency_ms"]["median"].get<double>() > 0);
+  CHECK(j["per_op"].size() == 2);  // stem (+BN+LeakyReLU folded), dw (+the Add as its residual)
+  auto t = nlohmann::json::parse(slurp(trace));
+  REQUIRE(t["traceEvents"].size() == j["per_op"].size());
+  CHECK(t["traceEvents"][0]["ph"] == "X");
+  CHECK(t["traceEvents"][0]["args"].contains("shape"));
+  CHECK_THAT(slurp(csv), Catch::StartsWith("index,node,op,shape,mean_ms"));
+}
+
+TEST_CASE("bench reads inputs from .npy files and rejects bad ones") {
+  auto path = make_graph();
+  auto bad = run("bench " + path + " --runs 1 --min-secs 0 --warmup-min-secs 0 --input image=" + dir() + "/nope.npy");
+  CHECK(bad.code != 0);
+  CHECK_THAT(bad.out, Catch::Contains("nope.npy"));
+  auto runs0 = run("bench " + path + " --runs 0");
+  CHECK(runs0.code != 0);
+}
