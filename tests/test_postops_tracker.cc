@@ -90,25 +90,28 @@ mopt::TrackerParams params(int window = 3) {
 }  // namespace
 
 TEST_CASE(
-    "embedding tracker: an object hidden for N_T-1 frames keeps its id, hidden for N_T gets a new "
-    "one") {
+    "embedding tracker: an object hidden for up to N_T frames keeps its id, longer gets a new one") {
   mopt::EmbeddingTracker tr(params(3));
   const Obj a{0, kR1, kE1}, b{0, kR2, kE2};
   const auto f0 = step(tr, {a, b});
   CHECK(f0[0] != f0[1]);
-  // b is behind a for 2 frames (not detected), then back: last seen 3 frames ago, inside the
-  // window.
+  // b is behind a for 2 frames (not detected), then back.
   CHECK(step(tr, {a})[0] == f0[0]);
   CHECK(step(tr, {a})[0] == f0[0]);
   const auto f3 = step(tr, {a, Obj{0, kR2, {5.2f, 0, 0, 0}}});
   CHECK(f3[0] == f0[0]);
   CHECK(f3[1] == f0[1]);
-  // Now hidden for 3 frames: last seen 4 frames ago, outside the window: a new id.
+  // Hidden for exactly N_T = 3 frames: still the same id.
   for (int k = 0; k < 3; ++k) CHECK(step(tr, {a})[0] == f0[0]);
   const auto f7 = step(tr, {a, b});
   CHECK(f7[0] == f0[0]);
-  CHECK(f7[1] != f0[1]);
-  CHECK(f7[1] > f0[1]);
+  CHECK(f7[1] == f0[1]);
+  // Hidden for 4 frames: gone longer than N_T, a new id.
+  for (int k = 0; k < 4; ++k) CHECK(step(tr, {a})[0] == f0[0]);
+  const auto f12 = step(tr, {a, b});
+  CHECK(f12[0] == f0[0]);
+  CHECK(f12[1] != f0[1]);
+  CHECK(f12[1] > f0[1]);
 }
 
 TEST_CASE("embedding tracker: classes never swap ids; Hungarian beats greedy") {
@@ -215,8 +218,11 @@ TEST_CASE("mask-IoU tracker: moving objects keep ids, occlusion window, classes,
   CHECK(step(tr, {Obj{0, kR1 + cv::Point(2, 0), {}}})[0] == f0[0]);
   const auto f4 = step(tr, {Obj{0, kR1 + cv::Point(2, 0), {}}, Obj{0, kR2 + cv::Point(2, 0), {}}});
   CHECK(f4 == f0);
-  // Hidden for 3 frames: a new id.
+  // Hidden for N_T = 3 frames: kept; for 4 frames: a new id.
   for (int k = 0; k < 3; ++k) step(tr, {Obj{0, kR1 + cv::Point(2, 0), {}}});
+  const auto f7 = step(tr, {Obj{0, kR1 + cv::Point(2, 0), {}}, Obj{0, kR2 + cv::Point(2, 0), {}}});
+  CHECK(f7 == f0);
+  for (int k = 0; k < 4; ++k) step(tr, {Obj{0, kR1 + cv::Point(2, 0), {}}});
   const auto f8 = step(tr, {Obj{0, kR1 + cv::Point(2, 0), {}}, Obj{0, kR2 + cv::Point(2, 0), {}}});
   CHECK(f8[0] == f0[0]);
   CHECK(f8[1] > f0[1]);

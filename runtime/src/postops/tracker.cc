@@ -108,7 +108,7 @@ const std::vector<int>& EmbeddingTracker::propose(const Detections& dets) {
       if (dets.scores[d] > params_.u_s && dets.classes[d] == c) rows.push_back(d);
     }
     for (int t = 0; t < static_cast<int>(tracks_.size()); ++t) {
-      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window)
+      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window - 1)
         cols.push_back(t);
     }
     if (cols.empty()) continue;
@@ -172,7 +172,7 @@ void EmbeddingTracker::commit(const Detections& dets, FusionResult& fused) {
   // Tracks that can no longer be candidates (last seen before the next frame's window) are dropped.
   tracks_.erase(
       std::remove_if(tracks_.begin(), tracks_.end(),
-                     [&](const Track& t) { return t.last_seen < frame_ - params_.window; }),
+                     [&](const Track& t) { return t.last_seen < frame_ - params_.window - 1; }),
       tracks_.end());
   proposed_.clear();
   paint_track_map(fused);
@@ -236,7 +236,7 @@ void MaskIouTracker::update(const Detections& dets, FusionResult& fused) {
       }
     }
     for (int t = 0; t < static_cast<int>(tracks_.size()); ++t) {
-      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window)
+      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window - 1)
         cols.push_back(t);
     }
     if (cols.empty()) continue;
@@ -294,7 +294,7 @@ void MaskIouTracker::update(const Detections& dets, FusionResult& fused) {
   ++frame_;
   tracks_.erase(
       std::remove_if(tracks_.begin(), tracks_.end(),
-                     [&](const Track& t) { return t.last_seen < frame_ - params_.window; }),
+                     [&](const Track& t) { return t.last_seen < frame_ - params_.window - 1; }),
       tracks_.end());
   paint_track_map(fused);
 }
