@@ -18,8 +18,8 @@ const KernelConfig kReference{Isa::Scalar, true};
 KernelConfig fast(Isa isa) { return KernelConfig{isa, false}; }
 
 // Fails on any NaN and on |a - b| > rel * max|b| + abs.
-void expect_close(const std::vector<float>& a, const std::vector<float>& b, double rel = 1e-5,
-                  double abs = 1e-6) {
+[[maybe_unused]] void expect_close(const std::vector<float>& a, const std::vector<float>& b,
+                                   double rel = 1e-5, double abs = 1e-6) {
   REQUIRE(a.size() == b.size());
   double scale = 0;
   for (float v : b) scale = std::max(scale, static_cast<double>(std::fabs(v)));
