@@ -1,0 +1,103 @@
+// The one-call API: Session + preprocessing + MOPT fusion + track association.
+//
+//   auto model = mopt::Model::load("ptn.mopt");
+//   mopt::Pipeline pipeline(model);
+//   for (const cv::Mat& bgr : frames) {
+//     mopt::PanopticFrame f = pipeline.step(bgr);  // class map, track map, segments
+//   }
+//   pipeline.reset();  // next sequence
+//
+// A Pipeline runs one frame at a time and is not thread-safe; give each thread its own (they can
+// share the Model).
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "mopt/model.h"
+#include "mopt/panoptic.h"
+#include "mopt/postops.h"
+
+namespace mopt {
+
+enum class TrackerKind { Embedding, MaskIou };
+// "embedding" or "mask-iou"; throws mopt::Error otherwise.
+TrackerKind parse_tracker_kind(const std::string& name);
+const char* tracker_kind_name(TrackerKind kind);
+
+// What step() does with an image whose size is not the model's (metadata image_h x image_w).
+enum class SizePolicy {
+  Error,   // throw mopt::Error naming both sizes
+  Resize,  // bilinear resize to the model's size; the frame is scaled back to the image's size
+           // (nearest neighbour on the segments; areas recounted, boxes scaled)
+};
+
+struct PipelineOptions {
+  int num_threads = 0;  // kernel threads; 0 = OpenMP's default
+  TrackerKind tracker = TrackerKind::Embedding;
+  // Post-op parameter overrides, "key=value" with the metadata keys (u_s, u_p, u_a, n_t,
+  // distance_gate, overlap_thr, mask_logit_scale, min_iou). Applied after the graph's params.
+  std::vector<std::string> overrides;
+  SizePolicy size_policy = SizePolicy::Error;
+};
+
+// Wall-clock milliseconds of the last step().
+struct StepTimings {
+  double preprocess_ms = 0;  // colour conversion, normalisation, padding (and resize)
+  double network_ms = 0;     // Session::run
+  double postops_ms = 0;     // fusion + tracking
+};
+
+class Session;
+
+class Pipeline {
+ public:
+  // Throws mopt::Error when the model lacks a standard PanopticTrackNet input/output
+  // (graphs/README.md), e.g. the embedding tracker on a graph without `embeddings`.
+  explicit Pipeline(std::shared_ptr<const Model> model, const PipelineOptions& options = {});
+  ~Pipeline();
+  Pipeline(const Pipeline&) = delete;
+  Pipeline& operator=(const Pipeline&) = delete;
+
+  // One frame: an 8-bit BGR image (CV_8UC3; CV_8UC1 grey and CV_8UC4 BGRA are converted). Camera
+  // graphs only. The returned Mats are the caller's: a later step() never writes into a frame that
+  // is still referenced (buffers are reused only once the caller has let go of them).
+  PanopticFrame step(const cv::Mat& bgr);
+  // The same from a raw 8-bit HWC buffer with 3 channels in `order` (RGB or BGR) and `row_stride`
+  // bytes per row (0 = width * 3).
+  PanopticFrame step(const uint8_t* data, int height, int width, ChannelOrder order,
+                     size_t row_stride = 0);
+  // Starts a new sequence: the tracker forgets its tracks (ids keep counting up).
+  void reset();
+
+  const StepTimings& last_timings() const { return timings_; }
+  const Model& model() const { return *model_; }
+  const PostopsParams& params() const { return params_; }
+  // The model's unpadded input size.
+  int height() const { return height_; }
+  int width() const { return width_; }
+  // The session (e.g. to read a debug output of the last step).
+  Session& session() { return *session_; }
+
+ private:
+  PanopticFrame run_network_and_postops();
+  void resize_back(PanopticFrame& frame, cv::Size size);
+
+  std::shared_ptr<const Model> model_;
+  PipelineOptions options_;
+  PostopsParams params_;
+  std::unique_ptr<Session> session_;
+  std::unique_ptr<Fusion> fusion_;
+  std::unique_ptr<Tracker> tracker_;
+  FusionResult result_;
+  cv::Mat converted_;  // reused for grey/BGRA conversion and resizing
+  cv::Mat resized_segments_;
+  const InputInfo* input_ = nullptr;
+  int height_ = 0, width_ = 0;
+  StepTimings timings_;
+};
+
+}  // namespace mopt

@@ -1,0 +1,229 @@
+#include "io/frame_source.h"
+
+#include <algorithm>
+#include <cctype>
+#include <filesystem>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <set>
+
+#include "mopt/error.h"
+
+namespace fs = std::filesystem;
+
+namespace mopt::io {
+
+namespace {
+
+std::string lower(std::string s) {
+  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+// The last run of digits in the file stem, or -1.
+int64_t number_in_name(const std::string& path) {
+  const std::string stem = fs::path(path).stem().string();
+  int end = static_cast<int>(stem.size()) - 1;
+  while (end >= 0 && !std::isdigit(static_cast<unsigned char>(stem[end]))) --end;
+  if (end < 0) return -1;
+  int begin = end;
+  while (begin > 0 && std::isdigit(static_cast<unsigned char>(stem[begin - 1]))) --begin;
+  if (end - begin + 1 > 15) return -1;
+  return std::stoll(stem.substr(begin, end - begin + 1));
+}
+
+// A list of image files read in order.
+class ImageListSource : public FrameSource {
+ public:
+  ImageListSource(SourceKind kind, std::vector<std::string> files, std::string sequence)
+      : kind_(kind), files_(std::move(files)), sequence_(std::move(sequence)) {
+    // Frame numbers from the names when every file has a distinct one (VKITTI2's rgb_00042.jpg
+    // must pair with classgt_00042.png), else the position.
+    std::set<int64_t> seen;
+    bool ok = true;
+    for (const auto& f : files_) {
+      const int64_t n = number_in_name(f);
+      ok = ok && n >= 0 && seen.insert(n).second;
+      numbers_.push_back(n);
+    }
+    if (!ok)
+      for (size_t i = 0; i < numbers_.size(); ++i) numbers_[i] = static_cast<int64_t>(i);
+  }
+  SourceKind kind() const override { return kind_; }
+  int64_t size() const override { return static_cast<int64_t>(files_.size()); }
+  std::string sequence() const override { return sequence_; }
+  bool next(SourceFrame& frame) override {
+    if (pos_ >= files_.size()) return false;
+    frame.index = static_cast<int64_t>(pos_);
+    frame.number = numbers_[pos_];
+    frame.name = files_[pos_];
+    frame.error.clear();
+    frame.bgr = cv::imread(frame.name, cv::IMREAD_COLOR);
+    if (frame.bgr.empty())
+      frame.error = frame.name + ": cannot read the image (missing, unreadable or not an image)";
+    ++pos_;
+    return true;
+  }
+
+ private:
+  SourceKind kind_;
+  std::vector<std::string> files_;
+  std::vector<int64_t> numbers_;
+  std::string sequence_;
+  size_t pos_ = 0;
+};
+
+class VideoSource : public FrameSource {
+ public:
+  explicit VideoSource(const std::string& path) : path_(path) {
+    if (!cap_.open(path))
+      throw Error(path + ": not an image (by its extension) and not a video OpenCV can open");
+    const double n = cap_.get(cv::CAP_PROP_FRAME_COUNT);
+    size_ = n > 0 ? static_cast<int64_t>(n) : -1;
+  }
+  SourceKind kind() const override { return SourceKind::Video; }
+  int64_t size() const override { return size_; }
+  std::string sequence() const override { return fs::path(path_).stem().string(); }
+  bool next(SourceFrame& frame) override {
+    if (done_) return false;
+    frame.index = frame.number = pos_;
+    frame.name = path_ + "#" + std::to_string(pos_);
+    frame.error.clear();
+    if (!cap_.read(frame.bgr) || frame.bgr.empty()) {
+      done_ = true;
+      // A read failure before the announced end is a broken frame; at the end it is just the end.
+      if (size_ > 0 && pos_ < size_) {
+        frame.error = frame.name + ": cannot decode video frame " + std::to_string(pos_) + " of " +
+                      std::to_string(size_);
+        frame.bgr.release();
+        ++pos_;
+        return true;
+      }
+      return false;
+    }
+    if (frame.bgr.type() != CV_8UC3) {
+      frame.error = frame.name + ": video frame is not 8-bit 3-channel";
+      frame.bgr.release();
+    }
+    ++pos_;
+    return true;
+  }
+
+ private:
+  std::string path_;
+  cv::VideoCapture cap_;
+  int64_t size_ = -1;
+  int64_t pos_ = 0;
+  bool done_ = false;
+};
+
+}  // namespace
+
+bool natural_less(const std::string& a, const std::string& b) {
+  size_t i = 0, j = 0;
+  while (i < a.size() && j < b.size()) {
+    const bool da = std::isdigit(static_cast<unsigned char>(a[i]));
+    const bool db = std::isdigit(static_cast<unsigned char>(b[j]));
+    if (da && db) {
+      size_t ie = i, je = j;
+      while (ie < a.size() && std::isdigit(static_cast<unsigned char>(a[ie]))) ++ie;
+      while (je < b.size() && std::isdigit(static_cast<unsigned char>(b[je]))) ++je;
+      // Compare as numbers without overflow: skip leading zeros, then by length, then digits.
+      size_t is = i, js = j;
+      while (is + 1 < ie && a[is] == '0') ++is;
+      while (js + 1 < je && b[js] == '0') ++js;
+      if (ie - is != je - js) return ie - is < je - js;
+      const int c = a.compare(is, ie - is, b, js, je - js);
+      if (c != 0) return c < 0;
+      i = ie;
+      j = je;
+    } else {
+      if (a[i] != b[j]) return static_cast<unsigned char>(a[i]) < static_cast<unsigned char>(b[j]);
+      ++i;
+      ++j;
+    }
+  }
+  if ((i < a.size()) != (j < b.size())) return j < b.size();
+  return a < b;
+}
+
+bool is_image_file(const std::string& path) {
+  static const std::set<std::string> exts = {".png",  ".jpg",  ".jpeg", ".bmp", ".tif",
+                                             ".tiff", ".webp", ".ppm",  ".pgm", ".pnm"};
+  return exts.count(lower(fs::path(path).extension().string())) != 0;
+}
+
+const char* source_kind_name(SourceKind kind) {
+  switch (kind) {
+    case SourceKind::ImageFolder:
+      return "image folder";
+    case SourceKind::Image:
+      return "image";
+    case SourceKind::Video:
+      return "video";
+    case SourceKind::Vkitti2Scene:
+      return "Virtual KITTI 2 scene";
+  }
+  return "?";
+}
+
+std::vector<std::string> list_images(const std::string& dir) {
+  std::vector<std::string> files;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    std::error_code ec2;
+    if (e.is_regular_file(ec2) && is_image_file(e.path().string()))
+      files.push_back(e.path().string());
+  }
+  if (ec) throw Error(dir + ": cannot list the folder: " + ec.message());
+  std::sort(files.begin(), files.end(), [](const std::string& a, const std::string& b) {
+    return natural_less(fs::path(a).filename().string(), fs::path(b).filename().string());
+  });
+  return files;
+}
+
+std::unique_ptr<FrameSource> open_source(const std::string& path, int camera) {
+  std::error_code ec;
+  if (!fs::exists(path, ec)) throw Error(path + ": no such file or folder");
+  if (fs::is_directory(path, ec)) {
+    const std::string cam = "Camera_" + std::to_string(camera);
+    const fs::path p = fs::path(path);
+    // The variation folder, its frames/ folder, or frames/rgb/Camera_N itself.
+    fs::path rgb;
+    for (const fs::path& c : {p / "frames" / "rgb" / cam, p / "rgb" / cam}) {
+      if (fs::is_directory(c, ec)) {
+        rgb = c;
+        break;
+      }
+    }
+    if (rgb.empty() && p.filename() == cam && p.parent_path().filename() == "rgb") rgb = p;
+    if (!rgb.empty()) {
+      std::vector<std::string> files;
+      for (const auto& f : list_images(rgb.string()))
+        if (fs::path(f).filename().string().rfind("rgb_", 0) == 0) files.push_back(f);
+      if (files.empty())
+        throw Error(rgb.string() + ": a Virtual KITTI 2 camera folder without rgb_*.jpg frames");
+      // Sequence: <scene>/<variation> as in Virtual KITTI 2 (the two folders above frames/).
+      fs::path frames = rgb.parent_path().parent_path();
+      fs::path var = frames.filename() == "frames" ? frames.parent_path() : frames;
+      fs::path abs_var = fs::absolute(var, ec).lexically_normal();
+      std::string seq =
+          abs_var.parent_path().filename().string() + "/" + abs_var.filename().string();
+      return std::make_unique<ImageListSource>(SourceKind::Vkitti2Scene, std::move(files), seq);
+    }
+    auto files = list_images(path);
+    if (files.empty())
+      throw Error(path + ": no images in the folder (and no frames/rgb/" + cam +
+                  "/ of a Virtual KITTI 2 scene)");
+    fs::path abs = fs::absolute(p, ec).lexically_normal();
+    if (abs.filename().empty()) abs = abs.parent_path();
+    return std::make_unique<ImageListSource>(SourceKind::ImageFolder, std::move(files),
+                                             abs.filename().string());
+  }
+  if (is_image_file(path))
+    return std::make_unique<ImageListSource>(SourceKind::Image, std::vector<std::string>{path},
+                                             fs::path(path).stem().string());
+  return std::make_unique<VideoSource>(path);
+}
+
+}  // namespace mopt::io

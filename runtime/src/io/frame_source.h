@@ -1,0 +1,56 @@
+// Input readers of `mopt run`: an image folder (natural sort order), one image, a video file
+// (OpenCV) or a Virtual KITTI 2 scene folder (<scene>/<variation>/frames/rgb/Camera_N/rgb_*.jpg).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <opencv2/videoio.hpp>
+#include <string>
+#include <vector>
+
+namespace mopt::io {
+
+// a < b in natural order: runs of digits compare as numbers ("img2" < "img10"), the rest
+// byte-wise; on a tie the plain byte order decides.
+bool natural_less(const std::string& a, const std::string& b);
+
+// True for the image extensions OpenCV reads here (.png .jpg .jpeg .bmp .tif .tiff .webp .ppm
+// .pgm .pnm; any case).
+bool is_image_file(const std::string& path);
+
+enum class SourceKind { ImageFolder, Image, Video, Vkitti2Scene };
+const char* source_kind_name(SourceKind kind);
+
+struct SourceFrame {
+  int64_t index = 0;   // 0-based position in the input
+  int64_t number = 0;  // frame number: from the file name where every file has a distinct one,
+                       // else the index (see docs/run.md)
+  std::string name;    // the file, or "<video>#<index>"
+  cv::Mat bgr;         // CV_8UC3; empty when `error` is set
+  std::string error;   // why the frame could not be read (names the file)
+};
+
+class FrameSource {
+ public:
+  virtual ~FrameSource() = default;
+  virtual SourceKind kind() const = 0;
+  // Frames in the input, or -1 when unknown (some videos).
+  virtual int64_t size() const = 0;
+  // Fills `frame` and returns true, or returns false at the end. A frame that cannot be decoded
+  // comes back with `error` set (the caller stops or skips it).
+  virtual bool next(SourceFrame& frame) = 0;
+  // The sequence name used for per-sequence outputs (the scene/variation, folder or file stem).
+  virtual std::string sequence() const = 0;
+};
+
+// Opens `path`: a directory is a Virtual KITTI 2 scene if it holds frames/rgb/Camera_<camera>/
+// (or is such a folder or its frames/ folder), else an image folder (images directly inside); a
+// file is an image by its extension, else a video. Throws mopt::Error naming the path when it
+// does not exist, holds no images, or is neither an image nor a video OpenCV can open.
+std::unique_ptr<FrameSource> open_source(const std::string& path, int camera = 0);
+
+// The files of an image list source, in order (for tests and --dry-run style listings).
+std::vector<std::string> list_images(const std::string& dir);
+
+}  // namespace mopt::io

@@ -1,0 +1,229 @@
+#include "io/writers.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "mopt/error.h"
+
+namespace fs = std::filesystem;
+
+namespace mopt::io {
+
+void write_file_atomic(const std::string& path, const std::string& bytes) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw Error(path + ": cannot write (cannot create " + tmp + ")");
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    out.flush();
+    if (!out) {
+      std::remove(tmp.c_str());
+      throw Error(path + ": write failed (disk full?)");
+    }
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    std::remove(tmp.c_str());
+    throw Error(path + ": cannot rename " + tmp + ": " + ec.message());
+  }
+}
+
+void write_image_atomic(const std::string& path, const cv::Mat& image,
+                        const std::vector<int>& params) {
+  std::vector<uchar> buf;
+  const std::string ext = fs::path(path).extension().string();
+  bool ok = false;
+  try {
+    ok = cv::imencode(ext, image, buf, params);
+  } catch (const cv::Exception& e) {
+    throw Error(path + ": cannot encode the image: " + e.what());
+  }
+  if (!ok) throw Error(path + ": cannot encode the image as " + ext);
+  write_file_atomic(path, std::string(buf.begin(), buf.end()));
+}
+
+void check_writable_dir(const std::string& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec || !fs::is_directory(dir))
+    throw Error(dir + ": cannot create the output folder" + (ec ? ": " + ec.message() : ""));
+  const std::string probe = (fs::path(dir) / ".mopt_write_test.tmp").string();
+  {
+    std::ofstream out(probe, std::ios::binary | std::ios::trunc);
+    out << "x";
+    out.flush();
+    if (!out) throw Error(dir + ": the output folder is not writable");
+  }
+  std::remove(probe.c_str());
+}
+
+namespace {
+
+void check_frame(const PanopticFrame& f, const std::string& where) {
+  if (f.class_map.type() != CV_8UC1 || f.track_map.type() != CV_32SC1 ||
+      f.class_map.size() != f.track_map.size())
+    throw Error(where + ": class map must be CV_8UC1 and track map CV_32SC1 of the same size");
+}
+
+}  // namespace
+
+cv::Mat encode_mopt_label(const PanopticFrame& f, const std::string& where) {
+  check_frame(f, where);
+  cv::Mat out(f.class_map.size(), CV_16UC1);
+  int bad_class = -1, bad_track = -1;
+  for (int y = 0; y < out.rows; ++y) {
+    const uint8_t* c = f.class_map.ptr<uint8_t>(y);
+    const int32_t* t = f.track_map.ptr<int32_t>(y);
+    uint16_t* o = out.ptr<uint16_t>(y);
+    for (int x = 0; x < out.cols; ++x) {
+      if (c[x] == kVoidClass) {
+        o[x] = 65535;
+        continue;
+      }
+      // 65 * 1000 > 65535: class ids up to 64 fit.
+      if (c[x] > 64) bad_class = c[x];
+      if (t[x] < 0 || t[x] >= 1000) bad_track = t[x];
+      o[x] = static_cast<uint16_t>(c[x] * 1000 + (t[x] >= 0 && t[x] < 1000 ? t[x] : 0));
+    }
+  }
+  if (bad_class >= 0)
+    throw Error(where + ": class id " + std::to_string(bad_class) +
+                " does not fit the 16-bit label PNG (class*1000+track, classes 0..64)");
+  if (bad_track >= 0)
+    throw Error(where + ": track id " + std::to_string(bad_track) +
+                " does not fit the label PNG (track ids must be < 1000)");
+  return out;
+}
+
+std::vector<int> kitti_mots_classes(const std::vector<std::string>& names,
+                                    const std::vector<bool>& is_thing) {
+  std::vector<int> out(names.size(), 0);
+  int next = 3;
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (i >= is_thing.size() || !is_thing[i]) continue;
+    std::string n = names[i];
+    for (auto& ch : n) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    out[i] = n == "car" ? 1 : (n == "pedestrian" || n == "person") ? 2 : next++;
+  }
+  return out;
+}
+
+cv::Mat encode_kitti_mots_png(const PanopticFrame& f, const std::vector<int>& kitti_class,
+                              const std::string& where) {
+  check_frame(f, where);
+  cv::Mat out(f.class_map.size(), CV_16UC1, cv::Scalar(0));
+  for (int y = 0; y < out.rows; ++y) {
+    const uint8_t* c = f.class_map.ptr<uint8_t>(y);
+    const int32_t* t = f.track_map.ptr<int32_t>(y);
+    uint16_t* o = out.ptr<uint16_t>(y);
+    for (int x = 0; x < out.cols; ++x) {
+      if (c[x] == kVoidClass || t[x] <= 0) continue;
+      if (c[x] >= kitti_class.size() || kitti_class[c[x]] <= 0) continue;
+      if (t[x] >= 1000)
+        throw Error(where + ": track id " + std::to_string(t[x]) +
+                    " does not fit KITTI-MOTS (class*1000+id, ids < 1000)");
+      o[x] = static_cast<uint16_t>(kitti_class[c[x]] * 1000 + t[x]);
+    }
+  }
+  return out;
+}
+
+cv::Scalar track_color(int track_id) {
+  // Hue steps by the golden ratio: neighbouring ids get far-apart hues.
+  const double h = std::fmod(0.1 + 0.618033988749895 * track_id, 1.0) * 180.0;
+  const double s = 200 + 55 * (track_id % 2), v = 230 - 40 * ((track_id / 2) % 2);
+  cv::Mat hsv(1, 1, CV_8UC3, cv::Scalar(h, s, v)), bgr;
+  cv::cvtColor(hsv, bgr, cv::COLOR_HSV2BGR);
+  const cv::Vec3b p = bgr.at<cv::Vec3b>(0, 0);
+  return cv::Scalar(p[0], p[1], p[2]);
+}
+
+cv::Mat render_overlay(const cv::Mat& bgr, const PanopticFrame& f,
+                       const std::vector<std::array<uint8_t, 3>>& class_rgb, double alpha) {
+  check_frame(f, "overlay");
+  if (bgr.size() != f.class_map.size() || bgr.type() != CV_8UC3)
+    throw Error("overlay: image and frame sizes differ");
+  cv::Mat colour(bgr.size(), CV_8UC3);
+  // Per-track colours are looked up once per segment, not per pixel.
+  std::map<int, cv::Vec3b> tcol;
+  for (const auto& s : f.segments)
+    if (s.is_thing && s.track_id > 0) {
+      const cv::Scalar c = track_color(s.track_id);
+      tcol[s.track_id] =
+          cv::Vec3b(static_cast<uchar>(c[0]), static_cast<uchar>(c[1]), static_cast<uchar>(c[2]));
+    }
+  struct Acc {
+    double x = 0, y = 0;
+    int64_t n = 0;
+  };
+  std::map<int, Acc> centre;
+  for (int y = 0; y < bgr.rows; ++y) {
+    const uint8_t* c = f.class_map.ptr<uint8_t>(y);
+    const int32_t* t = f.track_map.ptr<int32_t>(y);
+    cv::Vec3b* o = colour.ptr<cv::Vec3b>(y);
+    for (int x = 0; x < bgr.cols; ++x) {
+      if (t[x] > 0) {
+        auto it = tcol.find(t[x]);
+        o[x] = it != tcol.end() ? it->second : cv::Vec3b(255, 255, 255);
+        Acc& a = centre[t[x]];
+        a.x += x;
+        a.y += y;
+        ++a.n;
+      } else if (c[x] != kVoidClass && c[x] < class_rgb.size()) {
+        const auto& rgb = class_rgb[c[x]];
+        o[x] = cv::Vec3b(rgb[2], rgb[1], rgb[0]);
+      } else {
+        o[x] = cv::Vec3b(0, 0, 0);
+      }
+    }
+  }
+  cv::Mat out;
+  cv::addWeighted(bgr, 1.0 - alpha, colour, alpha, 0.0, out);
+  const double scale = std::max(0.3, std::min(1.0, bgr.rows / 600.0));
+  for (const auto& [id, a] : centre) {
+    const std::string text = std::to_string(id);
+    int base = 0;
+    const cv::Size ts = cv::getTextSize(text, cv::FONT_HERSHEY_SIMPLEX, scale, 1, &base);
+    const cv::Point org(static_cast<int>(a.x / a.n) - ts.width / 2,
+                        static_cast<int>(a.y / a.n) + ts.height / 2);
+    cv::putText(out, text, org, cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar(0, 0, 0), 3,
+                cv::LINE_AA);
+    cv::putText(out, text, org, cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar(255, 255, 255), 1,
+                cv::LINE_AA);
+  }
+  return out;
+}
+
+std::string segments_json(const PanopticFrame& f, const SegmentsInfo& info) {
+  nlohmann::json j;
+  j["frame"] = info.frame;
+  j["source"] = info.source;
+  j["height"] = f.class_map.rows;
+  j["width"] = f.class_map.cols;
+  nlohmann::json segs = nlohmann::json::array();
+  for (const auto& s : f.segments) {
+    nlohmann::json e;
+    e["id"] = s.class_id * 1000 + s.track_id;
+    e["class_id"] = s.class_id;
+    e["class"] = s.class_id >= 0 && static_cast<size_t>(s.class_id) < info.class_names.size()
+                     ? info.class_names[s.class_id]
+                     : std::string();
+    e["track_id"] = s.track_id;
+    e["is_thing"] = s.is_thing;
+    e["score"] = s.score;
+    e["box"] = {s.box.x, s.box.y, s.box.x + s.box.width, s.box.y + s.box.height};
+    e["area"] = s.area;
+    segs.push_back(std::move(e));
+  }
+  j["segments"] = std::move(segs);
+  return j.dump(1) + "\n";
+}
+
+}  // namespace mopt::io

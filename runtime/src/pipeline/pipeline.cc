@@ -1,0 +1,240 @@
+#include "mopt/pipeline.h"
+
+#include <chrono>
+#include <opencv2/imgproc.hpp>
+
+#include "mopt/error.h"
+#include "mopt/session.h"
+#include "pipeline/preprocess.h"
+
+namespace mopt {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+std::string size_str(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
+
+// The caller may still hold the Mats of the previous frame: then give Fusion fresh ones to fill.
+void detach_if_shared(cv::Mat& m) {
+  if (m.u && m.u->refcount > 1) m.release();
+}
+
+}  // namespace
+
+TrackerKind parse_tracker_kind(const std::string& name) {
+  if (name == "embedding") return TrackerKind::Embedding;
+  if (name == "mask-iou") return TrackerKind::MaskIou;
+  throw Error("unknown tracker '" + name + "' (embedding, mask-iou)");
+}
+
+const char* tracker_kind_name(TrackerKind kind) {
+  return kind == TrackerKind::Embedding ? "embedding" : "mask-iou";
+}
+
+Pipeline::Pipeline(std::shared_ptr<const Model> model, const PipelineOptions& options)
+    : model_(std::move(model)), options_(options) {
+  if (!model_) throw Error("Pipeline: null model");
+  const ModelInfo& info = model_->info();
+  const std::string where = info.path.empty() ? info.name : info.path;
+  for (const auto& in : info.inputs)
+    if (in.name == "image") input_ = &in;
+  if (!input_) throw Error(where + ": no input named 'image' (not a PanopticTrackNet graph?)");
+  if (input_->shape.size() != 4)
+    throw Error(where + ": input 'image' " + shape_to_string(input_->shape) + " is not NHWC");
+  height_ = input_->image_h > 0 ? input_->image_h : static_cast<int>(input_->shape[1]);
+  width_ = input_->image_w > 0 ? input_->image_w : static_cast<int>(input_->shape[2]);
+
+  std::vector<std::string> need = {"semantic_logits", "det_boxes", "det_scores", "det_classes",
+                                   "mask_logits"};
+  if (options_.tracker == TrackerKind::Embedding) need.push_back("embeddings");
+  for (const auto& name : need) {
+    bool found = false;
+    for (const auto& out : info.outputs) found = found || out.name == name;
+    if (!found)
+      throw Error(where + ": no output '" + name + "'" +
+                  (name == "embeddings"
+                       ? " (the embedding tracker needs it; try the mask-iou tracker)"
+                       : std::string(" (not a PanopticTrackNet graph?)")));
+  }
+
+  // Post-op parameters: defaults, then the graph's metadata, then the caller's overrides.
+  std::map<std::string, double> values;
+  for (const auto& [key, value] : info.params) {
+    if (const double* d = std::get_if<double>(&value)) values[key] = *d;
+    if (const int64_t* i = std::get_if<int64_t>(&value)) values[key] = static_cast<double>(*i);
+  }
+  apply_postops_params(params_, values);
+  params_.fusion.num_stuff = info.num_stuff();
+  params_.fusion.num_thing = info.num_thing();
+  for (const auto& o : options_.overrides) apply_postops_override(params_, o);
+
+  SessionOptions so;
+  so.num_threads = options_.num_threads;
+  session_ = std::make_unique<Session>(model_, so);
+  fusion_ = std::make_unique<Fusion>(params_.fusion);
+  if (options_.tracker == TrackerKind::Embedding)
+    tracker_ = std::make_unique<EmbeddingTracker>(params_.tracker);
+  else
+    tracker_ = std::make_unique<MaskIouTracker>(params_.tracker);
+}
+
+Pipeline::~Pipeline() = default;
+
+void Pipeline::reset() { tracker_->reset(); }
+
+PanopticFrame Pipeline::step(const cv::Mat& image) {
+  const auto t0 = Clock::now();
+  const ModelInfo& info = model_->info();
+  if (info.modality == Modality::Lidar)
+    throw Error(info.path + ": a LiDAR graph (input 'image' " + shape_to_string(input_->shape) +
+                ", range images) cannot take a camera image");
+  if (image.empty()) throw Error("Pipeline::step: empty image");
+  if (image.depth() != CV_8U)
+    throw Error("Pipeline::step: expected an 8-bit image, got depth " +
+                std::to_string(image.depth()));
+  const cv::Mat* src = &image;
+  if (image.channels() == 1 || image.channels() == 4) {
+    cv::cvtColor(image, converted_,
+                 image.channels() == 1 ? cv::COLOR_GRAY2BGR : cv::COLOR_BGRA2BGR);
+    src = &converted_;
+  } else if (image.channels() != 3) {
+    throw Error("Pipeline::step: expected 1, 3 or 4 channels, got " +
+                std::to_string(image.channels()));
+  }
+  if (src->rows != height_ || src->cols != width_) {
+    if (options_.size_policy == SizePolicy::Error)
+      throw Error("Pipeline::step: image " + size_str(src->cols, src->rows) +
+                  " is not the model's input size " + size_str(width_, height_));
+    const cv::Size original = src->size();
+    cv::Mat resized;
+    cv::resize(*src, resized, cv::Size(width_, height_), 0, 0, cv::INTER_LINEAR);
+    converted_ = resized;
+    preprocess_image(converted_.data, height_, width_, converted_.step[0], ChannelOrder::BGR,
+                     *input_, session_->input_data("image"));
+    timings_.preprocess_ms = ms_since(t0);
+    PanopticFrame f = run_network_and_postops();
+    const auto t1 = Clock::now();
+    resize_back(f, original);
+    timings_.postops_ms += ms_since(t1);
+    return f;
+  }
+  preprocess_image(src->data, src->rows, src->cols, src->step[0], ChannelOrder::BGR, *input_,
+                   session_->input_data("image"));
+  timings_.preprocess_ms = ms_since(t0);
+  return run_network_and_postops();
+}
+
+void Pipeline::resize_back(PanopticFrame& f, cv::Size size) {
+  // Nearest-neighbour on the segment map keeps every pixel's segment whole; areas are recounted
+  // and boxes scaled.
+  cv::resize(result_.segment_map, resized_segments_, size, 0, 0, cv::INTER_NEAREST);
+  PanopticFrame out;
+  out.class_map.create(size, CV_8UC1);
+  out.track_map.create(size, CV_32SC1);
+  out.segments = f.segments;
+  for (auto& s : out.segments) s.area = 0;
+  const int n = static_cast<int>(out.segments.size());
+  for (int y = 0; y < size.height; ++y) {
+    const int32_t* sm = resized_segments_.ptr<int32_t>(y);
+    uint8_t* c = out.class_map.ptr<uint8_t>(y);
+    int32_t* t = out.track_map.ptr<int32_t>(y);
+    for (int x = 0; x < size.width; ++x) {
+      const int k = sm[x];
+      if (k < 0 || k >= n) {
+        c[x] = kVoidClass;
+        t[x] = 0;
+        continue;
+      }
+      Segment& s = out.segments[k];
+      c[x] = static_cast<uint8_t>(s.class_id);
+      t[x] = s.is_thing ? s.track_id : 0;
+      ++s.area;
+    }
+  }
+  const float sx = static_cast<float>(size.width) / width_;
+  const float sy = static_cast<float>(size.height) / height_;
+  for (auto& s : out.segments)
+    s.box = cv::Rect2f(s.box.x * sx, s.box.y * sy, s.box.width * sx, s.box.height * sy);
+  f = std::move(out);
+}
+
+PanopticFrame Pipeline::step(const uint8_t* data, int height, int width, ChannelOrder order,
+                             size_t row_stride) {
+  if (!data) throw Error("Pipeline::step: null buffer");
+  if (order != ChannelOrder::RGB && order != ChannelOrder::BGR)
+    throw Error("Pipeline::step: a raw buffer must be RGB or BGR");
+  if (height <= 0 || width <= 0)
+    throw Error("Pipeline::step: bad buffer size " + size_str(width, height));
+  const size_t stride = row_stride ? row_stride : static_cast<size_t>(width) * 3;
+  if (stride < static_cast<size_t>(width) * 3)
+    throw Error("Pipeline::step: row stride " + std::to_string(stride) + " < width * 3");
+  if (order == ChannelOrder::BGR || height != height_ || width != width_) {
+    // Wrap without copying; the Mat path handles resizing.
+    const cv::Mat wrapped(height, width, CV_8UC3, const_cast<uint8_t*>(data), stride);
+    if (order == ChannelOrder::BGR) return step(wrapped);
+    cv::Mat bgr;
+    cv::cvtColor(wrapped, bgr, cv::COLOR_RGB2BGR);
+    return step(bgr);
+  }
+  const auto t0 = Clock::now();
+  if (model_->info().modality == Modality::Lidar)
+    throw Error(model_->info().path + ": a LiDAR graph cannot take a camera image");
+  preprocess_image(data, height, width, stride, order, *input_, session_->input_data("image"));
+  timings_.preprocess_ms = ms_since(t0);
+  return run_network_and_postops();
+}
+
+PanopticFrame Pipeline::run_network_and_postops() {
+  auto t0 = Clock::now();
+  session_->run();
+  timings_.network_ms = ms_since(t0);
+
+  t0 = Clock::now();
+  const TensorView sem = session_->output("semantic_logits");
+  const TensorView boxes = session_->output("det_boxes");
+  const TensorView scores = session_->output("det_scores");
+  const TensorView classes = session_->output("det_classes");
+  const TensorView masks = session_->output("mask_logits");
+  const std::string& path = model_->info().path;
+  if (sem.shape.size() != 4 || sem.shape[1] < height_ || sem.shape[2] < width_)
+    throw Error(path + ": semantic_logits " + shape_to_string(sem.shape) +
+                " smaller than the input size " + size_str(width_, height_));
+  if (classes.dtype != DType::I32) throw Error(path + ": det_classes is not int32");
+  Detections dets;
+  dets.count = static_cast<int>(scores.shape.empty() ? 0 : scores.shape[0]);
+  if (boxes.shape.empty() || boxes.shape[0] != dets.count || classes.shape.empty() ||
+      classes.shape[0] != dets.count || masks.shape.empty() || masks.shape[0] != dets.count)
+    throw Error(path + ": detection outputs disagree on the count (" +
+                shape_to_string(boxes.shape) + ", " + shape_to_string(scores.shape) + ", " +
+                shape_to_string(classes.shape) + ", " + shape_to_string(masks.shape) + ")");
+  dets.boxes = boxes.f32();
+  dets.scores = scores.f32();
+  dets.classes = classes.i32();
+  dets.mask_logits = masks.f32();
+  if (options_.tracker == TrackerKind::Embedding) {
+    const TensorView emb = session_->output("embeddings");
+    if (emb.shape.size() != 2 || emb.shape[0] != dets.count)
+      throw Error(path + ": embeddings " + shape_to_string(emb.shape) + " do not match " +
+                  std::to_string(dets.count) + " detections");
+    dets.embeddings = emb.f32();
+    dets.embedding_dim = static_cast<int>(emb.shape[1]);
+  }
+  SemanticLogits logits;
+  logits.data = sem.f32();
+  logits.height = static_cast<int>(sem.shape[1]);
+  logits.width = static_cast<int>(sem.shape[2]);
+  logits.channels = static_cast<int>(sem.shape[3]);
+
+  detach_if_shared(result_.frame.class_map);
+  detach_if_shared(result_.frame.track_map);
+  fusion_->run(logits, height_, width_, dets, result_);
+  tracker_->update(dets, result_);
+  timings_.postops_ms = ms_since(t0);
+  return result_.frame;
+}
+
+}  // namespace mopt
