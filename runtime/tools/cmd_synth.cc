@@ -1,4 +1,5 @@
 // `mopt synth`: procedural driving sequences in the Virtual KITTI 2 layout (docs/synth.md).
+#include <algorithm>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -10,7 +11,8 @@
 namespace {
 
 std::function<int()> setup_synth(CLI::App& app) {
-  auto* cmd = app.add_subcommand("synth", "Write procedural driving sequences in the Virtual KITTI 2 layout");
+  auto* cmd = app.add_subcommand(
+      "synth", "Write procedural driving sequences in the Virtual KITTI 2 layout");
   struct Args {
     std::string out;
     std::string size = "1242x375";
@@ -22,7 +24,8 @@ std::function<int()> setup_synth(CLI::App& app) {
   cmd->add_option("--sequences", a->opt.sequences, "Number of sequences (Scene01, Scene02, ...)")
       ->capture_default_str();
   cmd->add_option("--frames", a->opt.frames, "Frames per sequence")->capture_default_str();
-  cmd->add_option("--seed", a->opt.seed, "Random seed (same seed, same bytes)")->capture_default_str();
+  cmd->add_option("--seed", a->opt.seed, "Random seed (same seed, same bytes)")
+      ->capture_default_str();
   cmd->add_option("--size", a->size, "Image size WIDTHxHEIGHT")->capture_default_str();
   cmd->add_flag("--png", a->opt.png, "Write rgb as lossless PNG instead of JPEG quality 95");
   cmd->add_flag("--no-ego-motion", a->no_ego, "Keep the camera still");
@@ -32,9 +35,13 @@ std::function<int()> setup_synth(CLI::App& app) {
     a->opt.height = size.height;
     a->opt.ego_motion = !a->no_ego;
     mopt::synth::SynthStats st = mopt::synth::write_synthetic_dataset(a->out, a->opt);
-    std::printf("synth: wrote %d sequences, %d frames (%dx%d) to %s in %.2f s (%.1f frames/s; render only %.1f frames/s)\n",
-                st.sequences, st.frames, size.width, size.height, a->out.c_str(), st.total_seconds,
-                st.frames / std::max(1e-9, st.total_seconds), st.frames / std::max(1e-9, st.render_seconds));
+    std::printf(
+        "synth: wrote %d sequences, %d frames (%dx%d) to %s in %.2f s: %.1f frames/s wall, %.1f "
+        "frames/s "
+        "per CPU second, render only %.1f frames/s\n",
+        st.sequences, st.frames, size.width, size.height, a->out.c_str(), st.total_seconds,
+        st.frames / std::max(1e-9, st.total_seconds), st.frames / std::max(1e-9, st.cpu_seconds),
+        st.frames / std::max(1e-9, st.render_seconds));
     return 0;
   };
 }

@@ -1,23 +1,23 @@
 // Procedural Virtual-KITTI-2-style sequences. See synth.h and docs/synth.md.
 //
-// World model: a pinhole camera 1.6 m above a flat ground (X right, Y up, Z forward). A main road runs away
-// from the camera to the vanishing point; a 4-lane cross street lies across it at 9..25 m. Vehicles drive
-// along the cross-street lanes (so they enter and leave at the image sides), drawn as side-view silhouettes
-// scaled by f/Z. Stuff is drawn as world-space polygons projected every frame, so ego motion (forward
-// travel, yaw and pitch wobble) moves everything consistently. Labels are drawn with LINE_8 fills into the
-// class and instance maps at the same time as the rgb, far to near, so they are exact and only visible
-// pixels carry an instance id.
+// World model: a pinhole camera 1.6 m above a flat ground (X right, Y up, Z forward). A main road
+// runs away from the camera to the vanishing point; a 4-lane cross street lies across it at 9..25
+// m. Vehicles drive along the cross-street lanes (so they enter and leave at the image sides),
+// drawn as side-view silhouettes scaled by f/Z. Stuff is drawn as world-space polygons projected
+// every frame, so ego motion (forward travel, yaw and pitch wobble) moves everything consistently.
+// Labels are drawn with LINE_8 fills into the class and instance maps at the same time as the rgb,
+// far to near, so they are exact and only visible pixels carry an instance id.
 #include "io/synth.h"
-
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <random>
 #include <sstream>
 
@@ -61,8 +61,8 @@ uint64_t splitmix64(uint64_t x) {
   return x ^ (x >> 31);
 }
 
-// mt19937_64's output sequence is fixed by the standard; the transforms below are ours, so the same seed
-// gives the same scene with any standard library.
+// mt19937_64's output sequence is fixed by the standard; the transforms below are ours, so the same
+// seed gives the same scene with any standard library.
 class Rng {
  public:
   explicit Rng(uint64_t seed) : gen_(seed) {}
@@ -87,7 +87,8 @@ class Rng {
 
 cv::Scalar rgb(double r, double g, double b) { return cv::Scalar(b, g, r); }
 cv::Scalar scale_color(const cv::Scalar& c, double k) {
-  return cv::Scalar(std::min(255.0, c[0] * k), std::min(255.0, c[1] * k), std::min(255.0, c[2] * k));
+  return cv::Scalar(std::min(255.0, c[0] * k), std::min(255.0, c[1] * k),
+                    std::min(255.0, c[2] * k));
 }
 cv::Scalar mix(const cv::Scalar& a, const cv::Scalar& b, double t) {
   return cv::Scalar(a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t);
@@ -108,8 +109,9 @@ struct Canvas {
   static cv::Point fixed(const cv::Point2d& p) {
     // Clamp far-off-screen points: fill functions work in int with kShift fractional bits.
     constexpr double kLimit = 1 << 26;
-    return cv::Point(static_cast<int>(std::lround(std::clamp(p.x * (1 << kShift), -kLimit, kLimit))),
-                     static_cast<int>(std::lround(std::clamp(p.y * (1 << kShift), -kLimit, kLimit))));
+    return cv::Point(
+        static_cast<int>(std::lround(std::clamp(p.x * (1 << kShift), -kLimit, kLimit))),
+        static_cast<int>(std::lround(std::clamp(p.y * (1 << kShift), -kLimit, kLimit))));
   }
   void poly(const std::vector<cv::Point2d>& pts, const cv::Scalar& color, int class_id, int id,
             bool label) {
@@ -124,8 +126,8 @@ struct Canvas {
       cv::fillPoly(inst, &data, &n, 1, cv::Scalar(id), cv::LINE_8, kShift);
     }
   }
-  void ellipse(const cv::Point2d& c, double rx, double ry, const cv::Scalar& color, int class_id, int id,
-               bool label) {
+  void ellipse(const cv::Point2d& c, double rx, double ry, const cv::Scalar& color, int class_id,
+               int id, bool label) {
     if (rx < 0.3 || ry < 0.3) return;
     cv::Point pc = fixed(c);
     cv::Size axes(static_cast<int>(std::lround(std::min(rx, 1e6) * (1 << kShift))),
@@ -157,7 +159,8 @@ struct Group {
   std::vector<Prim> prims;
 };
 
-// A vehicle part in local side-view coordinates: lx from rear (0) to front (L), ly up from the ground.
+// A vehicle part in local side-view coordinates: lx from rear (0) to front (L), ly up from the
+// ground.
 struct Part {
   bool is_circle = false;
   std::vector<cv::Point2d> pts;
@@ -190,7 +193,7 @@ struct Placement {
   cv::Rect2d box;
 };
 
-const char* const kColorNames[] = {"White", "Black", "Silver", "Grey", "Red",
+const char* const kColorNames[] = {"White", "Black", "Silver", "Grey",   "Red",
                                    "Blue",  "Green", "Yellow", "Orange", "Brown"};
 const double kColorRgb[][3] = {{232, 232, 228}, {26, 26, 30},  {176, 179, 184}, {108, 110, 114},
                                {168, 28, 30},   {32, 62, 150}, {34, 96, 52},    {222, 182, 40},
@@ -217,7 +220,8 @@ struct SynthSequence::Impl {
   double lane_z[kLanes] = {};
   // Appearance.
   cv::Scalar sky_top, sky_horizon, haze, terrain_color;
-  double fog_distance = 300, brightness = 1, gain[3] = {1, 1, 1}, flicker_amp = 0, flicker_period = 1;
+  double fog_distance = 300, brightness = 1, gain[3] = {1, 1, 1}, flicker_amp = 0,
+         flicker_period = 1;
   double sun = 0.15;  // how much lighter vehicle tops are than their lower bodies
   std::vector<std::pair<cv::Point2d, cv::Point2d>> clouds;  // (centre offset from (cx0, 0), radii)
   std::vector<cv::Scalar> cloud_colors;
@@ -229,12 +233,14 @@ struct SynthSequence::Impl {
   SynthOcclusion occlusion;
   bool has_occlusion = false;
 
-  cv::Mat texture;  // CV_32F, H x (W + 2 pad): smooth per-sequence texture, shifted with the camera yaw
+  cv::Mat
+      texture;  // CV_32F, H x (W + 2 pad): smooth per-sequence texture, shifted with the camera yaw
   int tex_pad = 0;
-  cv::Mat noise;    // CV_16S, (H + 16) x (3 (W + 16)): per-pixel noise, offset randomly per frame
+  cv::Mat noise;  // CV_16S, (H + 16) x (3 (W + 16)): per-pixel noise, offset randomly per frame
   float class_texture[256] = {};
 
-  // -- camera ----------------------------------------------------------------------------------------
+  // -- camera
+  // ----------------------------------------------------------------------------------------
   View view(double t) const {
     View v;
     v.e = ego_speed * t;
@@ -265,7 +271,8 @@ struct SynthSequence::Impl {
     return b.x + b.width > 0 && b.x < W && b.y + b.height > 0 && b.y < H;
   }
 
-  // -- construction --------------------------------------------------------------------------------
+  // -- construction
+  // --------------------------------------------------------------------------------
   void init(const SynthOptions& options, int idx) {
     validate_options(options);
     opt = options;
@@ -342,8 +349,8 @@ struct SynthSequence::Impl {
     return mix(c, haze, 1.0 - std::exp(-std::max(0.0, depth) / fog_distance));
   }
 
-  static Prim ground_quad(double x0, double z0, double x1, double z1, double x2, double z2, double x3,
-                          double z3, const cv::Scalar& c, uint8_t cls, bool label) {
+  static Prim ground_quad(double x0, double z0, double x1, double z1, double x2, double z2,
+                          double x3, double z3, const cv::Scalar& c, uint8_t cls, bool label) {
     Prim p;
     p.pts = {{x0, 0, z0}, {x1, 0, z1}, {x2, 0, z2}, {x3, 0, z3}};
     p.color = c;
@@ -352,8 +359,8 @@ struct SynthSequence::Impl {
     return p;
   }
   // A rectangle in a vertical plane from (xa, za) to (xb, zb) on the ground, heights y0..y1.
-  static Prim wall(double xa, double za, double xb, double zb, double y0, double y1, const cv::Scalar& c,
-                   uint8_t cls, bool label) {
+  static Prim wall(double xa, double za, double xb, double zb, double y0, double y1,
+                   const cv::Scalar& c, uint8_t cls, bool label) {
     Prim p;
     p.pts = {{xa, y0, za}, {xb, y0, zb}, {xb, y1, zb}, {xa, y1, za}};
     p.color = c;
@@ -361,8 +368,8 @@ struct SynthSequence::Impl {
     p.label = label;
     return p;
   }
-  static Prim blob(double x, double y, double z, double rx, double ry, const cv::Scalar& c, uint8_t cls,
-                   bool label) {
+  static Prim blob(double x, double y, double z, double rx, double ry, const cv::Scalar& c,
+                   uint8_t cls, bool label) {
     Prim p;
     p.is_ellipse = true;
     p.center = {x, y, z};
@@ -382,8 +389,8 @@ struct SynthSequence::Impl {
     if (lamp) {  // street-lamp arm and head, part of the pole
       double s = x < 0 ? 1 : -1;
       g.prims.push_back(wall(x, z, x + s * 1.4, z, height - 0.12, height, pc, kPole, true));
-      g.prims.push_back(wall(x + s * 1.1, z, x + s * 1.6, z, height - 0.25, height - 0.05, pc, kPole,
-                             true));
+      g.prims.push_back(
+          wall(x + s * 1.1, z, x + s * 1.6, z, height - 0.25, height - 0.05, pc, kPole, true));
     }
   }
   void add_sign(Group& g, Rng& r, double x, double z, double y) {
@@ -411,9 +418,10 @@ struct SynthSequence::Impl {
       q.label = false;
       g.prims.push_back(q);
     } else {
-      g.prims.push_back(wall(x - s, z, x + s, z, y - 0.7 * s, y + 0.7 * s, face, kTrafficSign, true));
       g.prims.push_back(
-          wall(x - 0.6 * s, z, x + 0.6 * s, z, y - 0.15 * s, y + 0.15 * s, inner, kTrafficSign, false));
+          wall(x - s, z, x + s, z, y - 0.7 * s, y + 0.7 * s, face, kTrafficSign, true));
+      g.prims.push_back(wall(x - 0.6 * s, z, x + 0.6 * s, z, y - 0.15 * s, y + 0.15 * s, inner,
+                             kTrafficSign, false));
     }
   }
   void add_traffic_light(Group& g, Rng& r, double x, double z) {
@@ -438,7 +446,8 @@ struct SynthSequence::Impl {
     for (int i = 0; i <= posts && posts > 0; ++i) {
       double t = static_cast<double>(i) / posts;
       double x = xa + (xb - xa) * t, z = za + (zb - za) * t;
-      g.prims.push_back(wall(x - 0.06, z, x + 0.06, z, 0, 0.72, scale_color(c, 0.7), kGuardRail, true));
+      g.prims.push_back(
+          wall(x - 0.06, z, x + 0.06, z, 0, 0.72, scale_color(c, 0.7), kGuardRail, true));
     }
   }
   void add_tree(Group& g, Rng& r, double x, double z) {
@@ -448,17 +457,18 @@ struct SynthSequence::Impl {
     cv::Scalar cc = fogged(jitter(r, rgb(40, 100, 38), 0.2), z);
     g.prims.push_back(wall(x - 0.16, z, x + 0.16, z, 0, trunk + 0.5 * ry, tc, kTree, true));
     g.prims.push_back(blob(x, trunk + ry, z, rx, ry, cc, kTree, true));
-    g.prims.push_back(
-        blob(x - 0.3 * rx, trunk + 1.2 * ry, z, 0.45 * rx, 0.4 * ry, scale_color(cc, 1.2), kTree, false));
-    g.prims.push_back(
-        blob(x + 0.35 * rx, trunk + 0.7 * ry, z, 0.4 * rx, 0.35 * ry, scale_color(cc, 0.8), kTree, false));
+    g.prims.push_back(blob(x - 0.3 * rx, trunk + 1.2 * ry, z, 0.45 * rx, 0.4 * ry,
+                           scale_color(cc, 1.2), kTree, false));
+    g.prims.push_back(blob(x + 0.35 * rx, trunk + 0.7 * ry, z, 0.4 * rx, 0.35 * ry,
+                           scale_color(cc, 0.8), kTree, false));
   }
   void add_hedge(Group& g, Rng& r, double xa, double xb, double z) {
     double h = r.uniform(0.8, 1.5);
     cv::Scalar c = fogged(jitter(r, rgb(70, 135, 45), 0.15), z);
     g.prims.push_back(wall(xa, z, xb, z, 0, h, c, kVegetation, true));
     for (double x = xa + 0.5; x < xb - 0.3; x += r.uniform(0.8, 1.6))
-      g.prims.push_back(blob(x, h, z, r.uniform(0.4, 0.8), r.uniform(0.2, 0.4), c, kVegetation, true));
+      g.prims.push_back(
+          blob(x, h, z, r.uniform(0.4, 0.8), r.uniform(0.2, 0.4), c, kVegetation, true));
   }
   void add_building(Group& g, Rng& r, double xa, double xb, double z) {
     static const double kFacades[][3] = {{200, 190, 170}, {150, 150, 155}, {160, 90, 70},
@@ -482,30 +492,32 @@ struct SynthSequence::Impl {
     cv::Scalar marking = rgb(215, 215, 205);
     const double far = 3000;
     // Ground, drawn first (everything else stands on it).
-    ground.push_back(ground_quad(-road_half, kMinDepth, road_half, kMinDepth, road_half, far, -road_half,
-                                 far, road_far, kRoad, true));
-    ground.push_back(ground_quad(-road_half, kMinDepth, road_half, kMinDepth, road_half, 60, -road_half,
-                                 60, road, kRoad, true));
+    ground.push_back(ground_quad(-road_half, kMinDepth, road_half, kMinDepth, road_half, far,
+                                 -road_half, far, road_far, kRoad, true));
+    ground.push_back(ground_quad(-road_half, kMinDepth, road_half, kMinDepth, road_half, 60,
+                                 -road_half, 60, road, kRoad, true));
     for (int s = -1; s <= 1; s += 2) {  // near verges: grass or dirt
       bool grass = r.chance(0.5);
       cv::Scalar c = grass ? jitter(r, rgb(80, 130, 50), 0.12) : terrain_color;
       double xi = s * (road_half + r.uniform(0.0, 0.8)), xo = s * 120.0;
       ground.push_back(ground_quad(xi, kMinDepth, xo, kMinDepth, xo, cross_z(cross_near, xo), xi,
-                                   cross_z(cross_near, xi), c, grass ? kVegetation : kTerrain, true));
+                                   cross_z(cross_near, xi), c, grass ? kVegetation : kTerrain,
+                                   true));
       if (r.chance(0.5)) {  // far-side lawn between the cross street and the buildings
         double xa = s * (road_half + 1.5);
         cv::Scalar lc = fogged(jitter(r, rgb(85, 135, 55), 0.12), cross_far + 3);
         double z0 = cross_far + 1.0, z1 = cross_far + r.uniform(2.5, 4.5);
-        ground.push_back(ground_quad(xa, cross_z(z0, xa), xo, cross_z(z0, xo), xo, cross_z(z1, xo), xa,
-                                     cross_z(z1, xa), lc, kVegetation, true));
+        ground.push_back(ground_quad(xa, cross_z(z0, xa), xo, cross_z(z0, xo), xo, cross_z(z1, xo),
+                                     xa, cross_z(z1, xa), lc, kVegetation, true));
       }
     }
-    ground.push_back(ground_quad(-120, cross_z(cross_near, -120), 120, cross_z(cross_near, 120), 120,
-                                 cross_z(cross_far, 120), -120, cross_z(cross_far, -120), road, kRoad,
-                                 true));
+    ground.push_back(ground_quad(-120, cross_z(cross_near, -120), 120, cross_z(cross_near, 120),
+                                 120, cross_z(cross_far, 120), -120, cross_z(cross_far, -120), road,
+                                 kRoad, true));
     // Markings (rgb only): main-road centre dashes and cross-street lane dashes.
     for (double z = 2.0; z < cross_near - 2.0; z += 8.0)
-      ground.push_back(ground_quad(-0.08, z, 0.08, z, 0.08, z + 3, -0.08, z + 3, marking, kRoad, false));
+      ground.push_back(
+          ground_quad(-0.08, z, 0.08, z, 0.08, z + 3, -0.08, z + 3, marking, kRoad, false));
     for (double z = cross_far + 2.0; z < 150; z += 9.0)
       ground.push_back(ground_quad(-0.08, z, 0.08, z, 0.08, z + 3, -0.08, z + 3, fogged(marking, z),
                                    kRoad, false));
@@ -537,7 +549,8 @@ struct SynthSequence::Impl {
         add_hedge(g, r, std::min(inner, outer), std::max(inner, outer), zh);
         groups.push_back(std::move(g));
       }
-      for (double x = s * (road_half + r.uniform(1.5, 4.0)); std::abs(x) < 70; x += s * r.uniform(12, 28)) {
+      for (double x = s * (road_half + r.uniform(1.5, 4.0)); std::abs(x) < 70;
+           x += s * r.uniform(12, 28)) {
         Group g;
         double z = cross_z(cross_far + 1.2, x);
         g.depth = z;
@@ -545,7 +558,8 @@ struct SynthSequence::Impl {
         if (r.chance(0.4)) add_sign(g, r, x, z - 0.05, r.uniform(2.2, 2.8));
         groups.push_back(std::move(g));
       }
-      for (double x = s * (road_half + r.uniform(2, 6)); std::abs(x) < 80; x += s * r.uniform(6, 16)) {
+      for (double x = s * (road_half + r.uniform(2, 6)); std::abs(x) < 80;
+           x += s * r.uniform(6, 16)) {
         if (!r.chance(0.6)) continue;
         Group g;
         double z = cross_z(cross_far + r.uniform(2.5, 4.0), x);
@@ -560,7 +574,8 @@ struct SynthSequence::Impl {
         double w = r.uniform(0.8, 2.5), h = r.uniform(1.0, 2.2);
         cv::Scalar c = fogged(jitter(r, rgb(90, 100, 90), 0.25), z);
         g.prims.push_back(wall(x - w / 2, z, x + w / 2, z, 0, h, c, kMisc, true));
-        g.prims.push_back(wall(x - w / 2, z, x + w / 2, z, h - 0.15, h, scale_color(c, 0.7), kMisc, false));
+        g.prims.push_back(
+            wall(x - w / 2, z, x + w / 2, z, h - 0.15, h, scale_color(c, 0.7), kMisc, false));
         groups.push_back(std::move(g));
       }
       double x = s * (road_half + r.uniform(3, 6));
@@ -598,7 +613,8 @@ struct SynthSequence::Impl {
       }
       if (r.chance(0.6)) {
         Group g;
-        double x = s * (road_half + r.uniform(1.5, 2.5)), z = cross_z(cross_near, x) - r.uniform(2, 3.5);
+        double x = s * (road_half + r.uniform(1.5, 2.5)),
+               z = cross_z(cross_near, x) - r.uniform(2, 3.5);
         g.depth = z;
         add_pole(g, r, x, z, r.uniform(2.4, 2.9), false);
         add_sign(g, r, x, z - 0.05, r.uniform(2.0, 2.5));
@@ -616,7 +632,8 @@ struct SynthSequence::Impl {
         double z = r.uniform(4.5, 7.0), x = s * (road_half + r.uniform(2.5, 4.5));
         g.depth = z;
         cv::Scalar c = jitter(r, rgb(60, 120, 40), 0.15);
-        g.prims.push_back(blob(x, 0.5, z, r.uniform(0.8, 1.6), r.uniform(0.5, 0.9), c, kVegetation, true));
+        g.prims.push_back(
+            blob(x, 0.5, z, r.uniform(0.8, 1.6), r.uniform(0.5, 0.9), c, kVegetation, true));
         groups.push_back(std::move(g));
       }
     }
@@ -631,7 +648,8 @@ struct SynthSequence::Impl {
       int cw = std::max(2, cells_x), ch = std::max(2, cells_x * H / tw + 2);
       cv::Mat small(ch, cw, CV_32F);
       for (int y = 0; y < ch; ++y)
-        for (int x = 0; x < cw; ++x) small.at<float>(y, x) = static_cast<float>(amp * (2 * r.uniform() - 1));
+        for (int x = 0; x < cw; ++x)
+          small.at<float>(y, x) = static_cast<float>(amp * (2 * r.uniform() - 1));
       cv::Mat big;
       cv::resize(small, big, cv::Size(tw, H), 0, 0, cv::INTER_CUBIC);
       return big;
@@ -645,17 +663,20 @@ struct SynthSequence::Impl {
         uint64_t b = r.bits();
         for (int k = 0; k < 4 && x + k < noise.cols; ++k) {
           // Sum of two bytes minus their mean: a triangular, roughly normal variate (sd ~104).
-          int v = static_cast<int>((b >> (16 * k)) & 0xFF) + static_cast<int>((b >> (16 * k + 8)) & 0xFF) - 255;
+          int v = static_cast<int>((b >> (16 * k)) & 0xFF) +
+                  static_cast<int>((b >> (16 * k + 8)) & 0xFF) - 255;
           row[x + k] = static_cast<int16_t>(std::lround(v * sigma / 104.0));
         }
       }
     }
     const float amp[kNumClasses] = {0.22f, 0.03f, 0.28f, 0.26f, 0.10f, 0.09f, 0.05f,
                                     0.03f, 0.03f, 0.05f, 0.08f, 0.05f, 0.05f, 0.05f};
-    for (int c = 0; c < kNumClasses; ++c) class_texture[c] = amp[c] * static_cast<float>(r.uniform(0.7, 1.3));
+    for (int c = 0; c < kNumClasses; ++c)
+      class_texture[c] = amp[c] * static_cast<float>(r.uniform(0.7, 1.3));
   }
 
-  // -- vehicles ------------------------------------------------------------------------------------
+  // -- vehicles
+  // ------------------------------------------------------------------------------------
   Vehicle make_vehicle(Rng& r, int class_id) const {
     Vehicle v;
     v.class_id = class_id;
@@ -704,11 +725,14 @@ struct SynthSequence::Impl {
                               {L, cl + 0.12},
                               {0.98 * L, cl}},
                              body, true));
-      v.parts.push_back(poly({{back * L, belt}, {roof0 * L, H}, {roof1 * L, H}, {wind * L, belt}}, body, true));
+      v.parts.push_back(
+          poly({{back * L, belt}, {roof0 * L, H}, {roof1 * L, H}, {wind * L, belt}}, body, true));
       v.parts.push_back(rect(0.04 * L, belt - 0.14, 0.96 * L, belt - 0.05, light, false));
       v.parts.push_back(rect(0.06 * L, cl + 0.02, 0.94 * L, cl + 0.14, dark, false));
       double i0 = back * L + 0.12, i1 = wind * L - 0.14;
-      v.parts.push_back(poly({{i0, belt + 0.04}, {roof0 * L + 0.1, H - 0.06}, {roof1 * L - 0.06, H - 0.06},
+      v.parts.push_back(poly({{i0, belt + 0.04},
+                              {roof0 * L + 0.1, H - 0.06},
+                              {roof1 * L - 0.06, H - 0.06},
                               {i1, belt + 0.04}},
                              glass, false));
       v.parts.push_back(rect(0.47 * L, belt + 0.02, 0.47 * L + 0.08, H - 0.04, body, false));
@@ -736,7 +760,8 @@ struct SynthSequence::Impl {
                               {0.98 * L, cl}},
                              body, true));
       v.parts.push_back(rect(0.02 * L, 0.62 * H, 0.78 * L, 0.9 * H, mini ? glass : light, false));
-      v.parts.push_back(poly({{0.8 * L, 0.95 * H}, {0.915 * L, 0.63 * H}, {0.79 * L, 0.63 * H}}, glass, false));
+      v.parts.push_back(
+          poly({{0.8 * L, 0.95 * H}, {0.915 * L, 0.63 * H}, {0.79 * L, 0.63 * H}}, glass, false));
       v.parts.push_back(rect(0.02 * L, cl + 0.02, 0.97 * L, cl + 0.16, dark, false));
       v.parts.push_back(rect(0.5 * L, cl + 0.2, 0.5 * L + 0.05, 0.6 * H, dark, false));
       v.parts.push_back(rect(0.0, 0.45 * H, 0.025 * L, 0.6 * H, tail, false));
@@ -749,19 +774,27 @@ struct SynthSequence::Impl {
       bool lorry = r.chance(0.5);
       v.model = lorry ? "Lorry" : "BoxTruck";
       double lb = lorry ? r.uniform(6.5, 8.5) : r.uniform(5.0, 6.5), hb = r.uniform(3.2, 3.8);
-      double lc = r.uniform(2.0, 2.4), hc = r.uniform(2.7, 3.1), gap = 0.3, wr = r.uniform(0.46, 0.52);
+      double lc = r.uniform(2.0, 2.4), hc = r.uniform(2.7, 3.1), gap = 0.3,
+             wr = r.uniform(0.46, 0.52);
       double L = lb + gap + lc, box_bottom = 0.5;
       v.length = L;
       v.height = hb;
-      cv::Scalar cargo = r.chance(0.6) ? jitter(r, rgb(225, 225, 220), 0.08) : jitter(r, body, 0.15);
+      cv::Scalar cargo =
+          r.chance(0.6) ? jitter(r, rgb(225, 225, 220), 0.08) : jitter(r, body, 0.15);
       v.parts.push_back(rect(0.1, 0.35, L - 0.2, 0.75, rgb(40, 40, 42), true));  // chassis rail
       v.parts.push_back(rect(0, box_bottom, lb, hb, cargo, true));
-      v.parts.push_back(rect(0.02, hb - 0.15, lb - 0.02, hb - 0.05, scale_color(cargo, 0.8), false));
-      v.parts.push_back(rect(0.15 * lb, 0.45 * hb, 0.85 * lb, 0.55 * hb, jitter(r, body, 0.1), false));
+      v.parts.push_back(
+          rect(0.02, hb - 0.15, lb - 0.02, hb - 0.05, scale_color(cargo, 0.8), false));
+      v.parts.push_back(
+          rect(0.15 * lb, 0.45 * hb, 0.85 * lb, 0.55 * hb, jitter(r, body, 0.1), false));
       double c0 = lb + gap;
-      v.parts.push_back(poly({{c0, 0.4}, {c0, hc}, {L - 0.3, hc}, {L, hc - 0.55}, {L, 0.4}}, body, true));
-      v.parts.push_back(poly({{c0 + 0.45 * lc, hc - 0.15}, {L - 0.35, hc - 0.15}, {L - 0.08, hc - 0.6},
-                              {L - 0.08, 0.62 * hc}, {c0 + 0.45 * lc, 0.62 * hc}},
+      v.parts.push_back(
+          poly({{c0, 0.4}, {c0, hc}, {L - 0.3, hc}, {L, hc - 0.55}, {L, 0.4}}, body, true));
+      v.parts.push_back(poly({{c0 + 0.45 * lc, hc - 0.15},
+                              {L - 0.35, hc - 0.15},
+                              {L - 0.08, hc - 0.6},
+                              {L - 0.08, 0.62 * hc},
+                              {c0 + 0.45 * lc, 0.62 * hc}},
                              glass, false));
       v.parts.push_back(rect(c0 + 0.05, 0.42, L - 0.05, 0.6, dark, false));
       v.parts.push_back(rect(L - 0.06, 0.62, L, 0.8, head, false));
@@ -784,10 +817,11 @@ struct SynthSequence::Impl {
     return u < 0.58 ? kCar : u < 0.83 ? kVan : kTruck;
   }
 
-  // Plans the guaranteed occlusion: a truck (lane a) passes in front of a farther vehicle (lane b); at the
-  // centre time tc the occludee's box is centred on the truck's cargo box, and their relative image speed
-  // s is chosen so that exactly K integer frames have the occludee's box inside the box (slack m = s K/2,
-  // at 0.5 frame from either threshold). Returns false if this draw gives implausible speeds.
+  // Plans the guaranteed occlusion: a truck (lane a) passes in front of a farther vehicle (lane b);
+  // at the centre time tc the occludee's box is centred on the truck's cargo box, and their
+  // relative image speed s is chosen so that exactly K integer frames have the occludee's box
+  // inside the box (slack m = s K/2, at 0.5 frame from either threshold). Returns false if this
+  // draw gives implausible speeds.
   bool plan_event(Rng& r, int K, int ts, Vehicle& occluder, Vehicle& occludee) const {
     double tc = ts + 0.5 * (K - 1);
     int la = r.uniform_int(0, 1);
@@ -802,7 +836,8 @@ struct SynthSequence::Impl {
     double x_target = r.uniform(0.38, 0.62) * W;
     View vc = view(tc), vn = view(tc + 1);
     double q = (x_target - vc.xv) / f;
-    // Offset of the cargo box's centre from the vehicle's centre along X (the truck faces its motion).
+    // Offset of the cargo box's centre from the vehicle's centre along X (the truck faces its
+    // motion).
     double d1 = dir1 * (0.5 * (occluder.core_x0 + occluder.core_x1) - 0.5 * occluder.length);
     double za = lane_z[la], zb = lane_z[lb];
     double x1c = (q * (za - vc.e) - d1) / (1 - q * slope);
@@ -833,9 +868,12 @@ struct SynthSequence::Impl {
   }
 
   // Vehicles of one lane, spaced along it, covering every position that is visible at some frame.
-  void fill_lane(Rng& r, int lane, double speed_signed, const Vehicle* anchor, std::vector<Vehicle>& out) const {
+  void fill_lane(Rng& r, int lane, double speed_signed, const Vehicle* anchor,
+                 std::vector<Vehicle>& out) const {
     double z = lane_z[lane];
-    double R = (z + std::abs(slope) * 60) * (0.5 * W + yaw_amp + std::abs(yaw_drift) * M + 0.05 * W) / f + 12;
+    double R =
+        (z + std::abs(slope) * 60) * (0.5 * W + yaw_amp + std::abs(yaw_drift) * M + 0.05 * W) / f +
+        12;
     double travel = std::abs(speed_signed) * std::max(0, M - 1);
     int dir = speed_signed >= 0 ? 1 : -1;
     double lo = dir > 0 ? -R - travel : -R, hi = dir > 0 ? R : R + travel;
@@ -882,7 +920,8 @@ struct SynthSequence::Impl {
       }
       double speeds[kLanes];
       int base_dir = r.chance(0.5) ? 1 : -1;
-      for (int k = 0; k < kLanes; ++k) speeds[k] = (k < 2 ? base_dir : -base_dir) * r.uniform(0.45, 1.5);
+      for (int k = 0; k < kLanes; ++k)
+        speeds[k] = (k < 2 ? base_dir : -base_dir) * r.uniform(0.45, 1.5);
       if (want_event) {
         speeds[occluder.lane] = occluder.v;
         speeds[occludee.lane] = occludee.v;
@@ -898,8 +937,8 @@ struct SynthSequence::Impl {
         if (want_event && k == occludee.lane) anchor = &occludee;
         fill_lane(r, k, speeds[k], anchor, all);
       }
-      // Keep vehicles that are on the image at some frame; drop traffic that would be in front of the
-      // occludee around the event (it must be seen before and after it hides).
+      // Keep vehicles that are on the image at some frame; drop traffic that would be in front of
+      // the occludee around the event (it must be seen before and after it hides).
       std::vector<Vehicle> kept;
       std::vector<int> first_frame;
       for (size_t i = 0; i < all.size(); ++i) {
@@ -921,8 +960,10 @@ struct SynthSequence::Impl {
           if (!is_event && t > ts + K) break;
         }
         if (first < 0 || blocks) {
-          if (is_event) first = std::max(first, 0);  // event vehicles are always kept
-          else continue;
+          if (is_event)
+            first = std::max(first, 0);  // event vehicles are always kept
+          else
+            continue;
         }
         kept.push_back(v);
         first_frame.push_back(first);
@@ -949,7 +990,8 @@ struct SynthSequence::Impl {
         if (want_event && order[rank] == 1) id_occludee = v.track_id;
         vehicles.push_back(std::move(v));
       }
-      if (vehicles.size() > 65534) throw Error("synth: too many tracks in sequence " + scene_name(index));
+      if (vehicles.size() > 65534)
+        throw Error("synth: too many tracks in sequence " + scene_name(index));
       if (want_event) {
         occlusion = {id_occludee, id_occluder, ts, K};
         if (!verify_event()) continue;
@@ -991,12 +1033,14 @@ struct SynthSequence::Impl {
     return true;
   }
 
-  // -- rendering -----------------------------------------------------------------------------------
+  // -- rendering
+  // -----------------------------------------------------------------------------------
   void draw_prim(Canvas& c, const View& v, const Prim& p) const {
     if (p.is_ellipse) {
       double zc = p.center.z - v.e;
       if (zc <= kMinDepth) return;
-      c.ellipse(project(v, p.center), p.rx * f / zc, p.ry * f / zc, p.color, p.class_id, 0, p.label);
+      c.ellipse(project(v, p.center), p.rx * f / zc, p.ry * f / zc, p.color, p.class_id, 0,
+                p.label);
       return;
     }
     // Clip the polygon to Zc >= kMinDepth (Sutherland-Hodgman on one plane), then project.
@@ -1017,7 +1061,8 @@ struct SynthSequence::Impl {
     if (!p.label) {  // skip sub-pixel details
       double x0 = 1e30, x1 = -1e30, y0 = 1e30, y1 = -1e30;
       for (auto& q : out) {
-        x0 = std::min(x0, q.x), x1 = std::max(x1, q.x), y0 = std::min(y0, q.y), y1 = std::max(y1, q.y);
+        x0 = std::min(x0, q.x), x1 = std::max(x1, q.x), y0 = std::min(y0, q.y),
+        y1 = std::max(y1, q.y);
       }
       if (x1 - x0 < 0.7 && y1 - y0 < 0.7) return;
       if (x1 < 0 || x0 >= W || y1 < 0 || y0 >= H) return;
@@ -1038,7 +1083,8 @@ struct SynthSequence::Impl {
       if (labels_only && !part.label) continue;
       cv::Scalar col = mix(part.color, fog_haze, fog);
       if (part.is_circle) {
-        c.ellipse(map(part.center), part.r * p.scale, part.r * p.scale, col, veh.class_id, id, part.label);
+        c.ellipse(map(part.center), part.r * p.scale, part.r * p.scale, col, veh.class_id, id,
+                  part.label);
       } else {
         pts.resize(part.pts.size());
         for (size_t i = 0; i < pts.size(); ++i) pts[i] = map(part.pts[i]);
@@ -1154,13 +1200,15 @@ void validate_options(const SynthOptions& o) {
     throw Error("synth: --sequences must be in 1..9999 (got " + std::to_string(o.sequences) + ")");
   if (o.frames < 1 || o.frames > 100000)
     throw Error("synth: --frames must be in 1..100000 (got " + std::to_string(o.frames) + ")");
-  if (o.width < 64 || o.height < 32 || o.width > 8192 || o.height > 8192)
-    throw Error("synth: --size must be at least 64x32 and at most 8192x8192 (got " +
+  if (o.width < 128 || o.height < 40 || o.width > 8192 || o.height > 8192)
+    throw Error("synth: --size must be at least 128x40 and at most 8192x8192 (got " +
                 std::to_string(o.width) + "x" + std::to_string(o.height) + ")");
 }
 
 cv::Size parse_size(const std::string& text) {
-  auto bad = [&] { return Error("synth: bad --size '" + text + "' (expected WIDTHxHEIGHT, e.g. 1242x375)"); };
+  auto bad = [&] {
+    return Error("synth: bad --size '" + text + "' (expected WIDTHxHEIGHT, e.g. 1242x375)");
+  };
   size_t xpos = text.find_first_of("xX");
   if (xpos == std::string::npos || xpos == 0 || xpos + 1 >= text.size()) throw bad();
   auto parse = [&](const std::string& s) {
@@ -1172,7 +1220,8 @@ cv::Size parse_size(const std::string& text) {
   return cv::Size(parse(text.substr(0, xpos)), parse(text.substr(xpos + 1)));
 }
 
-SynthSequence::SynthSequence(const SynthOptions& options, int index) : impl_(std::make_unique<Impl>()) {
+SynthSequence::SynthSequence(const SynthOptions& options, int index)
+    : impl_(std::make_unique<Impl>()) {
   if (index < 0) throw Error("synth: negative sequence index");
   impl_->init(options, index);
 }
@@ -1186,7 +1235,8 @@ bool SynthSequence::has_planned_occlusion() const { return impl_->has_occlusion;
 const SynthOcclusion& SynthSequence::planned_occlusion() const { return impl_->occlusion; }
 SynthFrame SynthSequence::render(int frame) const {
   if (frame < 0 || frame >= impl_->M)
-    throw Error("synth: frame " + std::to_string(frame) + " out of range 0.." + std::to_string(impl_->M - 1));
+    throw Error("synth: frame " + std::to_string(frame) + " out of range 0.." +
+                std::to_string(impl_->M - 1));
   return impl_->render(frame, false);
 }
 
@@ -1202,7 +1252,8 @@ std::string colors_txt() {
 std::string info_txt(const std::vector<SynthTrack>& tracks) {
   std::ostringstream s;
   s << "trackID label model color\n";
-  for (const SynthTrack& t : tracks) s << t.track_id << ' ' << t.label << ' ' << t.model << ' ' << t.color << '\n';
+  for (const SynthTrack& t : tracks)
+    s << t.track_id << ' ' << t.label << ' ' << t.model << ' ' << t.color << '\n';
   return s.str();
 }
 
@@ -1244,7 +1295,9 @@ void write_atomic(const fs::path& path, const char* data, size_t size) {
     throw Error("synth: cannot rename '" + tmp.string() + "' to '" + path.string() + "'");
   }
 }
-void write_atomic(const fs::path& path, const std::string& text) { write_atomic(path, text.data(), text.size()); }
+void write_atomic(const fs::path& path, const std::string& text) {
+  write_atomic(path, text.data(), text.size());
+}
 void write_image(const fs::path& path, const cv::Mat& img, const std::vector<int>& params) {
   std::vector<uchar> buf;
   if (!cv::imencode(path.extension().string(), img, buf, params))
@@ -1255,7 +1308,8 @@ void make_dirs(const fs::path& p) {
   std::error_code ec;
   fs::create_directories(p, ec);
   if (ec || !fs::is_directory(p))
-    throw Error("synth: cannot create output directory '" + p.string() + "'" + (ec ? ": " + ec.message() : ""));
+    throw Error("synth: cannot create output directory '" + p.string() + "'" +
+                (ec ? ": " + ec.message() : ""));
 }
 
 }  // namespace
@@ -1265,6 +1319,7 @@ SynthStats write_synthetic_dataset(const std::string& out_dir, const SynthOption
   if (out_dir.empty()) throw Error("synth: --out is empty");
   using Clock = std::chrono::steady_clock;
   auto t_start = Clock::now();
+  std::clock_t c_start = std::clock();
   SynthStats stats;
   const std::vector<int> jpg = {cv::IMWRITE_JPEG_QUALITY, 95};
   const std::vector<int> png = {cv::IMWRITE_PNG_COMPRESSION, 1};
@@ -1297,6 +1352,7 @@ SynthStats write_synthetic_dataset(const std::string& out_dir, const SynthOption
     ++stats.sequences;
   }
   stats.total_seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
+  stats.cpu_seconds = static_cast<double>(std::clock() - c_start) / CLOCKS_PER_SEC;
   return stats;
 }
 

@@ -1,14 +1,13 @@
-// Procedural driving sequences in the Virtual KITTI 2 layout (`mopt synth`): a cross-street scene seen from
-// a (possibly moving) ego camera, with cars, vans and trucks crossing at several depths. Everything is
-// deterministic for a given seed: the generator uses std::mt19937_64 (whose output the standard fixes) and
-// its own uniform/normal transforms, never std:: distributions.
+// Procedural driving sequences in the Virtual KITTI 2 layout (`mopt synth`): a cross-street scene
+// seen from a (possibly moving) ego camera, with cars, vans and trucks crossing at several depths.
+// Everything is deterministic for a given seed: the generator uses std::mt19937_64 (whose output
+// the standard fixes) and its own uniform/normal transforms, never std:: distributions.
 #pragma once
-
-#include <opencv2/core.hpp>
 
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <opencv2/core.hpp>
 #include <string>
 #include <vector>
 
@@ -68,8 +67,8 @@ struct SynthTrack {
 struct SynthObject {
   int track_id = 0;
   int class_id = kCar;
-  cv::Rect2f box;          // amodal box of the whole vehicle, image pixels (may extend past the image)
-  float depth = 0.0f;      // metres from the camera
+  cv::Rect2f box;      // amodal box of the whole vehicle, image pixels (may extend past the image)
+  float depth = 0.0f;  // metres from the camera
   int visible_pixels = 0;  // pixels of this track in the instance map
 };
 
@@ -80,9 +79,9 @@ struct SynthFrame {
   std::vector<SynthObject> objects;
 };
 
-// The full occlusion that every sequence of >= 3 frames is built to contain: `track_id` is visible in
-// frame first_hidden_frame - 1, has no visible pixel in the next `hidden_frames` (1..3) frames while its
-// box stays inside the image behind `occluder_track_id`, and is visible again after.
+// The full occlusion that every sequence of >= 3 frames is built to contain: `track_id` is visible
+// in frame first_hidden_frame - 1, has no visible pixel in the next `hidden_frames` (1..3) frames
+// while its box stays inside the image behind `occluder_track_id`, and is visible again after.
 struct SynthOcclusion {
   int track_id = -1;
   int occluder_track_id = -1;
@@ -90,8 +89,9 @@ struct SynthOcclusion {
   int hidden_frames = 0;
 };
 
-// One procedural sequence. Construction plans the scene and trajectories (cheap); render() draws a frame.
-// Sequence `index` depends only on (seed, index, size, frames, ego_motion), not on how many are written.
+// One procedural sequence. Construction plans the scene and trajectories (cheap); render() draws a
+// frame. Sequence `index` depends only on (seed, index, size, frames, ego_motion), not on how many
+// are written.
 class SynthSequence {
  public:
   SynthSequence(const SynthOptions& options, int index);
@@ -123,15 +123,18 @@ std::string scene_name(int index);
 
 struct SynthStats {
   int sequences = 0;
-  int frames = 0;          // total frames written
+  int frames = 0;  // total frames written
   double render_seconds = 0.0;
   double total_seconds = 0.0;  // render + encode + write
+  double cpu_seconds =
+      0.0;  // process CPU time over the same span (wall time suffers on a busy machine)
 };
 
 // Writes the dataset (layout in docs/synth.md):
 //   DIR/SceneNN/clone/frames/rgb/Camera_0/rgb_%05d.jpg (or .png)
 //   DIR/SceneNN/clone/frames/classSegmentation/Camera_0/classgt_%05d.png   (RGB per colors.txt)
-//   DIR/SceneNN/clone/frames/instanceSegmentation/Camera_0/instancegt_%05d.png (trackID+1; 8-bit, or
+//   DIR/SceneNN/clone/frames/instanceSegmentation/Camera_0/instancegt_%05d.png (trackID+1; 8-bit,
+//   or
 //        16-bit when the sequence has more than 255 tracks)
 //   DIR/SceneNN/clone/colors.txt, DIR/SceneNN/clone/textgt/info.txt
 // Each file is written to <path>.tmp and renamed. Throws mopt::Error on bad options or I/O failure.
