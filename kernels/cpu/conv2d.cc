@@ -46,11 +46,17 @@ void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const flo
     const float* rrow = residual ? residual + (n * p.oh + oy) * p.ow * p.cout : nullptr;
     for (int g = 0; g < p.groups; ++g) {
       const PackedB& pb = packed_[g];
-      for (int64_t pi = 0; pi < pb.num_panels(); ++pi) {
+      // Small weights (e.g. 1x1 convs) stay in L1/L2 whole: take every panel of a tile while its
+      // rows are in L1. Large ones: take every tile of a panel while the panel is in L2.
+      const int64_t panels = pb.num_panels(), tiles = (ox_end - ox_begin + mr - 1) / mr;
+      const bool small_b = pb.data.size() * sizeof(float) <= (size_t(192) << 10);
+      for (int64_t j = 0; j < panels * tiles; ++j) {
+        const int64_t pi = small_b ? j % panels : j / tiles;
+        const int64_t ox0 = ox_begin + (small_b ? j / panels : j % tiles) * mr;
         const int pw = pb.panel_width(pi);
         const int nr = static_cast<int>(std::min<int64_t>(pb.nr, pb.n - pi * pb.nr));
         const int64_t col0 = g * cout_g + pi * pb.nr;
-        for (int64_t ox0 = ox_begin; ox0 < ox_end; ox0 += mr) {
+        {
           const int rows = static_cast<int>(std::min<int64_t>(mr, ox_end - ox0));
           Epilogue epi;
           epi.bias = bias ? bias + col0 : nullptr;

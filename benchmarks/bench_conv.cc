@@ -1,0 +1,296 @@
+// Convolution-family micro-benchmarks (Google Benchmark) with the machine's own peak:
+//   * peak/fma/<isa>: an FMA-throughput loop on all threads (GFLOP/s), peak/stream_triad: STREAM
+//   triad (GB/s);
+//   * conv/<case>/<isa>: our kernels at the PanopticTrackNet sizes, GFLOP/s (dense) or GB/s
+//   (depthwise) and the
+//     share of the measured peak;
+//   * eigen/<case>/<isa>: Eigen's plain GEMM at the same M x N x K (for k x k: on a pre-built
+//   im2col matrix,
+//     the im2col itself not timed).
+// Run: build/benchmarks/bench_conv [--benchmark_filter=...]   (MOPT_BENCH_THREADS, default 2)
+#include <benchmark/benchmark.h>
+#include <immintrin.h>
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "kernels/cpu/conv2d.h"
+#include "kernels/cpu/depthwise_conv2d.h"
+#include "kernels/cpu/gemm_eigen.h"
+#include "kernels/isa.h"
+#include "kernels/reference/conv2d.h"
+
+using namespace mopt;
+using kernels::Isa;
+using kernels::reference::Conv2dParams;
+
+namespace {
+
+int threads() {
+  const char* env = std::getenv("MOPT_BENCH_THREADS");
+  return env && *env ? std::max(1, std::atoi(env)) : 2;
+}
+
+double now_s() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+// ---- Peak: FMA throughput (independent accumulators, register-only) ----
+
+constexpr int64_t kFmaIters = 20'000'000;
+
+// GCC 12 flags its own _mm512_undefined_ps inside _mm512_reduce_add_ps (a false positive of the
+// header).
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+__attribute__((target("avx512f"))) float fma_loop_avx512(int64_t iters) {
+  __m512 acc[12];
+  for (int i = 0; i < 12; ++i) acc[i] = _mm512_set1_ps(float(i));
+  const __m512 a = _mm512_set1_ps(0.999999f), b = _mm512_set1_ps(1e-7f);
+  for (int64_t it = 0; it < iters; ++it)
+    for (int i = 0; i < 12; ++i) acc[i] = _mm512_fmadd_ps(acc[i], a, b);
+  __m512 s = acc[0];
+  for (int i = 1; i < 12; ++i) s = _mm512_add_ps(s, acc[i]);
+  return _mm512_reduce_add_ps(s);
+}
+#pragma GCC diagnostic pop
+
+__attribute__((target("avx2,fma"))) float fma_loop_avx2(int64_t iters) {
+  __m256 acc[12];
+  for (int i = 0; i < 12; ++i) acc[i] = _mm256_set1_ps(float(i));
+  const __m256 a = _mm256_set1_ps(0.999999f), b = _mm256_set1_ps(1e-7f);
+  for (int64_t it = 0; it < iters; ++it)
+    for (int i = 0; i < 12; ++i) acc[i] = _mm256_fmadd_ps(acc[i], a, b);
+  __m256 s = acc[0];
+  for (int i = 1; i < 12; ++i) s = _mm256_add_ps(s, acc[i]);
+  alignas(32) float out[8];
+  _mm256_store_ps(out, s);
+  return out[0] + out[7];
+}
+
+// GFLOP/s of `iters` FMA rounds on every thread.
+double fma_peak(Isa isa, int64_t iters) {
+  const int lanes = isa == Isa::Avx512 ? 16 : 8;
+  volatile float sink = 0;
+  const double t0 = now_s();
+#pragma omp parallel num_threads(threads())
+  {
+    float r = isa == Isa::Avx512 ? fma_loop_avx512(iters) : fma_loop_avx2(iters);
+    if (r == 12345.f) sink = r;
+  }
+  const double t = now_s() - t0;
+  (void)sink;
+  return double(iters) * 12 * lanes * 2 * threads() / t * 1e-9;
+}
+
+// ---- Peak: STREAM triad a = b + s * c, counted as 3 arrays of traffic (STREAM's convention) ----
+
+constexpr int64_t kStreamN = 40'000'000;  // 160 MB per array, far above the caches
+
+double stream_triad_once(std::vector<float>& a, const std::vector<float>& b,
+                         const std::vector<float>& c) {
+  const double t0 = now_s();
+  const int64_t n = static_cast<int64_t>(a.size());
+  float* pa = a.data();
+  const float *pb = b.data(), *pc = c.data();
+#pragma omp parallel for schedule(static) num_threads(threads())
+  for (int64_t i = 0; i < n; ++i) pa[i] = pb[i] + 3.f * pc[i];
+  const double t = now_s() - t0;
+  return 3.0 * n * sizeof(float) / t * 1e-9;
+}
+
+struct Peaks {
+  double fma_avx512 = 0, fma_avx2 = 0, triad = 0;
+};
+
+const Peaks& peaks() {
+  static const Peaks p = [] {
+    Peaks r;
+    if (kernels::detected_isa() >= Isa::Avx512) {
+      fma_peak(Isa::Avx512, kFmaIters / 10);  // warm up the clocks
+      for (int i = 0; i < 3; ++i)
+        r.fma_avx512 = std::max(r.fma_avx512, fma_peak(Isa::Avx512, kFmaIters));
+    }
+    if (kernels::detected_isa() >= Isa::Avx2)
+      for (int i = 0; i < 3; ++i) r.fma_avx2 = std::max(r.fma_avx2, fma_peak(Isa::Avx2, kFmaIters));
+    std::vector<float> a(kStreamN), b(kStreamN, 1.f), c(kStreamN, 2.f);
+    // First-touch in parallel, like STREAM.
+#pragma omp parallel for schedule(static) num_threads(threads())
+    for (int64_t i = 0; i < kStreamN; ++i) a[i] = 0.f;
+    for (int i = 0; i < 6; ++i) r.triad = std::max(r.triad, stream_triad_once(a, b, c));
+    return r;
+  }();
+  return p;
+}
+
+double fma_peak_of(Isa isa) {
+  return isa == Isa::Avx512 ? peaks().fma_avx512 : isa == Isa::Avx2 ? peaks().fma_avx2 : 0;
+}
+
+void BM_PeakFma(benchmark::State& state, Isa isa) {
+  double g = 0;
+  for (auto _ : state) g = fma_peak(isa, kFmaIters / 4);
+  state.counters["GFLOP/s"] = g;
+}
+
+void BM_StreamTriad(benchmark::State& state) {
+  std::vector<float> a(kStreamN, 0.f), b(kStreamN, 1.f), c(kStreamN, 2.f);
+  double g = 0;
+  for (auto _ : state) g = std::max(g, stream_triad_once(a, b, c));
+  state.counters["GB/s"] = g;
+}
+
+// ---- The cases ----
+
+struct ConvCase {
+  const char* name;
+  int64_t h, w, cin, cout;
+  int k, stride, dil_h, dil_w;
+  Padding pad;
+  bool depthwise;
+};
+
+const ConvCase kCases[] = {
+    {"pw_240to40_96x312", 96, 312, 240, 40, 1, 1, 1, 1, {0, 0, 0, 0}, false},
+    {"pw_40to240_96x312", 96, 312, 40, 240, 1, 1, 1, 1, {0, 0, 0, 0}, false},
+    {"conv3x3_256to256_96x312", 96, 312, 256, 256, 3, 1, 1, 1, {1, 1, 1, 1}, false},
+    {"dw3x3_240_96x312", 96, 312, 240, 240, 3, 1, 1, 1, {1, 1, 1, 1}, true},
+    {"dw5x5s2_240_96x312", 96, 312, 240, 240, 5, 2, 1, 1, {1, 1, 2, 2}, true},
+    {"dw3x3_d6x21_256_24x78", 24, 78, 256, 256, 3, 1, 6, 21, {6, 21, 6, 21}, true},
+};
+
+Conv2dParams params_of(const ConvCase& c) {
+  Conv2dParams p;
+  p.n = 1;
+  p.h = c.h;
+  p.w = c.w;
+  p.cin = c.cin;
+  p.cout = c.cout;
+  p.kh = p.kw = c.k;
+  p.stride_h = p.stride_w = c.stride;
+  p.dilation_h = c.dil_h;
+  p.dilation_w = c.dil_w;
+  p.pad_top = c.pad.top;
+  p.pad_left = c.pad.left;
+  p.groups = c.depthwise ? int(c.cin) : 1;
+  p.oh = (c.h + c.pad.top + c.pad.bottom - c.dil_h * (c.k - 1) - 1) / c.stride + 1;
+  p.ow = (c.w + c.pad.left + c.pad.right - c.dil_w * (c.k - 1) - 1) / c.stride + 1;
+  return p;
+}
+
+double conv_flops(const Conv2dParams& p) {
+  return 2.0 * p.oh * p.ow * p.cout * p.kh * p.kw * (p.cin / p.groups);
+}
+
+std::vector<float> filled(size_t n, float v) {
+  std::vector<float> x(n);
+  for (size_t i = 0; i < n; ++i) x[i] = v * float((i * 7919) % 97) / 97.f - 0.5f * v;
+  return x;
+}
+
+void BM_Conv(benchmark::State& state, ConvCase c, Isa isa) {
+  const Conv2dParams p = params_of(c);
+  const int64_t cin_g = p.cin / p.groups;
+  auto x = filled(size_t(p.h * p.w * p.cin), 1.f);
+  auto w = filled(size_t(p.cout * p.kh * p.kw * cin_g), 0.1f);
+  auto b = filled(size_t(p.cout), 0.1f);
+  std::vector<float> y(size_t(p.oh * p.ow * p.cout));
+  const int nt = threads();
+  if (c.depthwise) {
+    kernels::cpu::DepthwiseConv2d k(p, w.data(), b.data(), isa);
+    k.run(p, x.data(), nullptr, y.data(), nt);
+    for (auto _ : state) {
+      k.run(p, x.data(), nullptr, y.data(), nt);
+      benchmark::ClobberMemory();
+    }
+    const double bytes = double(x.size() + y.size()) * sizeof(float);
+    state.counters["GB/s"] =
+        benchmark::Counter(bytes * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+    state.counters["GFLOP/s"] =
+        benchmark::Counter(conv_flops(p) * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+    // Rate of (bytes / peak bandwidth): the share of the measured STREAM triad.
+    state.counters["%peak"] = benchmark::Counter(bytes * 1e-9 / peaks().triad * 100,
+                                                 benchmark::Counter::kIsIterationInvariantRate);
+  } else {
+    kernels::cpu::Conv2dGemm k(p, w.data(), isa);
+    std::vector<float> scratch(k.scratch_bytes() / sizeof(float) + 16);
+    k.run(p, x.data(), b.data(), nullptr, y.data(), nt, scratch.data());
+    for (auto _ : state) {
+      k.run(p, x.data(), b.data(), nullptr, y.data(), nt, scratch.data());
+      benchmark::ClobberMemory();
+    }
+    state.counters["GFLOP/s"] =
+        benchmark::Counter(conv_flops(p) * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+    if (fma_peak_of(isa) > 0)
+      state.counters["%peak"] = benchmark::Counter(conv_flops(p) * 1e-9 / fma_peak_of(isa) * 100,
+                                                   benchmark::Counter::kIsIterationInvariantRate);
+  }
+}
+
+void BM_Eigen(benchmark::State& state, ConvCase c, Isa isa) {
+  const Conv2dParams p = params_of(c);
+  const int64_t m = p.oh * p.ow, n = p.cout, k = int64_t(p.kh) * p.kw * p.cin;
+  auto a = filled(size_t(m * k), 1.f);
+  auto b = filled(size_t(k * n), 0.1f);
+  std::vector<float> y(size_t(m * n));
+  const int nt = threads();
+  kernels::cpu::eigen_gemm(isa, m, n, k, a.data(), b.data(), y.data(), nt);
+  for (auto _ : state) {
+    kernels::cpu::eigen_gemm(isa, m, n, k, a.data(), b.data(), y.data(), nt);
+    benchmark::ClobberMemory();
+  }
+  state.counters["GFLOP/s"] =
+      benchmark::Counter(2.0 * m * n * k * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["%peak"] = benchmark::Counter(2.0 * m * n * k * 1e-9 / fma_peak_of(isa) * 100,
+                                               benchmark::Counter::kIsIterationInvariantRate);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Peaks& pk = peaks();
+  std::printf("threads: %d, detected ISA: %s\n", threads(),
+              kernels::isa_name(kernels::detected_isa()));
+  std::printf("peak FMA avx512: %.1f GFLOP/s, avx2: %.1f GFLOP/s; STREAM triad: %.1f GB/s\n",
+              pk.fma_avx512, pk.fma_avx2, pk.triad);
+  std::vector<Isa> isas;
+  for (Isa isa : kernels::supported_isas())
+    if (isa != Isa::Scalar) isas.push_back(isa);
+  for (Isa isa : isas)
+    benchmark::RegisterBenchmark((std::string("peak/fma/") + kernels::isa_name(isa)).c_str(),
+                                 BM_PeakFma, isa)
+        ->UseRealTime()
+        ->Iterations(3);
+  benchmark::RegisterBenchmark("peak/stream_triad", BM_StreamTriad)->UseRealTime()->Iterations(5);
+  for (const ConvCase& c : kCases) {
+    for (Isa isa : kernels::supported_isas())
+      benchmark::RegisterBenchmark(
+          (std::string("conv/") + c.name + "/" + kernels::isa_name(isa)).c_str(), BM_Conv, c, isa)
+          ->UseRealTime()
+          ->Unit(benchmark::kMillisecond)
+          ->Repetitions(3)
+          ->ReportAggregatesOnly(true);
+    if (!c.depthwise)
+      for (Isa isa : isas)
+        benchmark::RegisterBenchmark(
+            (std::string("eigen/") + c.name + "/" + kernels::isa_name(isa)).c_str(), BM_Eigen, c,
+            isa)
+            ->UseRealTime()
+            ->Unit(benchmark::kMillisecond)
+            ->Repetitions(3)
+            ->ReportAggregatesOnly(true);
+  }
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  std::printf(
+      "\n%% of peak = GFLOP/s / peak FMA of the ISA (dense), GB/s / STREAM triad (depthwise)\n");
+  return 0;
+}
