@@ -13,3 +13,10 @@ if(MOPT_PYTHON3)
     TIMEOUT 1200
     LABELS "python")
 endif()
+
+# B5 parity at 384x1248: generates its fixtures (~165 MB) when it runs. Hidden from the default Catch2
+# discovery ([.] tag); run with `ctest -L slow`.
+if(TARGET test_parity_b5)
+  add_test(NAME parity_b5 COMMAND test_parity_b5 "[slow]")
+  set_tests_properties(parity_b5 PROPERTIES LABELS "slow" TIMEOUT 900)
+endif()

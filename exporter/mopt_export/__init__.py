@@ -1,2 +1,4 @@
 """mopt_export: PanopticTrackNet in PyTorch, export to .mopt (and ONNX), golden fixtures, checkpoint loading."""
-from .config import ExportError, ModelConfig  # noqa: F401
+from .config import ExportError, ModelConfig
+
+__all__ = ["ExportError", "ModelConfig"]

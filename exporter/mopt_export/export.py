@@ -5,8 +5,6 @@ module path. Activations are NHWC; weights are OHWI (graphs/README.md).
 """
 import math
 import os
-import re
-
 import flatbuffers
 import numpy as np
 import torch
@@ -38,7 +36,6 @@ class GraphBuilder:
 
     def const(self, name, value):
         """A constant tensor. The same torch tensor (shared weights, e.g. the RPN head) maps to one tensor."""
-        key = (id(value), name.rsplit("@", 1)[0]) if isinstance(value, torch.Tensor) else None
         if isinstance(value, torch.Tensor):
             value = value.detach().cpu().numpy()
         arr = np.ascontiguousarray(value, dtype=np.float32)
@@ -409,10 +406,6 @@ def _track_head(e, m, path, mask_logits, out, feats, classes):
     emb = g.act("embeddings", [maxd, m.embed_dim], variable_dim=0)
     g.node("ClassSlice", f"{path}.class_slice", [y, classes], [emb], slice_size=m.embed_dim)
     return emb
-
-
-def _no_params(e, m, path, x, out):
-    return x
 
 
 EMITTERS = {

@@ -1,7 +1,6 @@
 """Reads a .mopt file back through the generated FlatBuffers code, and runs it with a small PyTorch
 interpreter of the ops (graphs/README.md semantics). Used by the tests to check the exporter's wiring,
 weight layouts and padding against the model; it is not a runtime."""
-import math
 
 import numpy as np
 import torch

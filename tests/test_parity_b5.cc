@@ -1,0 +1,56 @@
+// Runtime vs PyTorch on PanopticTrackNet-B5 at 384x1248 (the benchmark size). The fixtures (a ~165
+// MB graph and the torch values) are generated when the test runs, into <build>/parity_b5, by
+// `python3 -m mopt_export.fixtures`; nothing is committed. Slow (a B5 torch forward plus one
+// runtime run per variant), so the test case is hidden ([.]) and registered in tests/python.cmake
+// as `parity_b5` with the ctest label "slow": run it with `ctest -L slow`.
+#include <catch2/catch.hpp>
+#include <cstdlib>
+#include <fstream>
+
+#include "test_parity_util.h"
+
+using namespace mopt;
+using namespace mopt::test;
+
+namespace {
+
+// MOPT_PARITY_B5_FIXTURES=<dir> reuses fixtures written earlier by the same command (saves the B5
+// forward).
+std::string generate_b5() {
+  if (const char* reuse = std::getenv("MOPT_PARITY_B5_FIXTURES")) return reuse;
+  const std::string dir = std::string(MOPT_BINARY_DIR) + "/parity_b5";
+  const std::string cmd =
+      "PYTHONPATH='" + std::string(MOPT_SOURCE_DIR) + "/exporter' MOPT_FB_PYTHON='" +
+      std::string(MOPT_BINARY_DIR) + "/generated/python' " +
+      "/usr/bin/python3 -m mopt_export.fixtures --arch b5 --classes vkitti2 --input 384x1248 "
+      "--random-seed 0 --input-seed 0 --out '" +
+      dir + "'";
+  INFO("command: " << cmd);
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  return dir;
+}
+
+}  // namespace
+
+TEST_CASE("parity b5 384x1248: dense outputs match PyTorch with passes on/off and every ISA",
+          "[.][slow]") {
+  const std::string dir = generate_b5();
+  Fixtures fx(dir);
+  // The reference kernels are left out here (too slow at this size); test_parity_tiny covers them.
+  for (const auto& variant : all_variants(/*with_reference=*/false)) {
+    INFO("variant " << variant.label);
+    auto model = Model::load(dir + "/graph.mopt", variant.options);
+    Session session(model);
+    run_on_image(session, fx);
+    for (const auto& name : dense_names()) {
+      INFO("tensor " << name);
+      auto d = compare(session.output(name), fx.f32(name));
+      report(variant.label, name, d.max_abs_diff, d.max_abs_ref);
+      CHECK(d.shape_ok);
+      CHECK(d.max_abs_diff <= 1e-4 * d.max_abs_ref);
+    }
+    CHECK(argmax_agreement(session.output("semantic_logits"), fx.f32("semantic_logits")) >= 0.9999);
+    auto det = session.output("det_boxes");
+    CHECK(det.shape[0] == fx.shape("det_boxes")[0]);
+  }
+}
