@@ -43,7 +43,6 @@ int DetectionOutput::run(const float* proposals, const float* logits, const floa
   const BoxConvention conv = attrs_.convention;
   const bool legacy = reference::is_legacy(conv);
   const float off = legacy ? 1.f : 0.f;
-  const size_t slots = static_cast<size_t>(max_rois_) * T;
   float* dbox = reinterpret_cast<float*>(s + dense_box_);
   float* dscore = reinterpret_cast<float*>(s + dense_score_);
   uint8_t* valid = reinterpret_cast<uint8_t*>(s + valid_);
@@ -114,7 +113,6 @@ int DetectionOutput::run(const float* proposals, const float* logits, const floa
     const int32_t* keep = reinterpret_cast<const int32_t*>(s + keep_) + seg;
     for (int i = 0; i < kept_count[k]; ++i) pairs[total++] = idx[keep[i]];
   }
-  (void)slots;
   const int count = std::min(total, attrs_.max_detections);
   std::partial_sort(pairs, pairs + count, pairs + total, [dscore](int32_t a, int32_t b) {
     return reference::score_before(dscore[a], a, dscore[b], b);
