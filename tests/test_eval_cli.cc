@@ -65,7 +65,7 @@ nlohmann::json load(const fs::path& p) {
 
 }  // namespace
 
-TEST_CASE("mopt eval: VKITTI2 ground truth against mopt PNGs, paired by frame number") {
+TEST_CASE("mopt eval: VKITTI2 ground truth against mopt PNGs paired by frame number") {
   const fs::path d = fs::path(MOPT_BINARY_DIR) / "test_eval_cli";
   fs::remove_all(d);
   const fs::path var = d / "gt/Scene01/clone";

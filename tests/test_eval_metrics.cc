@@ -1,5 +1,7 @@
 // Hand-computed metric cases. Frames are single rows; each pixel is written as class*1000+track, -1
 // = void.
+#include <omp.h>
+
 #include <catch2/catch.hpp>
 #include <string>
 #include <vector>
@@ -93,7 +95,7 @@ TEST_CASE("eval: an ID switch costs 1 in PTQ and the IoU in sPTQ") {
   CHECK(r.vpq[2].per_class[0] == Approx(6.0 / 7));
 }
 
-TEST_CASE("eval: a lost and re-found track; last-matched vs consecutive ID switches") {
+TEST_CASE("eval: a lost and re-found track with last-matched and consecutive ID switches") {
   const auto gt = row({1001, 1001, R, R});
   for (IdsMode mode : {IdsMode::kLastMatched, IdsMode::kConsecutive}) {
     Evaluator ev(test_classes(), opts(mode));
@@ -125,7 +127,7 @@ TEST_CASE("eval: a lost and re-found track; last-matched vs consecutive ID switc
 }
 
 TEST_CASE(
-    "eval: GT void does not count against a prediction; mostly-void predictions are not FPs") {
+    "eval: GT void does not count against a prediction and mostly-void predictions are not FPs") {
   Evaluator ev(test_classes(), opts());
   // road pred {0,1,5} on GT road {0,1}: pixel 5 is void, so IoU = 2/2. car3 lies fully on void.
   ev.add_frame("s", 0, row({R, R, V, V, V, V}), row({R, R, 1003, 1003, 1003, R}));
@@ -207,7 +209,7 @@ TEST_CASE("eval: empty frames") {
 }
 
 TEST_CASE(
-    "eval: a class present only in the predictions counts as 0; absent classes are left out") {
+    "eval: a class present only in the predictions counts as 0 and absent classes are left out") {
   Options o = opts();
   Evaluator ev(test_classes(), o);
   ev.add_frame("s", 0, row({R, R, R, R, R, R}), row({R, R, R, R, 2001, 2001}));
@@ -285,10 +287,30 @@ TEST_CASE("eval: count_pairs gives the same counts with one thread and several")
   PanopticFrame a{cls, trk, {}};
   PanopticFrame b{cls.t().t(), (trk + 1).t().t(), {}};
   cv::flip(b.class_map, b.class_map, 1);
+  omp_set_num_threads(1);
   const auto p1 = count_pairs(a, b, test_classes(), "t");
+  omp_set_num_threads(2);
+  const auto p2 = count_pairs(a, b, test_classes(), "t");
+  REQUIRE(p1.size() == p2.size());
+  for (size_t i = 0; i < p1.size(); ++i) {
+    CHECK(p1[i].gt == p2[i].gt);
+    CHECK(p1[i].pred == p2[i].pred);
+    CHECK(p1[i].pixels == p2[i].pixels);
+  }
   int64_t total = 0;
   for (const auto& p : p1) total += p.pixels;
   CHECK(total == 64 * 97);
+  // A brute-force count of one pair: GT (class 1, track 2) against prediction (class 1, track 3).
+  int64_t brute = 0;
+  for (int y = 0; y < cls.rows; ++y)
+    for (int x = 0; x < cls.cols; ++x)
+      brute += a.class_map.at<uint8_t>(y, x) == 1 && a.track_map.at<int32_t>(y, x) == 2 &&
+               b.class_map.at<uint8_t>(y, x) == 1 && b.track_map.at<int32_t>(y, x) == 3;
+  int64_t counted = 0;
+  for (const auto& p : p1)
+    if (p.gt == seg_key(1, 2) && p.pred == seg_key(1, 3)) counted = p.pixels;
+  CHECK(brute > 0);
+  CHECK(counted == brute);
   for (const auto& p : p1)
     if (key_class(p.gt) == 0) CHECK(key_track(p.gt) == 0);  // stuff carries no track id
 }

@@ -95,7 +95,7 @@ TEST_CASE("readers: frame numbers and ordering") {
         std::string::npos);
 }
 
-TEST_CASE("readers: pairing by name; a missing prediction is named") {
+TEST_CASE("readers: pairing by name and a missing prediction is named") {
   std::vector<FrameRef> gt = {{"s", 1, "g1", ""}, {"s", 2, "g2", ""}, {"s", 3, "g3", ""}};
   std::vector<FrameRef> pred = {{"s", 1, "p1", ""}, {"s", 3, "p3", ""}, {"s", 4, "p4", ""}};
   const std::string msg = error_of([&] { pair_frames(gt, pred, false); });
@@ -115,7 +115,8 @@ TEST_CASE("readers: pairing by name; a missing prediction is named") {
   CHECK(p2.notes.size() == 1);
 }
 
-TEST_CASE("readers: Virtual KITTI 2 (both folder spellings, colors.txt, palette instances)") {
+TEST_CASE(
+    "readers: Virtual KITTI 2 with both folder spellings and colors.txt and palette instances") {
   const fs::path d = scratch("vkitti2");
   const ClassSet cs = ClassSet::builtin("vkitti2");
   // Scene01/clone in the dataset's layout; Scene02/fog in the frames/Camera_0/classSegmentation
