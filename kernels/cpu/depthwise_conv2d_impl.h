@@ -52,7 +52,47 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
       if (KH > 0)
         for (int t = 0; t < kRegTaps; ++t) wr[t] = ld(a.w + t * C + cb);
       auto wtap = [&](int t) { return KH > 0 ? wr[t] : ld(a.w + t * C + cb); };
-      for (int64_t ox = t0; ox < t1; ++ox) {
+      auto finish = [&](T acc, int64_t ox) {
+        acc = dw_epilogue<V>(acc, p);
+        float* yp = yrow + ox * C + cb;
+        if (p.act == mopt::Activation::Sigmoid) {
+          alignas(64) float tmp[W];
+          V::store(tmp, acc);
+          for (int j = 0; j < cols; ++j)
+            yp[j] = 1.f / (1.f + std::exp(-tmp[j])) + (rrow ? rrow[ox * C + cb + j] : 0.f);
+          return;
+        }
+        if (rrow) acc = V::add(acc, ld(rrow + ox * C + cb));
+        if (full)
+          V::store(yp, acc);
+        else
+          V::store_partial(yp, acc, cols);
+      };
+      // Interior, 4 pixels at a time: independent accumulators hide the FMA latency.
+      int64_t ox = t0;
+      while (ox < t1) {
+        if (ox >= ox_lo && ox + 4 <= ox_hi && ox + 4 <= t1) {
+          T acc0 = bias, acc1 = bias, acc2 = bias, acc3 = bias;
+          const int64_t step = sw * C;
+          for (int ky = 0; ky < kh; ++ky) {
+            if (!xrows[ky]) continue;
+            const float* xp = xrows[ky] + (ox * sw - p.pad_left) * C + cb;
+            for (int kx = 0; kx < kw; ++kx) {
+              const T wv = wtap(ky * kw + kx);
+              const float* q = xp + kx * dw * C;
+              acc0 = V::fma(ld(q), wv, acc0);
+              acc1 = V::fma(ld(q + step), wv, acc1);
+              acc2 = V::fma(ld(q + 2 * step), wv, acc2);
+              acc3 = V::fma(ld(q + 3 * step), wv, acc3);
+            }
+          }
+          finish(acc0, ox);
+          finish(acc1, ox + 1);
+          finish(acc2, ox + 2);
+          finish(acc3, ox + 3);
+          ox += 4;
+          continue;
+        }
         const int64_t ix0 = ox * sw - p.pad_left;
         T acc = bias;
         if (ox >= ox_lo && ox < ox_hi) {
@@ -62,7 +102,7 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
             for (int kx = 0; kx < kw; ++kx)
               acc = V::fma(ld(xp + kx * dw * C), wtap(ky * kw + kx), acc);
           }
-        } else {
+        } else {  // border: check each tap
           for (int ky = 0; ky < kh; ++ky) {
             if (!xrows[ky]) continue;
             for (int kx = 0; kx < kw; ++kx) {
@@ -72,20 +112,8 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
             }
           }
         }
-        acc = dw_epilogue<V>(acc, p);
-        float* yp = yrow + ox * C + cb;
-        if (p.act == mopt::Activation::Sigmoid) {
-          alignas(64) float tmp[W];
-          V::store(tmp, acc);
-          for (int j = 0; j < cols; ++j)
-            yp[j] = 1.f / (1.f + std::exp(-tmp[j])) + (rrow ? rrow[ox * C + cb + j] : 0.f);
-          continue;
-        }
-        if (rrow) acc = V::add(acc, ld(rrow + ox * C + cb));
-        if (full)
-          V::store(yp, acc);
-        else
-          V::store_partial(yp, acc, cols);
+        finish(acc, ox);
+        ++ox;
       }
     }
   }
