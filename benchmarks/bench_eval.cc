@@ -4,6 +4,7 @@
 #include <benchmark/benchmark.h>
 #include <omp.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -62,6 +63,41 @@ void BM_Evaluate1000Frames(benchmark::State& state) {
       benchmark::Counter(1000.0 * state.iterations(), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_Evaluate1000Frames)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// As `mopt eval` runs it: frames counted in parallel in batches of 32 (one frame per thread), then
+// added in order. There is no barrier inside a frame, which matters when the cores are shared.
+void BM_Evaluate1000FramesBatched(benchmark::State& state) {
+  const int threads = static_cast<int>(state.range(0));
+  omp_set_num_threads(threads);
+  const ClassSet cs = ClassSet::builtin("vkitti2");
+  std::vector<mopt::PanopticFrame> gt(50), pred(50);
+  for (int i = 0; i < 50; ++i) {
+    make_frame(i, false, gt[i]);
+    make_frame(i, true, pred[i]);
+  }
+  for (auto _ : state) {
+    Evaluator ev(cs);
+    for (int begin = 0; begin < 1000; begin += 32) {
+      const int end = std::min(1000, begin + 32);
+      std::vector<std::vector<PairCount>> counted(end - begin);
+#pragma omp parallel for schedule(dynamic, 1)
+      for (int f = begin; f < end; ++f)
+        counted[f - begin] = count_pairs(gt[f % 50], pred[f % 50], cs, "bench");
+      for (int f = begin; f < end; ++f)
+        ev.add_pairs("Scene01/clone", f, std::move(counted[f - begin]));
+    }
+    Results r = ev.finish();
+    benchmark::DoNotOptimize(r.all.sptq);
+  }
+  state.SetItemsProcessed(state.iterations() * 1000);
+  state.counters["frames_per_s"] =
+      benchmark::Counter(1000.0 * state.iterations(), benchmark::Counter::kIsRate);
+}
+BENCHMARK(BM_Evaluate1000FramesBatched)
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 // Decoding one GT frame (VKITTI2 class RGB + instance PNG) and one mopt prediction PNG.
 void BM_DecodeFramePngs(benchmark::State& state) {
