@@ -8,6 +8,8 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "eval/rle.h"
+
 namespace fs = std::filesystem;
 
 namespace {
@@ -129,4 +131,31 @@ TEST_CASE("mopt eval: VKITTI2 ground truth against mopt PNGs paired by frame num
   r = run("--gt " + (d / "gt").string() + " --pred " + (d / "pred").string() + " --ids sometimes");
   CHECK(r.code != 0);
   CHECK(r.output.find("--ids must be") != std::string::npos);
+}
+
+TEST_CASE("mopt eval: KITTI-MOTS txt where a prediction file has no line for a frame") {
+  const fs::path d = fs::path(MOPT_BINARY_DIR) / "test_eval_cli_mots";
+  fs::remove_all(d);
+  fs::create_directories(d / "gt");
+  fs::create_directories(d / "pred");
+  cv::Mat car(6, 8, CV_8UC1, cv::Scalar(0));
+  car(cv::Rect(1, 1, 3, 3)).setTo(1);
+  const std::string rle = mopt::eval::rle_encode(car);
+  std::ofstream(d / "gt" / "0002.txt")
+      << "0 1003 1 6 8 " << rle << "\n1 1003 1 6 8 " << rle << "\n";
+  // Frame 1 has no line: the tracker saw nothing there, an empty prediction rather than a missing
+  // one.
+  std::ofstream(d / "pred" / "0002.txt") << "0 1017 1 6 8 " << rle << "\n";
+  const fs::path json = d / "out.json";
+  const auto r = run("--gt " + (d / "gt").string() + " --gt-format kitti-mots-txt --pred " +
+                     (d / "pred").string() + " --json " + json.string());
+  INFO(r.output);
+  REQUIRE(r.code == 0);
+  const auto j = load(json);
+  CHECK(j["frames"] == 2);
+  CHECK(j["classes"][1]["name"] == "car");
+  CHECK(j["classes"][1]["TP"] == 1);
+  CHECK(j["classes"][1]["FN"] == 1);
+  CHECK(j["classes"][1]["MOTSA"].get<double>() == Approx(0.5));
+  CHECK(j["info"]["missing_predictions"] == "0");
 }
