@@ -133,3 +133,19 @@ install(TARGETS mopt mopt_core mopt_io mopt_postops mopt_eval mopt_pipeline mopt
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY runtime/include/mopt DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+
+# Install and export: `cmake --install <build> --prefix P`, then find_package(mopt) with
+# CMAKE_PREFIX_PATH=P and link mopt::mopt (examples/CMakeLists.txt is such a consumer).
+install(EXPORT moptTargets NAMESPACE mopt:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/mopt)
+include(CMakePackageConfigHelpers)
+configure_package_config_file(${CMAKE_SOURCE_DIR}/cmake/moptConfig.cmake.in
+  ${CMAKE_BINARY_DIR}/moptConfig.cmake INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/mopt)
+write_basic_package_version_file(${CMAKE_BINARY_DIR}/moptConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_BINARY_DIR}/moptConfig.cmake ${CMAKE_BINARY_DIR}/moptConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/mopt)
+
+option(MOPT_BUILD_EXAMPLES "Build the example program (examples/) in this build" OFF)
+if(MOPT_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()

@@ -1,0 +1,44 @@
+# Install + find_package test. Included by tests/CMakeLists.txt it registers the ctest test; run
+# with `cmake -P` (what the test does) it installs the build into a scratch prefix, configures and
+# builds the consumer project examples/ against it, and runs the example on the tiny graph.
+if(NOT CMAKE_SCRIPT_MODE_FILE)
+  add_test(NAME install_find_package
+    COMMAND ${CMAKE_COMMAND}
+      -DMOPT_BUILD=${CMAKE_BINARY_DIR} -DMOPT_SOURCE=${CMAKE_SOURCE_DIR}
+      -DWORK=${CMAKE_BINARY_DIR}/test-data/install -DGENERATOR=${CMAKE_GENERATOR}
+      -DMOPT_CLI=$<TARGET_FILE:mopt_cli>
+      -P ${CMAKE_CURRENT_LIST_FILE})
+  set_tests_properties(install_find_package PROPERTIES TIMEOUT 900)
+  return()
+endif()
+
+function(run what)
+  execute_process(COMMAND ${ARGN} RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  if(NOT rc EQUAL 0)
+    message(FATAL_ERROR "${what} failed (${rc}):\n${out}\n${err}")
+  endif()
+  set(LAST_OUTPUT "${out}" PARENT_SCOPE)
+endfunction()
+
+file(REMOVE_RECURSE ${WORK})
+file(MAKE_DIRECTORY ${WORK})
+run("cmake --install" ${CMAKE_COMMAND} --install ${MOPT_BUILD} --prefix ${WORK}/prefix)
+foreach(f include/mopt/pipeline.h include/mopt/mopt.h lib/cmake/mopt/moptConfig.cmake
+          lib/cmake/mopt/moptTargets.cmake bin/mopt)
+  if(NOT EXISTS ${WORK}/prefix/${f})
+    message(FATAL_ERROR "not installed: ${f}")
+  endif()
+endforeach()
+run("configure the consumer" ${CMAKE_COMMAND} -S ${MOPT_SOURCE}/examples -B ${WORK}/consumer
+    -G ${GENERATOR} -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH=${WORK}/prefix)
+run("build the consumer" ${CMAKE_COMMAND} --build ${WORK}/consumer -j1)
+# Two synthetic frames (resized by the example to the 60x120 tiny graph).
+run("mopt synth" ${MOPT_CLI} synth --out ${WORK}/ds --frames 2 --size 128x60 --png)
+set(rgb ${WORK}/ds/Scene01/clone/frames/rgb/Camera_0)
+run("the example" ${WORK}/consumer/mopt_embed ${MOPT_SOURCE}/tests/fixtures/tiny/graph.mopt
+    ${rgb}/rgb_00000.png ${rgb}/rgb_00001.png)
+message(STATUS "${LAST_OUTPUT}")
+if(NOT LAST_OUTPUT MATCHES "rgb_00001.png: [0-9]+ segments, network [0-9.]+ ms"
+   OR NOT LAST_OUTPUT MATCHES "track +[1-9]")
+  message(FATAL_ERROR "unexpected example output:\n${LAST_OUTPUT}")
+endif()
