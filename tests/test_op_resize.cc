@@ -167,12 +167,13 @@ TEST_CASE("Resize fast kernels match the reference") {
   struct Sizes {
     int in_h, in_w, out_h, out_w;
   };
-  const Sizes sizes[] = {
-      {3, 5, 7, 9}, {13, 9, 40, 5}, {8, 8, 3, 5}, {39, 13, 78, 26}, {6, 10, 3, 5}};
+  const Sizes sizes[] = {{3, 5, 7, 9},     {13, 9, 40, 5}, {8, 8, 3, 5},
+                         {39, 13, 78, 26}, {6, 10, 3, 5},  {1, 1, 3, 5},
+                         {5, 4, 1, 1},     {7, 3, 7, 3}};  // 1x1 in, 1x1 out, same size
   int iter = 0;
   for (int64_t C : {1, 7, 16, 17, 40, 176})
     for (bool bilinear : {false, true}) {
-      const Sizes& s = sizes[iter % 5];
+      const Sizes& s = sizes[iter % 8];
       OpHarness h;
       h.input("x", {2, s.in_h, s.in_w, C});
       h.node("r", bilinear ? bilinear_attrs(s.out_h, s.out_w) : nearest_attrs(s.out_h, s.out_w),
