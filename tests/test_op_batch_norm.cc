@@ -166,6 +166,8 @@ TEST_CASE("BatchNorm infer rejects bad inputs and attributes") {
     CHECK_THROWS_WITH(h.node("bn", bad_act, {x, c4, c4, c4, c4}), Catch::Contains("activation"));
     int xi = h.input("xi", {1, 2, 2, 4}, DType::I32);
     CHECK_THROWS_WITH(h.node("bn", a, {xi, c4, c4, c4, c4}), Catch::Contains("f32"));
+    int xv = h.input("xv", {4}, DType::F32, 0);  // the channel dimension is the variable one
+    CHECK_THROWS_WITH(h.node("bn", a, {xv, c4, c4, c4, c4}), Catch::Contains("channel dimension"));
     CHECK_NOTHROW(h.node("bn", a, {x, c4, c4, c4, c4}));
   }
 }

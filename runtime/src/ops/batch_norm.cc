@@ -35,7 +35,7 @@ std::vector<TensorDesc> infer_batch_norm(const Node& node, const Graph& graph,
   }
   const TensorDesc& x = *inputs[0];
   if (x.shape.empty()) throw Error("input 'x' must have rank >= 1");
-  if (x.variable_dim == static_cast<int>(x.shape.size()) - 1 && x.shape.size() > 1)
+  if (x.variable_dim == static_cast<int>(x.shape.size()) - 1)
     throw Error("the channel dimension of 'x' cannot be variable");
   const int64_t C = x.shape.back();
   for (size_t k = 1; k < 5; ++k) {
