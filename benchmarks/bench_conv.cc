@@ -16,6 +16,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <memory>
 #include <string>
 #include <vector>
@@ -37,8 +38,33 @@ int threads() {
   return env && *env ? std::max(1, std::atoi(env)) : 2;
 }
 
+// MOPT_BENCH_CLOCK=cpu: time by the process's CPU time divided by the thread count, for a machine
+// shared with other work (its wall time says more about the other work than about the kernel).
+// OpenMP threads spinning at a barrier count as busy, so this clock errs on the slow side. Default:
+// wall time.
+bool cpu_clock() {
+  static const bool on = [] {
+    const char* env = std::getenv("MOPT_BENCH_CLOCK");
+    return env && std::string(env) == "cpu";
+  }();
+  return on;
+}
+
 double now_s() {
+  if (cpu_clock()) {
+    timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return (double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec)) / threads();
+  }
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+// Rate counters are per second of the benchmark's clock: process CPU time (all threads) in cpu
+// mode, so they are scaled by the thread count to read as the rate of `threads()` cores.
+double clock_scale() { return cpu_clock() ? double(threads()) : 1.0; }
+
+benchmark::internal::Benchmark* timed(benchmark::internal::Benchmark* b) {
+  return cpu_clock() ? b->MeasureProcessCPUTime() : b->UseRealTime();
 }
 
 // ---- Peak: FMA throughput (independent accumulators, register-only) ----
@@ -160,6 +186,9 @@ struct ConvCase {
 const ConvCase kCases[] = {
     {"pw_240to40_96x312", 96, 312, 240, 40, 1, 1, 1, 1, {0, 0, 0, 0}, false},
     {"pw_40to240_96x312", 96, 312, 40, 240, 1, 1, 1, 1, {0, 0, 0, 0}, false},
+    // The same 1x1 convs at a size that stays in the caches: compute-bound, unlike the 96x312 ones.
+    {"pw_240to40_24x78_cached", 24, 78, 240, 40, 1, 1, 1, 1, {0, 0, 0, 0}, false},
+    {"pw_40to240_24x78_cached", 24, 78, 40, 240, 1, 1, 1, 1, {0, 0, 0, 0}, false},
     {"conv3x3_256to256_96x312", 96, 312, 256, 256, 3, 1, 1, 1, {1, 1, 1, 1}, false},
     {"dw3x3_240_96x312", 96, 312, 240, 240, 3, 1, 1, 1, {1, 1, 1, 1}, true},
     {"dw5x5s2_240_96x312", 96, 312, 240, 240, 5, 2, 1, 1, {1, 1, 2, 2}, true},
@@ -211,12 +240,12 @@ void BM_Conv(benchmark::State& state, ConvCase c, Isa isa) {
       benchmark::ClobberMemory();
     }
     const double bytes = double(x.size() + y.size()) * sizeof(float);
-    state.counters["GB/s"] =
-        benchmark::Counter(bytes * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
-    state.counters["GFLOP/s"] =
-        benchmark::Counter(conv_flops(p) * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
+    state.counters["GB/s"] = benchmark::Counter(bytes * 1e-9 * clock_scale(),
+                                                benchmark::Counter::kIsIterationInvariantRate);
+    state.counters["GFLOP/s"] = benchmark::Counter(conv_flops(p) * 1e-9 * clock_scale(),
+                                                   benchmark::Counter::kIsIterationInvariantRate);
     // Rate of (bytes / peak bandwidth): the share of the measured STREAM triad.
-    state.counters["%peak"] = benchmark::Counter(bytes * 1e-9 / peaks().triad * 100,
+    state.counters["%peak"] = benchmark::Counter(bytes * 1e-9 * clock_scale() / peaks().triad * 100,
                                                  benchmark::Counter::kIsIterationInvariantRate);
   } else {
     kernels::cpu::Conv2dGemm k(p, w.data(), isa);
@@ -226,11 +255,12 @@ void BM_Conv(benchmark::State& state, ConvCase c, Isa isa) {
       k.run(p, x.data(), b.data(), nullptr, y.data(), nt, scratch.data());
       benchmark::ClobberMemory();
     }
-    state.counters["GFLOP/s"] =
-        benchmark::Counter(conv_flops(p) * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
-    if (fma_peak_of(isa) > 0)
-      state.counters["%peak"] = benchmark::Counter(conv_flops(p) * 1e-9 / fma_peak_of(isa) * 100,
+    state.counters["GFLOP/s"] = benchmark::Counter(conv_flops(p) * 1e-9 * clock_scale(),
                                                    benchmark::Counter::kIsIterationInvariantRate);
+    if (fma_peak_of(isa) > 0)
+      state.counters["%peak"] =
+          benchmark::Counter(conv_flops(p) * 1e-9 * clock_scale() / fma_peak_of(isa) * 100,
+                             benchmark::Counter::kIsIterationInvariantRate);
   }
 }
 
@@ -246,10 +276,11 @@ void BM_Eigen(benchmark::State& state, ConvCase c, Isa isa) {
     kernels::cpu::eigen_gemm(isa, m, n, k, a.data(), b.data(), y.data(), nt);
     benchmark::ClobberMemory();
   }
-  state.counters["GFLOP/s"] =
-      benchmark::Counter(2.0 * m * n * k * 1e-9, benchmark::Counter::kIsIterationInvariantRate);
-  state.counters["%peak"] = benchmark::Counter(2.0 * m * n * k * 1e-9 / fma_peak_of(isa) * 100,
-                                               benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["GFLOP/s"] = benchmark::Counter(2.0 * m * n * k * 1e-9 * clock_scale(),
+                                                 benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["%peak"] =
+      benchmark::Counter(2.0 * m * n * k * 1e-9 * clock_scale() / fma_peak_of(isa) * 100,
+                         benchmark::Counter::kIsIterationInvariantRate);
 }
 
 }  // namespace
@@ -258,31 +289,30 @@ int main(int argc, char** argv) {
   const Peaks& pk = peaks();
   std::printf("threads: %d, detected ISA: %s\n", threads(),
               kernels::isa_name(kernels::detected_isa()));
+  std::printf("clock: %s\n", cpu_clock() ? "process CPU time / threads" : "wall");
   std::printf("peak FMA avx512: %.1f GFLOP/s, avx2: %.1f GFLOP/s; STREAM triad: %.1f GB/s\n",
               pk.fma_avx512, pk.fma_avx2, pk.triad);
   std::vector<Isa> isas;
   for (Isa isa : kernels::supported_isas())
     if (isa != Isa::Scalar) isas.push_back(isa);
   for (Isa isa : isas)
-    benchmark::RegisterBenchmark((std::string("peak/fma/") + kernels::isa_name(isa)).c_str(),
-                                 BM_PeakFma, isa)
-        ->UseRealTime()
+    timed(benchmark::RegisterBenchmark((std::string("peak/fma/") + kernels::isa_name(isa)).c_str(),
+                                       BM_PeakFma, isa))
         ->Iterations(3);
-  benchmark::RegisterBenchmark("peak/stream_triad", BM_StreamTriad)->UseRealTime()->Iterations(5);
+  timed(benchmark::RegisterBenchmark("peak/stream_triad", BM_StreamTriad))->Iterations(5);
   for (const ConvCase& c : kCases) {
     for (Isa isa : kernels::supported_isas())
-      benchmark::RegisterBenchmark(
-          (std::string("conv/") + c.name + "/" + kernels::isa_name(isa)).c_str(), BM_Conv, c, isa)
-          ->UseRealTime()
+      timed(benchmark::RegisterBenchmark(
+                (std::string("conv/") + c.name + "/" + kernels::isa_name(isa)).c_str(), BM_Conv, c,
+                isa))
           ->Unit(benchmark::kMillisecond)
           ->Repetitions(3)
           ->ReportAggregatesOnly(true);
     if (!c.depthwise)
       for (Isa isa : isas)
-        benchmark::RegisterBenchmark(
-            (std::string("eigen/") + c.name + "/" + kernels::isa_name(isa)).c_str(), BM_Eigen, c,
-            isa)
-            ->UseRealTime()
+        timed(benchmark::RegisterBenchmark(
+                  (std::string("eigen/") + c.name + "/" + kernels::isa_name(isa)).c_str(), BM_Eigen,
+                  c, isa))
             ->Unit(benchmark::kMillisecond)
             ->Repetitions(3)
             ->ReportAggregatesOnly(true);
@@ -291,6 +321,9 @@ int main(int argc, char** argv) {
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
   std::printf(
-      "\n%% of peak = GFLOP/s / peak FMA of the ISA (dense), GB/s / STREAM triad (depthwise)\n");
+      "\n%%peak (a percentage; Google Benchmark writes /s after every rate counter) = GFLOP/s / "
+      "the\n"
+      "measured FMA peak of the ISA (dense, Eigen), GB/s / the measured STREAM triad "
+      "(depthwise)\n");
   return 0;
 }

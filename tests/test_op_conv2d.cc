@@ -156,6 +156,9 @@ TEST_CASE("conv2d fast kernels match the reference: 1x1 and dense k x k") {
       {1, 11, 9, 3, 48, 3, 3, attrs(2, 2, 1, 1, Padding{0, 0, 1, 1}, 1, Activation::LeakyRelu)},
       {1, 7, 7, 176, 17, 5, 5, attrs(1, 2, 1, 1, Padding{2, 2, 2, 2})},
       {1, 5, 7, 600, 40, 1, 1, attrs(1, 1, 1, 1, none)},  // K split into chunks
+      {1, 3, 29, 40, 240, 1, 1, attrs(1, 1, 1, 1, none, 1, Activation::Relu), true,
+       true},                                             // 48-wide panels
+      {1, 3, 13, 24, 64, 1, 1, attrs(1, 1, 1, 1, none)},  // one 64-wide panel
       {1, 3, 3, 16, 16, 3, 3,
        attrs(1, 1, 4, 4, Padding{4, 4, 4, 4})},  // taps landing only on padding
   };

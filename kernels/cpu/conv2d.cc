@@ -16,7 +16,9 @@ size_t per_thread_floats(int mr, int64_t cin_g) {
 }  // namespace
 
 Conv2dGemm::Conv2dGemm(const reference::Conv2dParams& p, const float* w, Isa isa)
-    : p_(p), g_(gemm_kernel(isa)), max_threads_(std::max(1, omp_get_max_threads())) {
+    : p_(p),
+      g_(gemm_kernel(isa, p.cout / p.groups)),
+      max_threads_(std::max(1, omp_get_max_threads())) {
   const int64_t cin_g = p.cin / p.groups, cout_g = p.cout / p.groups;
   const int64_t k = int64_t(p.kh) * p.kw * cin_g;
   for (int g = 0; g < p.groups; ++g)

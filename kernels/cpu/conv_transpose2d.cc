@@ -17,7 +17,7 @@ int64_t floor_div(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1)
 
 ConvTranspose2dGemm::ConvTranspose2dGemm(const reference::ConvTranspose2dParams& p, const float* w,
                                          Isa isa)
-    : p_(p), g_(gemm_kernel(isa)), max_threads_(std::max(1, omp_get_max_threads())) {
+    : p_(p), g_(gemm_kernel(isa, p.cout)), max_threads_(std::max(1, omp_get_max_threads())) {
   const int64_t k = int64_t(p.kh) * p.kw * p.cin;
   packed_ = pack_b(w, p.cout, k, k, g_);
 }

@@ -36,12 +36,12 @@ void ukernel_scalar(int mr, int nr, int64_t kc, const float* a, int64_t lda, con
 
 }  // namespace
 
-GemmKernel gemm_kernel(Isa isa) {
+GemmKernel gemm_kernel(Isa isa, int64_t n) {
   switch (isa) {
     case Isa::Avx512:
-      return gemm_kernel_avx512();
+      return gemm_kernel_avx512(n);
     case Isa::Avx2:
-      return gemm_kernel_avx2();
+      return gemm_kernel_avx2(n);
     case Isa::Scalar:
       break;
   }

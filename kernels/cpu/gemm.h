@@ -35,9 +35,10 @@ struct GemmKernel {
   UKernel ukernel = nullptr;
 };
 
-GemmKernel gemm_kernel(Isa isa);
-GemmKernel gemm_kernel_avx2();
-GemmKernel gemm_kernel_avx512();
+// The micro-kernel and tile shape for an ISA and a layer of n output columns (per group).
+GemmKernel gemm_kernel(Isa isa, int64_t n);
+GemmKernel gemm_kernel_avx2(int64_t n);
+GemmKernel gemm_kernel_avx512(int64_t n);
 
 // Packed weights: panel p covers columns [p*nr, p*nr + width(p)) and holds [K][width(p)] floats
 // (zero padded to a multiple of nr_min); it starts at p*nr*K.

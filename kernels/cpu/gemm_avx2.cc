@@ -18,6 +18,6 @@ void ukernel_avx2(int mr, int nr, int64_t kc, const float* a, int64_t lda, const
 
 namespace mopt::kernels::cpu {
 
-GemmKernel gemm_kernel_avx2() { return {6, 16, 8, ukernel_avx2}; }
+GemmKernel gemm_kernel_avx2(int64_t) { return {6, 16, 8, ukernel_avx2}; }
 
 }  // namespace mopt::kernels::cpu

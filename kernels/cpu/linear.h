@@ -10,7 +10,7 @@ namespace mopt::kernels::cpu {
 class LinearGemm {
  public:
   LinearGemm(const reference::LinearParams& p, const float* w, Isa isa)
-      : g_(gemm_kernel(isa)), packed_(pack_b(w, p.m, p.k, p.k, g_)) {}
+      : g_(gemm_kernel(isa, p.m)), packed_(pack_b(w, p.m, p.k, p.k, g_)) {}
   void run(const reference::LinearParams& p, const float* x, const float* bias, float* y,
            int num_threads) const {
     if (p.n <= 0) return;
