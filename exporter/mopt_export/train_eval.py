@@ -1,0 +1,88 @@
+"""Evaluate a graph with the real runtime: `mopt run` on every held-out scene, then `mopt eval --json` on all of
+them and on each scene alone (for the ID switches per sequence).
+
+    cd exporter
+    /usr/bin/python3 -m mopt_export.train_eval --mopt ../build/mopt --model ../graphs/models/ptn_tiny_vkitti2.mopt \
+        --data /tmp/synth/heldout --out /tmp/ptn_eval [--param distance_gate=4 ...]
+
+Prints one JSON summary (sPTQ, PTQ, PQ, PQ_Th, PQ_St, mIoU, IDS per sequence, ...) and writes it to
+OUT/summary.json.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+from .config import ExportError
+from .data import find_scenes
+
+
+def _run(cmd):
+    r = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if r.returncode != 0:
+        raise ExportError(f"'{' '.join(cmd)}' failed ({r.returncode}): {r.stderr.strip()[-2000:]}")
+    return r
+
+
+def _pick(j):
+    a, th, st = j["all"], j["things"], j["stuff"]
+    return dict(sPTQ=a["sPTQ"], PTQ=a["PTQ"], PQ=a["PQ"], SQ=a["SQ"], RQ=a["RQ"], PQ_Th=j["PQ_Th"],
+                PQ_St=j["PQ_St"], mIoU=a["mIoU"], sMOTSA=th["sMOTSA"], MOTSA=th["MOTSA"], IDS=a["IDS"],
+                TP_Th=th["TP"], FP_Th=th["FP"], FN_Th=th["FN"], frames=j["frames"], sequences=j["sequences"])
+
+
+def evaluate(mopt, model, data, out, params=(), threads=1):
+    root = os.path.abspath(data)
+    pred_root = os.path.join(out, "pred")
+    scenes = find_scenes(root)
+    for scene in scenes:
+        rel = os.path.relpath(scene, root)
+        cmd = [mopt, "run", model, "--input", scene, "--output", os.path.join(pred_root, rel), "--threads",
+               str(threads), "--progress", "none", "--no-overlay", "--no-segments"]
+        for p in params:
+            cmd += ["--param", p]
+        _run(cmd)
+    js = os.path.join(out, "eval_all.json")
+    _run([mopt, "eval", "--gt", root, "--pred", pred_root, "--json", js, "--threads", str(threads), "--quiet"])
+    summary = _pick(json.load(open(js)))
+    per_seq = {}
+    for scene in scenes:
+        rel = os.path.relpath(scene, root)
+        jsn = os.path.join(out, "eval_" + rel.replace(os.sep, "_") + ".json")
+        _run([mopt, "eval", "--gt", scene, "--pred", os.path.join(pred_root, rel), "--json", jsn, "--threads",
+              str(threads), "--quiet"])
+        per_seq[rel] = _pick(json.load(open(jsn)))
+    summary["IDS_per_sequence"] = {k: v["IDS"] for k, v in per_seq.items()}
+    summary["max_IDS_per_sequence"] = max(v["IDS"] for v in per_seq.values())
+    summary["per_sequence"] = per_seq
+    summary["params"] = list(params)
+    return summary
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python3 -m mopt_export.train_eval", description=__doc__.split("\n")[0])
+    p.add_argument("--mopt", required=True, help="the built mopt program")
+    p.add_argument("--model", required=True, help="graph (.mopt)")
+    p.add_argument("--data", required=True, help="held-out scenes (Virtual KITTI 2 layout)")
+    p.add_argument("--out", required=True, help="work folder (predictions, eval JSON)")
+    p.add_argument("--param", action="append", default=[], help="post-op override key=value for mopt run")
+    p.add_argument("--threads", type=int, default=1)
+    a = p.parse_args(argv)
+    try:
+        os.makedirs(a.out, exist_ok=True)
+        s = evaluate(a.mopt, a.model, a.data, a.out, a.param, a.threads)
+    except ExportError as e:
+        print(f"mopt_export.train_eval: error: {e}", file=sys.stderr)
+        return 1
+    brief = {k: v for k, v in s.items() if k != "per_sequence"}
+    print(json.dumps(brief, indent=1))
+    tmp = os.path.join(a.out, "summary.json.tmp")
+    with open(tmp, "w") as f:
+        json.dump(s, f, indent=1)
+    os.replace(tmp, os.path.join(a.out, "summary.json"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
