@@ -42,7 +42,9 @@ void leaky_relu(const float* x, float* y, int64_t count, float slope, int num_th
 #pragma omp parallel for num_threads(num_threads) schedule(static)
   for (int64_t b = 0; b < count; b += kChunk) {
     int64_t e = std::min(count, b + kChunk);
-    for (int64_t i = b; i < e; ++i) y[i] = x[i] >= 0.f ? x[i] : slope * x[i];
+    // max(v, 0) + slope * min(v, 0) is exactly v >= 0 ? v : slope * v, and GCC vectorises it (with
+    // -ftrapping-math it will not if-convert the conditional multiply).
+    for (int64_t i = b; i < e; ++i) y[i] = std::max(x[i], 0.f) + slope * std::min(x[i], 0.f);
   }
 }
 
@@ -60,7 +62,7 @@ void activate_inplace(Isa isa, float* y, int64_t count, Activation act, float sl
       for (int64_t i = 0; i < count; ++i) y[i] = y[i] > 0.f ? y[i] : 0.f;
       return;
     case Activation::LeakyRelu:
-      for (int64_t i = 0; i < count; ++i) y[i] = y[i] >= 0.f ? y[i] : slope * y[i];
+      for (int64_t i = 0; i < count; ++i) y[i] = std::max(y[i], 0.f) + slope * std::min(y[i], 0.f);
       return;
     case Activation::Sigmoid:
       sigmoid_chunk(isa, y, y, count);

@@ -1,6 +1,7 @@
 // The Add loop, included by add{,_avx2,_avx512}.cc; internal linkage keeps each ISA's code apart.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 
 #include "graph/attributes.h"
@@ -13,7 +14,8 @@ inline void add_t(const float* a, const float* b, float* y, int64_t count, float
   for (int64_t i = 0; i < count; ++i) {
     float v = a[i] + b[i];
     if constexpr (A == Activation::Relu) v = v > 0.f ? v : 0.f;
-    if constexpr (A == Activation::LeakyRelu) v = v >= 0.f ? v : v * slope;
+    // Branch-free leaky ReLU, exact and vectorisable (see batch_norm_impl.h).
+    if constexpr (A == Activation::LeakyRelu) v = std::max(v, 0.f) + slope * std::min(v, 0.f);
     y[i] = v;
   }
 }

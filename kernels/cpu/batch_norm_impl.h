@@ -2,6 +2,7 @@
 // translation unit keeps its own ISA's code.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 
 #include "graph/attributes.h"
@@ -18,7 +19,9 @@ inline void batch_norm_rows_t(const float* x, float* y, int64_t rows, int64_t ch
     for (int64_t c = 0; c < channels; ++c) {
       float v = in[c] * scale[c] + shift[c];
       if constexpr (A == Activation::Relu) v = v > 0.f ? v : 0.f;
-      if constexpr (A == Activation::LeakyRelu) v = v >= 0.f ? v : v * slope;
+      // max(v, 0) + slope * min(v, 0) equals v >= 0 ? v : slope * v exactly, and GCC vectorises it
+      // (with -ftrapping-math it will not if-convert the conditional multiply).
+      if constexpr (A == Activation::LeakyRelu) v = std::max(v, 0.f) + slope * std::min(v, 0.f);
       out[c] = v;
     }
   }
