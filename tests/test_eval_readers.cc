@@ -296,3 +296,19 @@ TEST_CASE("readers: class definition files and built-ins") {
         }).find("broken.json: not valid JSON") != std::string::npos);
   CHECK_THROWS_AS(ClassSet::from_spec((d / "missing.json").string()), mopt::Error);
 }
+
+TEST_CASE("readers: mopt run's side outputs next to the labels are not frames") {
+  const fs::path d = scratch("run_out");
+  cv::Mat m(1, 1, CV_16UC1, cv::Scalar(0));
+  cv::Mat rgb(1, 1, CV_8UC3, cv::Scalar(0, 0, 0));
+  cv::imwrite((d / "000001.png").string(), m);
+  cv::imwrite((d / "000002.png").string(), m);
+  for (const char* sub : {"overlay", "kitti-mots/seq", "segments"}) {
+    fs::create_directories(d / sub);
+    cv::imwrite((d / sub / "000001.png").string(), rgb);
+  }
+  const auto refs = list_frames(Format::kMopt, d.string());
+  REQUIRE(refs.size() == 2);
+  CHECK(refs[0].sequence == refs[1].sequence);
+  CHECK(refs[1].frame == 2);
+}

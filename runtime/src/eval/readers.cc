@@ -43,12 +43,19 @@ std::string seq_for(const fs::path& root, const fs::path& file) {
   return seq;
 }
 
-std::vector<fs::path> files_with(const std::string& root, const std::string& ext) {
+// `skip_dirs`: folder names not descended into (mopt run's side outputs next to its label PNGs).
+std::vector<fs::path> files_with(const std::string& root, const std::string& ext,
+                                 const std::vector<std::string>& skip_dirs = {}) {
   if (!fs::is_directory(root)) throw Error(root + ": not a directory");
   std::vector<fs::path> out;
   for (auto it =
            fs::recursive_directory_iterator(root, fs::directory_options::follow_directory_symlink);
        it != fs::recursive_directory_iterator(); ++it) {
+    if (it->is_directory() && std::find(skip_dirs.begin(), skip_dirs.end(),
+                                        it->path().filename().string()) != skip_dirs.end()) {
+      it.disable_recursion_pending();
+      continue;
+    }
     if (it->is_regular_file() && lower(it->path().extension().string()) == ext)
       out.push_back(it->path());
   }
@@ -157,6 +164,9 @@ std::vector<FrameRef> list_frames(Format format, const std::string& root, int ca
   const fs::path rootp(root);
   switch (format) {
     case Format::kMopt:
+      for (const auto& p : files_with(root, ".png", {"overlay", "segments", "kitti-mots"}))
+        refs.push_back({seq_for(rootp, p), frame_number(p.string()), p.string(), ""});
+      break;
     case Format::kKittiMotsPng:
       for (const auto& p : files_with(root, ".png"))
         refs.push_back({seq_for(rootp, p), frame_number(p.string()), p.string(), ""});
