@@ -46,7 +46,9 @@ add_custom_command(
 add_custom_target(mopt_schema ALL DEPENDS ${MOPT_GEN_DIR}/mopt_generated.h ${MOPT_GEN_DIR}/python/mopt/fb/Graph.py)
 
 # ISA-specific translation units are named *_avx512.cc and *_avx2.cc; everything else is portable.
-set(MOPT_AVX512_FLAGS -mavx512f -mavx512bw -mavx512dq -mavx512vl -mavx2 -mfma -mf16c)
+# GCC 12 flags its own _mm512_undefined_ps as maybe-uninitialized (GCC bug 105593).
+set(MOPT_AVX512_FLAGS -mavx512f -mavx512bw -mavx512dq -mavx512vl -mavx2 -mfma -mf16c
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
 set(MOPT_AVX2_FLAGS -mavx2 -mfma -mf16c)
 
 # Module libraries. Each links only what it needs, so a test of one module builds without the others.
