@@ -1,7 +1,8 @@
 // Fast depthwise Conv2d (groups == Cin == Cout, weights [C, KH, KW, 1]): a direct kernel vectorised
-// over channels (NHWC). Per output row, pixels are taken in tiles; within a tile the channel blocks
-// are outermost so a block's weights stay in registers; the interior runs without bounds checks,
-// the borders check each tap. 3x3 and 5x5 are unrolled; other sizes use the generic loop.
+// over channels (NHWC). Per output row, pixels outermost, then channel blocks (memory in order); the
+// interior takes 4 pixels at a time without bounds checks, sharing each weight vector (from L1); the
+// borders check each tap. 3x3 and 5x5 are unrolled; other sizes use the generic loop. (Channel blocks
+// outermost with the weights in registers measured 1.5-2x slower here: strided DRAM access.)
 #pragma once
 
 #include <cstdint>

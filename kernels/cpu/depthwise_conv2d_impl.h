@@ -39,83 +39,68 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
   int64_t ox_hi = p.w - 1 - span + p.pad_left >= 0 ? (p.w - 1 - span + p.pad_left) / sw + 1 : 0;
   ox_lo = std::min<int64_t>(ox_lo, p.ow);
   ox_hi = std::max(ox_lo, std::min<int64_t>(ox_hi, p.ow));
-  constexpr int64_t kTile = 32;
-  for (int64_t t0 = 0; t0 < p.ow; t0 += kTile) {
-    const int64_t t1 = std::min(p.ow, t0 + kTile);
+  // Pixels outermost, then channel blocks: memory is read and written in order (whole pixels), and
+  // the weights of a block (KH*KW vectors) come from L1, shared by 4 pixels in the interior.
+  const int64_t step = sw * C;
+  int64_t ox = 0;
+  while (ox < p.ow) {
+    const bool quad = ox >= ox_lo && ox + 4 <= ox_hi;
+    const bool inner = ox >= ox_lo && ox < ox_hi;
+    const int count = quad ? 4 : 1;
+    const int64_t ix0 = ox * sw - p.pad_left;
     for (int64_t cb = 0; cb < C; cb += W) {
       const int cols = static_cast<int>(std::min<int64_t>(W, C - cb));
       const bool full = cols == W;
       auto ld = [&](const float* q) { return full ? V::load(q) : V::load_partial(q, cols); };
-      const T bias = ld(a.bias + cb);
-      constexpr int kRegTaps = KH > 0 ? KH * KW : 1;
-      T wr[kRegTaps];
-      if (KH > 0)
-        for (int t = 0; t < kRegTaps; ++t) wr[t] = ld(a.w + t * C + cb);
-      auto wtap = [&](int t) { return KH > 0 ? wr[t] : ld(a.w + t * C + cb); };
-      auto finish = [&](T acc, int64_t ox) {
+      auto finish = [&](T acc, int64_t o) {
         acc = dw_epilogue<V>(acc, p);
-        float* yp = yrow + ox * C + cb;
+        float* yp = yrow + o * C + cb;
         if (p.act == mopt::Activation::Sigmoid) {
           alignas(64) float tmp[W];
           V::store(tmp, acc);
           for (int j = 0; j < cols; ++j)
-            yp[j] = 1.f / (1.f + std::exp(-tmp[j])) + (rrow ? rrow[ox * C + cb + j] : 0.f);
+            yp[j] = 1.f / (1.f + std::exp(-tmp[j])) + (rrow ? rrow[o * C + cb + j] : 0.f);
           return;
         }
-        if (rrow) acc = V::add(acc, ld(rrow + ox * C + cb));
+        if (rrow) acc = V::add(acc, ld(rrow + o * C + cb));
         if (full)
           V::store(yp, acc);
         else
           V::store_partial(yp, acc, cols);
       };
-      // Interior, 4 pixels at a time: independent accumulators hide the FMA latency.
-      int64_t ox = t0;
-      while (ox < t1) {
-        if (ox >= ox_lo && ox + 4 <= ox_hi && ox + 4 <= t1) {
-          T acc0 = bias, acc1 = bias, acc2 = bias, acc3 = bias;
-          const int64_t step = sw * C;
-          for (int ky = 0; ky < kh; ++ky) {
-            if (!xrows[ky]) continue;
-            const float* xp = xrows[ky] + (ox * sw - p.pad_left) * C + cb;
-            for (int kx = 0; kx < kw; ++kx) {
-              const T wv = wtap(ky * kw + kx);
-              const float* q = xp + kx * dw * C;
-              acc0 = V::fma(ld(q), wv, acc0);
-              acc1 = V::fma(ld(q + step), wv, acc1);
-              acc2 = V::fma(ld(q + 2 * step), wv, acc2);
-              acc3 = V::fma(ld(q + 3 * step), wv, acc3);
-            }
+      const T bias = ld(a.bias + cb);
+      if (quad) {
+        T acc0 = bias, acc1 = bias, acc2 = bias, acc3 = bias;
+        for (int ky = 0; ky < kh; ++ky) {
+          if (!xrows[ky]) continue;
+          const float* xp = xrows[ky] + ix0 * C + cb;
+          for (int kx = 0; kx < kw; ++kx) {
+            const T wv = ld(a.w + (ky * kw + kx) * C + cb);
+            const float* q = xp + kx * dw * C;
+            acc0 = V::fma(ld(q), wv, acc0);
+            acc1 = V::fma(ld(q + step), wv, acc1);
+            acc2 = V::fma(ld(q + 2 * step), wv, acc2);
+            acc3 = V::fma(ld(q + 3 * step), wv, acc3);
           }
-          finish(acc0, ox);
-          finish(acc1, ox + 1);
-          finish(acc2, ox + 2);
-          finish(acc3, ox + 3);
-          ox += 4;
-          continue;
         }
-        const int64_t ix0 = ox * sw - p.pad_left;
+        finish(acc0, ox);
+        finish(acc1, ox + 1);
+        finish(acc2, ox + 2);
+        finish(acc3, ox + 3);
+      } else {
         T acc = bias;
-        if (ox >= ox_lo && ox < ox_hi) {
-          for (int ky = 0; ky < kh; ++ky) {
-            if (!xrows[ky]) continue;
-            const float* xp = xrows[ky] + ix0 * C + cb;
-            for (int kx = 0; kx < kw; ++kx)
-              acc = V::fma(ld(xp + kx * dw * C), wtap(ky * kw + kx), acc);
-          }
-        } else {  // border: check each tap
-          for (int ky = 0; ky < kh; ++ky) {
-            if (!xrows[ky]) continue;
-            for (int kx = 0; kx < kw; ++kx) {
-              const int64_t ix = ix0 + kx * dw;
-              if (ix < 0 || ix >= p.w) continue;
-              acc = V::fma(ld(xrows[ky] + ix * C + cb), wtap(ky * kw + kx), acc);
-            }
+        for (int ky = 0; ky < kh; ++ky) {
+          if (!xrows[ky]) continue;
+          for (int kx = 0; kx < kw; ++kx) {
+            const int64_t ix = ix0 + kx * dw;
+            if (!inner && (ix < 0 || ix >= p.w)) continue;  // border: check each tap
+            acc = V::fma(ld(xrows[ky] + ix * C + cb), ld(a.w + (ky * kw + kx) * C + cb), acc);
           }
         }
         finish(acc, ox);
-        ++ox;
       }
     }
+    ox += count;
   }
 }
 
