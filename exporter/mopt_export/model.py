@@ -30,6 +30,7 @@ ANCHOR_SIZES = (32, 64, 128, 256)
 ANCHOR_RATIOS = (0.5, 1.0, 2.0)
 BOX_WEIGHTS = (10.0, 10.0, 5.0, 5.0)
 MASK_POOL_EPS = 1e-6
+RESIDUAL_DAMPING = 0.7  # see init_random
 
 
 class InPlaceABN(nn.Module):
@@ -474,9 +475,10 @@ class PanopticTrackNet(nn.Module):
 
 @torch.no_grad()
 def init_random(model: PanopticTrackNet, seed: int, calib_size=None):
-    """Seeded random weights that give well-scaled activations: every iABN's running statistics are set from
-    one training-mode pass on a seeded random image (momentum 1), and its gamma/beta are jittered. The box
-    classifier is scaled so that some proposals pass the 0.5 score threshold."""
+    """Seeded random weights that give well-scaled, well-conditioned activations: every iABN's running
+    statistics are set from one training-mode pass on a seeded random image (momentum 1), its gamma/beta are
+    jittered, and residual branches are damped. The box classifier is scaled so that some proposals pass the
+    0.5 score threshold."""
     gen = torch.Generator().manual_seed(seed)
     for name, p in model.named_parameters():
         if p.dim() > 1:
@@ -509,6 +511,13 @@ def init_random(model: PanopticTrackNet, seed: int, calib_size=None):
     for m, mo in zip(bns, old):
         m.momentum = mo
         m.running_var.clamp_(min=1e-3)
+    # Then damp the residual branches (linear-bottleneck gamma x 0.7). With every layer renormalised to unit
+    # variance, B5's 39 stacked blocks amplify float32 rounding to ~2e-4 of the output (torch f32 vs f64), too
+    # close to the 1e-4 parity bound. x0.7 gives ~4e-6 and keeps the deep features input-dependent (x0.25
+    # would make stages 3+ nearly constant).
+    for mod in model.modules():
+        if isinstance(mod, IRBlock):
+            mod.bn3.weight.mul_(RESIDUAL_DAMPING)
     return model
 
 
