@@ -1,27 +1,12 @@
 // Reference (oracle) Conv2d: NHWC input, OHWI weights, plain loops, single-threaded.
 #pragma once
 
-#include <cmath>
 #include <cstdint>
 
 #include "graph/attributes.h"
+#include "kernels/reference/activations.h"  // activate(): the fused activation, before the residual
 
 namespace mopt::kernels::reference {
-
-// The fused activation of conv-like ops, applied before the residual add.
-inline float activate(float v, Activation act, float slope) {
-  switch (act) {
-    case Activation::None:
-      return v;
-    case Activation::Relu:
-      return v > 0.f ? v : 0.f;
-    case Activation::LeakyRelu:
-      return v >= 0.f ? v : slope * v;
-    case Activation::Sigmoid:
-      return 1.f / (1.f + std::exp(-v));
-  }
-  return v;
-}
 
 struct Conv2dParams {
   int64_t n = 1, h = 1, w = 1, cin = 1;  // input [n, h, w, cin]
