@@ -60,6 +60,21 @@ void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const flo
         const int64_t col0 = g * cout_g + pi * pb.nr;
         {
           const int rows = static_cast<int>(std::min<int64_t>(mr, ox_end - ox0));
+          // 1x1 convs stream their input from DRAM: fetch the next tile's pixels while this one
+          // computes.
+          if (small_b && pi == 0 && p.kh * p.kw == 1 && ox0 + mr < ox_end) {
+            const int64_t iy = oy * p.stride_h - p.pad_top;
+            if (iy >= 0 && iy < p.h) {
+              const float* row = x + (n * p.h + iy) * p.w * p.cin + g * cin_g;
+              for (int r = 0; r < mr; ++r) {
+                const int64_t ix = (ox0 + mr + r) * p.stride_w - p.pad_left;
+                if (ix < 0 || ix >= p.w) continue;
+                const char* q = reinterpret_cast<const char*>(row + ix * p.cin);
+                for (int64_t off = 0; off < cin_g * int64_t(sizeof(float)); off += 64)
+                  __builtin_prefetch(q + off, 0, 3);
+              }
+            }
+          }
           Epilogue epi;
           epi.bias = bias ? bias + col0 : nullptr;
           epi.residual = rrow ? rrow + ox0 * p.cout + col0 : nullptr;
