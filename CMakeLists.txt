@@ -122,6 +122,9 @@ if(MOPT_FUZZ)
   target_link_options(fuzz_loader PRIVATE -fsanitize=fuzzer)
 endif()
 
+# Build-time graphs from the exporter (targets mopt_graph_tiny, mopt_graph_b5; not built by default).
+add_subdirectory(exporter)
+
 if(MOPT_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
