@@ -1,6 +1,4 @@
 // AVX-512 sigmoid and exp: the same Cephes expf as activations_avx2.cc, 16 lanes, masked tails.
-// GCC 12 warns about _mm512_undefined_ps inside its own intrinsic headers (GCC bug 105593).
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #include <immintrin.h>
 
 #include "kernels/cpu/activations.h"
