@@ -40,7 +40,7 @@ KernelConfig ref_cfg() {
 
 MultiLevelRoIAlignAttrs one_level(int stride, int oh, int ow, int sr, BoxConvention conv) {
   MultiLevelRoIAlignAttrs a;
-  a.strides = {stride};
+  a.strides.assign(1, stride);  // not `= {stride}`: GCC 12 -Wnonnull false positive
   a.output_h = oh;
   a.output_w = ow;
   a.sampling_ratio = sr;
@@ -77,7 +77,7 @@ TEST_CASE("roi_align reference: hand-computed samples per convention") {
 
 TEST_CASE("roi_align reference: level mapping matches torchvision's LevelMapper") {
   MultiLevelRoIAlignAttrs a;
-  a.strides = {4, 8, 16, 32};
+  a.strides = std::vector<int>{4, 8, 16, 32};
   const std::vector<float> boxes = {0.f, 0.f, 10.f,  10.f,  0.f, 0.f, 111.900002f, 112.f,
                                     0.f, 0.f, 112.f, 112.f, 0.f, 0.f, 223.f,       225.f,
                                     0.f, 0.f, 224.f, 224.f, 5.f, 5.f, 5.f,         40.f,
@@ -384,7 +384,7 @@ TEST_CASE("roi_align: fast kernel matches the reference on random shapes and box
     for (BoxConvention conv : convs) {
       ++trial;
       MultiLevelRoIAlignAttrs a;
-      a.strides = {4, 8, 16, 32};
+      a.strides = std::vector<int>{4, 8, 16, 32};
       a.output_h = trial % 2 ? 7 : 5;
       a.output_w = trial % 3 ? 7 : 3;
       a.sampling_ratio = trial % 4 == 0 ? 0 : 2;
