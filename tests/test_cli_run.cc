@@ -1,6 +1,8 @@
 // End to end: export the tiny graph (python exporter; the committed fixture if python/torch are
 // missing), write a few synthetic frames, run `mopt run`, and check that the files read back and
 // agree with the Pipeline's in-memory frames. Then the error cases of `mopt run`.
+#include <unistd.h>
+
 #include <catch2/catch.hpp>
 #include <cstdlib>
 #include <filesystem>
@@ -44,14 +46,18 @@ std::string tiny_graph() {
   fs::create_directories(kWork);
   const fs::path g = kWork / "tiny_64x128.mopt";
   if (!fs::exists(g)) {
-    const Result r = sh("cd " + q(fs::path(MOPT_SOURCE_DIR) / "exporter") +
-                        " && /usr/bin/python3 -m mopt_export --arch tiny --input 64x128 "
+    // ctest runs the cases of this program in parallel: each exports to its own file, then renames.
+    const fs::path part = g.string() + "." + std::to_string(::getpid()) + ".part";
+    const Result r = sh("cd " + q(fs::path(MOPT_SOURCE_DIR) / "exporter") + " && MOPT_FB_PYTHON=" +
+                        q(fs::path(MOPT_BINARY_DIR) / "generated" / "python") +
+                        " /usr/bin/python3 -m mopt_export --arch tiny --input 64x128 "
                         "--max-det 20 --random-seed 0 --out " +
-                        q(g));
+                        q(part));
     if (r.code != 0) {
       WARN("exporter unavailable, using the committed 60x120 fixture: " << r.out);
       return path = std::string(MOPT_SOURCE_DIR) + "/tests/fixtures/tiny/graph.mopt";
     }
+    fs::rename(part, g);
   }
   return path = g.string();
 }

@@ -1,5 +1,7 @@
 // Loading: verification and semantic validation reject every kind of broken file with a message that names
 // the file, node or tensor.
+#include <unistd.h>
+
 #include <catch2/catch.hpp>
 #include <cstring>
 #include <fstream>
@@ -177,6 +179,6 @@ TEST_CASE("a graph written to disk loads from the file, atomically written") {
   format::save_graph(b.graph, path);
   auto model = Model::load(path);
   CHECK(model->info().path == path);
-  std::ifstream tmp(path + ".tmp");
+  std::ifstream tmp(path + ".tmp." + std::to_string(::getpid()));
   CHECK_FALSE(tmp.good());
 }

@@ -276,7 +276,8 @@ std::vector<uint8_t> write_graph(const Graph& graph, uint32_t version) {
 
 void save_graph(const Graph& graph, const std::string& path) {
   auto bytes = write_graph(graph);
-  std::string tmp = path + ".tmp";
+  // A per-process temp name: concurrent writers of the same path never share a temp file.
+  std::string tmp = path + ".tmp." + std::to_string(::getpid());
   FILE* f = std::fopen(tmp.c_str(), "wb");
   if (!f) throw Error(path + ": cannot write: " + std::strerror(errno));
   bool ok = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
