@@ -68,8 +68,9 @@ class TrainingGraph:
     """The model plus torchvision's RPN and RoIHeads set up for training with the model's own heads.
     The wrappers are held outside the model so its state dict (and the export) stays unchanged."""
 
-    def __init__(self, model, box_batch=256):
+    def __init__(self, model, box_batch=256, track_jitter=0):
         self.model = model
+        self.track_jitter = track_jitter
         cfg = model.cfg
         self.rpn = model._tv.rpn  # its head is model.rpn_head
         self.roi_heads = RoIHeads(_PerImageRoI(model.bbox_roi), _Identity(), model.bbox_head,
@@ -110,16 +111,34 @@ class TrainingGraph:
             n = t["boxes"].shape[0]
             if n == 0:
                 continue
-            roi_feats = self.model.mask_roi(t["boxes"], [f[i:i + 1] for f in feats])
-            m28 = project_masks_on_boxes(t["masks"], t["boxes"], torch.arange(n), 28)
+            boxes, owner = t["boxes"], torch.arange(n)
+            if self.track_jitter:
+                # Jittered copies of the GT boxes: at inference the embedding is pooled on detected boxes.
+                jb = jitter_boxes(boxes.repeat(self.track_jitter, 1), tuple(t["masks"].shape[-2:]))
+                boxes, owner = torch.cat([boxes, jb]), owner.repeat(self.track_jitter + 1)
+            roi_feats = self.model.mask_roi(boxes, [f[i:i + 1] for f in feats])
+            m28 = project_masks_on_boxes(t["masks"], boxes, owner, 28)
             # logit(m) so that TrackHead's sigmoid gives back the resampled GT mask.
             logits = torch.logit(m28.clamp(1e-4, 1 - 1e-4)).unsqueeze(1)
-            embs.append(head(logits, roi_feats, t["labels"] - 1))
-            ids.append(t["track_ids"])
-            classes.append(t["labels"])
+            embs.append(head(logits, roi_feats, t["labels"][owner] - 1))
+            ids.append(t["track_ids"][owner])
+            classes.append(t["labels"][owner])
         if not embs:
             return feats[0].sum() * 0.0
         return batch_hard_triplet_loss(torch.cat(embs), torch.cat(ids), torch.cat(classes), MARGIN)
+
+
+def jitter_boxes(boxes, size, shift=0.1, scale=0.15):
+    """Boxes moved by up to `shift` of their size and rescaled by exp(+-scale), clipped to the image
+    (torch's global RNG, so seeded and checkpointed)."""
+    h, w = size
+    wh = boxes[:, 2:] - boxes[:, :2]
+    c = (boxes[:, :2] + boxes[:, 2:]) / 2 + (torch.rand_like(wh) * 2 - 1) * shift * wh
+    wh = wh * torch.exp((torch.rand_like(wh) * 2 - 1) * scale)
+    out = torch.cat([c - wh / 2, c + wh / 2], 1)
+    out[:, 0::2] = out[:, 0::2].clamp(0, w)
+    out[:, 1::2] = out[:, 1::2].clamp(0, h)
+    return out
 
 
 def reset_head_init(model, seed):
@@ -220,6 +239,8 @@ def main(argv=None):
     p.add_argument("--snapshot-every", type=int, default=0,
                    help="also write a BN-calibrated OUT/weights_<step>.pt every this many steps (0: never)")
     p.add_argument("--calib-batches", type=int, default=24)
+    p.add_argument("--track-jitter", type=int, default=0,
+                   help="also pool embeddings on this many jittered copies of each GT box (0: GT boxes only)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
     p.add_argument("--stop-after", type=int, default=0,
                    help="stop (with a checkpoint, no calibration) once this many steps are done; --resume "
@@ -251,7 +272,7 @@ def run(a):
     torch.manual_seed(a.seed)
     model = build_model(cfg, a.seed)
     reset_head_init(model, a.seed)
-    graph = TrainingGraph(model)
+    graph = TrainingGraph(model, track_jitter=a.track_jitter)
     decay, no_decay = [], []
     for n, prm in model.named_parameters():
         (no_decay if prm.dim() == 1 else decay).append(prm)

@@ -32,14 +32,14 @@ def _pick(j):
                 TP_Th=th["TP"], FP_Th=th["FP"], FN_Th=th["FN"], frames=j["frames"], sequences=j["sequences"])
 
 
-def evaluate(mopt, model, data, out, params=(), threads=1):
+def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding"):
     root = os.path.abspath(data)
     pred_root = os.path.join(out, "pred")
     scenes = find_scenes(root)
     for scene in scenes:
         rel = os.path.relpath(scene, root)
         cmd = [mopt, "run", model, "--input", scene, "--output", os.path.join(pred_root, rel), "--threads",
-               str(threads), "--progress", "none", "--no-overlay", "--no-segments"]
+               str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay", "--no-segments"]
         for p in params:
             cmd += ["--param", p]
         _run(cmd)
@@ -57,6 +57,7 @@ def evaluate(mopt, model, data, out, params=(), threads=1):
     summary["max_IDS_per_sequence"] = max(v["IDS"] for v in per_seq.values())
     summary["per_sequence"] = per_seq
     summary["params"] = list(params)
+    summary["tracker"] = tracker
     return summary
 
 
@@ -68,10 +69,11 @@ def main(argv=None):
     p.add_argument("--out", required=True, help="work folder (predictions, eval JSON)")
     p.add_argument("--param", action="append", default=[], help="post-op override key=value for mopt run")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--tracker", default="embedding", choices=("embedding", "mask-iou"), help="mopt run --tracker")
     a = p.parse_args(argv)
     try:
         os.makedirs(a.out, exist_ok=True)
-        s = evaluate(a.mopt, a.model, a.data, a.out, a.param, a.threads)
+        s = evaluate(a.mopt, a.model, a.data, a.out, a.param, a.threads, a.tracker)
     except ExportError as e:
         print(f"mopt_export.train_eval: error: {e}", file=sys.stderr)
         return 1
