@@ -114,16 +114,21 @@ def load_scenes(root: str, cfg: ModelConfig) -> List[Scene]:
     return [Scene(p, cfg) for p in find_scenes(root)]
 
 
-def normalise(img_u8: torch.Tensor, cfg: ModelConfig) -> torch.Tensor:
+def normalise(img_u8: torch.Tensor, cfg: ModelConfig, photo=None) -> torch.Tensor:
     """[3, H, W] uint8 RGB -> [3, H_pad, W_pad] float: (v - mean) / std, zero padding bottom/right, as the
-    runtime's preprocessing does."""
+    runtime's preprocessing does. photo = (per-channel gains, offset): v * gain + offset, clipped to 0..255,
+    first (photometric augmentation)."""
     mean, std = cfg.mean_std()
-    x = (img_u8.float() - torch.tensor(mean).view(3, 1, 1)) / torch.tensor(std).view(3, 1, 1)
+    x = img_u8.float()
+    if photo is not None:
+        gains, offset = photo
+        x = (x * torch.tensor(gains).view(3, 1, 1) + offset).clamp(0, 255)
+    x = (x - torch.tensor(mean).view(3, 1, 1)) / torch.tensor(std).view(3, 1, 1)
     h, w = x.shape[1:]
     return torch.nn.functional.pad(x, [0, cfg.pad_w - w, 0, cfg.pad_h - h])
 
 
-def make_batch(scene: Scene, start: int, t_w: int, cfg: ModelConfig, flip: bool):
+def make_batch(scene: Scene, start: int, t_w: int, cfg: ModelConfig, flip: bool, photo=None):
     """t_w consecutive frames of one scene: padded images [t_w, 3, H_pad, W_pad], semantic targets
     [t_w, H, W] (int64, 255 void) and per-frame instance targets (boxes, labels, masks, track_ids)."""
     imgs, sems, targets = [], [], []
@@ -135,7 +140,7 @@ def make_batch(scene: Scene, start: int, t_w: int, cfg: ModelConfig, flip: bool)
             b = inst["boxes"].clone()
             b[:, 0], b[:, 2] = w - inst["boxes"][:, 2], w - inst["boxes"][:, 0]
             inst["boxes"], inst["masks"] = b, inst["masks"].flip(-1)
-        imgs.append(normalise(img, cfg))
+        imgs.append(normalise(img, cfg, photo))
         sems.append(sem.long())
         targets.append(inst)
     return torch.stack(imgs), torch.stack(sems), targets
@@ -145,15 +150,21 @@ class MiniSequenceSampler:
     """Seeded random mini-sequences: a scene, a start frame, and a horizontal flip for all t_w frames.
     The state (a random.Random) is saved in checkpoints so a resumed run draws the same batches."""
 
-    def __init__(self, scenes: List[Scene], t_w: int, seed: int, flip: bool = True):
+    def __init__(self, scenes: List[Scene], t_w: int, seed: int, flip: bool = True, photo: float = 0.0):
         usable = [s for s in scenes if len(s) >= t_w]
         if not usable:
             raise ExportError(f"no scene has at least t_w = {t_w} frames")
-        self.scenes, self.t_w, self.flip = usable, t_w, flip
+        self.scenes, self.t_w, self.flip, self.photo = usable, t_w, flip, photo
         self.rng = random.Random(seed)
 
     def next(self):
         s = self.rng.choice(self.scenes)
         start = self.rng.randrange(0, len(s) - self.t_w + 1)
         flip = self.flip and self.rng.random() < 0.5
-        return s, start, flip
+        if not self.photo:
+            return s, start, flip, None
+        # One brightness/tint change for the whole mini-sequence: overall gain, per-channel tint, offset.
+        g = 1.0 + self.photo * (2 * self.rng.random() - 1)
+        gains = [g * (1.0 + 0.5 * self.photo * (2 * self.rng.random() - 1)) for _ in range(3)]
+        offset = 40.0 * self.photo * (2 * self.rng.random() - 1)
+        return s, start, flip, (gains, offset)

@@ -239,6 +239,9 @@ def main(argv=None):
     p.add_argument("--snapshot-every", type=int, default=0,
                    help="also write a BN-calibrated OUT/weights_<step>.pt every this many steps (0: never)")
     p.add_argument("--calib-batches", type=int, default=24)
+    p.add_argument("--photometric", type=float, default=0.0,
+                   help="photometric augmentation strength: brightness +-x, channel tint +-x/2, offset +-40x "
+                        "(0: none)")
     p.add_argument("--track-jitter", type=int, default=0,
                    help="also pool embeddings on this many jittered copies of each GT box (0: GT boxes only)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
@@ -278,7 +281,7 @@ def run(a):
         (no_decay if prm.dim() == 1 else decay).append(prm)
     opt = torch.optim.AdamW([dict(params=decay, weight_decay=a.weight_decay),
                              dict(params=no_decay, weight_decay=0.0)], lr=a.lr)
-    sampler = MiniSequenceSampler(scenes, T_W, a.seed)
+    sampler = MiniSequenceSampler(scenes, T_W, a.seed, photo=a.photometric)
     start = 0
     ckpt_path = os.path.join(a.out, "checkpoint.pt")
     if a.resume:
@@ -300,8 +303,8 @@ def run(a):
         lr = lr_at(step, a.steps, a.lr, a.warmup)
         for g in opt.param_groups:
             g["lr"] = lr
-        scene, st, flip = sampler.next()
-        images, sem, targets = make_batch(scene, st, T_W, cfg, flip)
+        scene, st, flip, photo = sampler.next()
+        images, sem, targets = make_batch(scene, st, T_W, cfg, flip, photo)
         losses = graph.losses(images, sem, targets)
         total = sum(losses.values())
         if not torch.isfinite(total):

@@ -131,7 +131,7 @@ def test_bad_data_is_a_clear_error(tmp_path, capsys):
 def test_sampler_is_seeded(tmp_path):
     root = _write_scene(str(tmp_path))
     s = Scene(os.path.join(root, "Scene01", "clone"), ModelConfig(arch="tiny", input_h=64, input_w=128))
-    d1 = [MiniSequenceSampler([s], 3, 5).next()[1:] for _ in range(1)]
+    d1 = [MiniSequenceSampler([s], 3, 5).next()[1:3] for _ in range(1)]
     a, b = MiniSequenceSampler([s], 3, 5), MiniSequenceSampler([s], 3, 5)
     assert [a.next()[1:] for _ in range(6)] == [b.next()[1:] for _ in range(6)]
     assert all(0 <= st <= 1 for st, _ in d1)
