@@ -135,3 +135,33 @@ def test_sampler_is_seeded(tmp_path):
     a, b = MiniSequenceSampler([s], 3, 5), MiniSequenceSampler([s], 3, 5)
     assert [a.next()[1:] for _ in range(6)] == [b.next()[1:] for _ in range(6)]
     assert all(0 <= st <= 1 for st, _ in d1)
+
+
+def test_jitter_boxes_bounds():
+    torch.manual_seed(0)
+    b = torch.tensor([[100.0, 100.0, 140.0, 120.0]]).repeat(200, 1)
+    j = train.jitter_boxes(b, (400, 400))
+    w, h = j[:, 2] - j[:, 0], j[:, 3] - j[:, 1]
+    cx = (j[:, 0] + j[:, 2]) / 2
+    assert (w >= 40 * math.exp(-0.15) - 1e-4).all() and (w <= 40 * math.exp(0.15) + 1e-4).all()
+    assert (h >= 20 * math.exp(-0.15) - 1e-4).all() and (h <= 20 * math.exp(0.15) + 1e-4).all()
+    assert ((cx - 120).abs() <= 4 + 1e-4).all() and w.std() > 0.5  # it does move them
+    edge = train.jitter_boxes(torch.tensor([[0.0, 0.0, 60.0, 40.0]]).repeat(50, 1), (40, 60))
+    assert (edge[:, 0] >= 0).all() and (edge[:, 2] <= 60).all() and (edge[:, 3] <= 40).all()
+
+
+def test_photometric_gain_and_clip(tmp_path):
+    root = _write_scene(str(tmp_path))
+    cfg = ModelConfig(arch="tiny", input_h=64, input_w=128)
+    s = Scene(os.path.join(root, "Scene01", "clone"), cfg)
+    plain, _, _ = make_batch(s, 0, 3, cfg, False)
+    same, _, _ = make_batch(s, 0, 3, cfg, False, ([1.0, 1.0, 1.0], 0.0))
+    assert torch.equal(plain, same)
+    bright, _, _ = make_batch(s, 0, 3, cfg, False, ([10.0, 10.0, 10.0], 0.0))
+    # every pixel clipped to 255: (255 - mean) / std per channel; padding stays 0
+    assert bright[0, 0, 10, 60].item() == pytest.approx((255 - 123.675) / 58.395, rel=1e-6)  # sky, 65 * 10
+    assert bright[0, 0, 0, 0].item() == pytest.approx((200 - 123.675) / 58.395, rel=1e-6)  # void block, 20 * 10
+    sampler = MiniSequenceSampler([s], 3, 1, photo=0.2)
+    for _ in range(20):
+        _, _, _, (gains, offset) = sampler.next()
+        assert all(0.8 * 0.9 - 1e-9 <= g <= 1.2 * 1.1 + 1e-9 for g in gains) and abs(offset) <= 8.0
