@@ -10,6 +10,7 @@
 #include "mopt/error.h"
 #include "ops/op.h"
 #include "ops/op_table.h"
+#include "ops/weighted_inputs.h"
 
 namespace mopt {
 
@@ -65,22 +66,9 @@ ConvTranspose2dParams params(const ConvTranspose2dAttrs& a, const std::vector<in
 
 std::vector<TensorDesc> infer(const Node& node, const Graph& graph,
                               const std::vector<const TensorDesc*>& in) {
-  if (in.size() < 2 || in.size() > 3)
-    throw Error("expects 2 or 3 inputs (x, weight, bias), got " + std::to_string(in.size()));
-  if (!in[0] || !in[1]) throw Error("inputs x and weight are required");
-  for (size_t i = 0; i < in.size(); ++i)
-    if (in[i] && in[i]->dtype != DType::F32)
-      throw Error("input " + std::to_string(i) + " must be f32, got " + dtype_name(in[i]->dtype));
-  if (!graph.tensors.at(node.inputs[1]).is_constant()) throw Error("weight must be a constant");
-  if (in[0]->variable_dim != -1 && in[0]->variable_dim != 0)
-    throw Error("input x may only have a variable dimension 0");
+  weighted_inputs::check(node, graph, in, 3, "x, weight, bias");
   auto p = params(std::get<ConvTranspose2dAttrs>(node.attrs), in[0]->shape, in[1]->shape);
-  if (in.size() > 2 && in[2]) {
-    if (in[2]->shape != std::vector<int64_t>{p.cout})
-      throw Error("bias must have shape [" + std::to_string(p.cout) + "], got " +
-                  shape_to_string(in[2]->shape));
-    if (!graph.tensors.at(node.inputs[2]).is_constant()) throw Error("bias must be a constant");
-  }
+  weighted_inputs::check_bias(node, graph, in, p.cout);
   return {TensorDesc{DType::F32, {p.n, p.oh, p.ow, p.cout}, in[0]->variable_dim}};
 }
 
