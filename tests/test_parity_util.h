@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -12,7 +13,9 @@
 #include <string>
 #include <vector>
 
+#include "format/loader.h"
 #include "format/npy.h"
+#include "graph/attributes.h"
 #include "kernels/isa.h"
 #include "mopt/error.h"
 #include "mopt/model.h"
@@ -126,6 +129,69 @@ inline double argmax_agreement(const TensorView& got, const std::vector<float>& 
     same += (std::max_element(a, a + c) - a) == (std::max_element(b, b + c) - b);
   }
   return n ? static_cast<double>(same) / n : 0;
+}
+
+// The issue-4 bounds for the instance and tracking heads.
+struct InstanceTolerance {
+  double box_px = 1e-3;    // proposals and detection boxes, absolute pixels
+  double score = 1e-5;     // proposal and detection scores, absolute
+  double relative = 1e-4;  // mask logits and embeddings: max|diff| <= relative * max|torch|
+};
+
+// Proposals, detections (same count, same classes in the same order, boxes/scores within the
+// bounds), mask logits and embeddings (exact shapes, relative bound) of a run against fixtures
+// `fx`. `label` names the variant.
+inline void check_instance_outputs(const Session& session, Fixtures& fx, const std::string& label,
+                                   const InstanceTolerance& tol = {}) {
+  struct Item {
+    const char* name;
+    double bound;  // absolute; < 0: relative to max|torch|
+  };
+  const Item items[] = {{"rpn.proposals", tol.box_px},  {"rpn.scores", tol.score},
+                        {"det_boxes", tol.box_px},      {"det_scores", tol.score},
+                        {"mask_logits", -tol.relative}, {"embeddings", -tol.relative}};
+  for (const Item& it : items) {
+    INFO("tensor " << it.name);
+    auto got = session.output(it.name);
+    // Exact shapes: the variable dimension (count) must equal PyTorch's.
+    CHECK(got.shape == fx.shape(it.name));
+    auto d = compare(got, fx.f32(it.name));
+    report(label, it.name, d.max_abs_diff, d.max_abs_ref);
+    CHECK(d.shape_ok);
+    const double bound = it.bound >= 0 ? it.bound : -it.bound * d.max_abs_ref;
+    CHECK(d.max_abs_diff <= bound);
+  }
+  auto cls = session.output("det_classes");
+  auto want = fx.i32("det_classes");
+  CHECK(cls.dtype == DType::I32);
+  REQUIRE(cls.num_elements() == static_cast<int64_t>(want.size()));
+  int mismatched = 0;
+  for (size_t i = 0; i < want.size(); ++i) mismatched += cls.i32()[i] != want[i];
+  CHECK(mismatched == 0);
+}
+
+// Loads the graph at `path` with its single DetectionOutput node's score_threshold set to
+// `threshold` (the attribute the exporter's --score-thresh writes; everything else unchanged).
+// `previous` gets the old value.
+inline std::shared_ptr<const Model> load_with_score_threshold(const std::string& path,
+                                                              float threshold,
+                                                              const LoadOptions& options,
+                                                              float* previous = nullptr) {
+  auto file = format::MappedFile::open(path);
+  Graph g = format::read_graph(file->data(), file->size(), path);
+  int found = 0;
+  for (Node& n : g.nodes) {
+    if (auto* a = std::get_if<DetectionOutputAttrs>(&n.attrs)) {
+      if (previous) *previous = a->score_threshold;
+      a->score_threshold = threshold;
+      ++found;
+    }
+  }
+  if (found != 1)
+    throw Error(path + ": expected one DetectionOutput node, found " + std::to_string(found));
+  auto bytes = format::write_graph(g);
+  return Model::load_from_memory(bytes.data(), bytes.size(), path + " (score_threshold changed)",
+                                 options);
 }
 
 }  // namespace mopt::test

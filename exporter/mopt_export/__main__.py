@@ -15,6 +15,8 @@ def add_model_args(p):
     p.add_argument("--num-stuff", type=int, help="override the number of stuff classes")
     p.add_argument("--num-thing", type=int, help="override the number of thing classes")
     p.add_argument("--max-det", type=int, default=100, help="maximum detections (100)")
+    p.add_argument("--score-thresh", type=float, default=0.5,
+                   help="detection score threshold (torchvision box_score_thresh; DetectionOutput score_threshold) (0.5)")
     p.add_argument("--fpn-conv", default="separable", choices=("separable", "regular"),
                    help="FPN output convs: separable (paper) or regular (EfficientPS code/checkpoints)")
     p.add_argument("--u-a", type=int, help="minimum stuff area (default: the class set's, scaled by input area)")
@@ -27,7 +29,7 @@ def config_from_args(a):
     h, w = parse_size(a.input)
     return ModelConfig(arch=a.arch, classes=a.classes, in_channels=a.in_channels, num_stuff=a.num_stuff,
                        num_thing=a.num_thing, input_h=h, input_w=w, max_det=a.max_det, fpn_conv=a.fpn_conv,
-                       u_a=a.u_a, distance_gate=a.distance_gate)
+                       u_a=a.u_a, distance_gate=a.distance_gate, box_score_thresh=a.score_thresh)
 
 
 def main(argv=None):

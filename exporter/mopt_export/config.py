@@ -188,6 +188,8 @@ class ModelConfig:
             raise ExportError("num_stuff and num_thing must be >= 1")
         if self.max_det < 1 or self.max_det > 1000:
             raise ExportError(f"max_det {self.max_det}: expected 1..1000")
+        if not 0.0 <= self.box_score_thresh < 1.0:
+            raise ExportError(f"score threshold {self.box_score_thresh}: expected 0 <= t < 1")
         tiny = self.arch == "tiny"
         if self.fpn_channels is None:
             self.fpn_channels = 32 if tiny else 256

@@ -389,7 +389,8 @@ class TrackHead(nn.Module):
     def forward(self, mask_logits, feats, labels):
         x = self.mask_pool(mask_logits, feats)
         x = self.fc2(F.leaky_relu(self.fc1(x), LEAKY))
-        x = x.view(x.shape[0], -1, self.embed_dim)
+        # reshape, not view(-1): with zero detections -1 would be ambiguous.
+        x = x.reshape(x.shape[0], x.shape[1] // self.embed_dim, self.embed_dim)
         return x[torch.arange(x.shape[0]), labels]
 
 
