@@ -14,10 +14,12 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <ctime>
 #include <memory>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -224,17 +226,55 @@ std::vector<float> filled(size_t n, float v) {
   return x;
 }
 
+// Activations in 2 MB-aligned blocks, as the runtime's arena (exec/session.cc) gives them: the
+// kernels take the aligned (non-temporal store) paths they take in a real run.
+struct AlignedBuf {
+  std::unique_ptr<float, decltype(&std::free)> p{nullptr, &std::free};
+  size_t n = 0;
+  explicit AlignedBuf(const std::vector<float>& v) : n(v.size()) {
+    constexpr size_t kAlign = 2 << 20;
+    const size_t bytes = std::max(kAlign, (n * sizeof(float) + kAlign - 1) / kAlign * kAlign);
+    p.reset(static_cast<float*>(std::aligned_alloc(kAlign, bytes)));
+    std::copy(v.begin(), v.end(), p.get());
+  }
+  float* data() const { return p.get(); }
+  size_t size() const { return n; }
+};
+
+// Checks the fast kernel's first output against the reference once per case and ISA (at the
+// benchmark's own sizes and aligned buffers, so the strip and non-temporal paths that the small
+// unit tests do not reach are covered). The dense 3x3 is skipped: its reference takes minutes.
+bool verify_once(const ConvCase& c, Isa isa, const Conv2dParams& p, const float* x,
+                 const std::vector<float>& w, const std::vector<float>& b, const float* y) {
+  static std::set<std::string> done;
+  const std::string key = std::string(c.name) + kernels::isa_name(isa);
+  if (c.k > 1 && !c.depthwise) return true;
+  if (!done.insert(key).second) return true;
+  std::vector<float> ref(size_t(p.oh * p.ow * p.cout));
+  kernels::reference::conv2d(p, x, w.data(), b.data(), nullptr, ref.data());
+  double err = 0, scale = 1e-6;
+  for (size_t i = 0; i < ref.size(); ++i) {
+    err = std::max(err, double(std::abs(ref[i] - y[i])));
+    scale = std::max(scale, double(std::abs(ref[i])));
+  }
+  std::printf("verify %s/%s: max |fast - reference| = %.3g (max |y| %.3g)\n", c.name,
+              kernels::isa_name(isa), err, scale);
+  return err <= 1e-5 * scale;
+}
+
 void BM_Conv(benchmark::State& state, ConvCase c, Isa isa) {
   const Conv2dParams p = params_of(c);
   const int64_t cin_g = p.cin / p.groups;
-  auto x = filled(size_t(p.h * p.w * p.cin), 1.f);
+  AlignedBuf x(filled(size_t(p.h * p.w * p.cin), 1.f));
   auto w = filled(size_t(p.cout * p.kh * p.kw * cin_g), 0.1f);
   auto b = filled(size_t(p.cout), 0.1f);
-  std::vector<float> y(size_t(p.oh * p.ow * p.cout));
+  AlignedBuf y(std::vector<float>(size_t(p.oh * p.ow * p.cout)));
   const int nt = threads();
   if (c.depthwise) {
     kernels::cpu::DepthwiseConv2d k(p, w.data(), b.data(), isa);
     k.run(p, x.data(), nullptr, y.data(), nt);
+    if (!verify_once(c, isa, p, x.data(), w, b, y.data()))
+      state.SkipWithError("fast kernel differs from the reference");
     for (auto _ : state) {
       k.run(p, x.data(), nullptr, y.data(), nt);
       benchmark::ClobberMemory();
@@ -251,6 +291,8 @@ void BM_Conv(benchmark::State& state, ConvCase c, Isa isa) {
     kernels::cpu::Conv2dGemm k(p, w.data(), isa);
     std::vector<float> scratch(k.scratch_bytes() / sizeof(float) + 16);
     k.run(p, x.data(), b.data(), nullptr, y.data(), nt, scratch.data());
+    if (!verify_once(c, isa, p, x.data(), w, b, y.data()))
+      state.SkipWithError("fast kernel differs from the reference");
     for (auto _ : state) {
       k.run(p, x.data(), b.data(), nullptr, y.data(), nt, scratch.data());
       benchmark::ClobberMemory();

@@ -1,14 +1,25 @@
 #include "kernels/cpu/depthwise_conv2d.h"
 
+#include <immintrin.h>
+#include <omp.h>
+
 #include <algorithm>
+#include <cstdint>
+
+#include "kernels/cpu/gemm.h"
 
 namespace mopt::kernels::cpu {
 
-void depthwise_row_scalar(const DepthwiseArgs& a, int64_t n, int64_t oy) {
+namespace {
+constexpr int64_t kStripBytes = 256 << 10;
+}  // namespace
+
+void depthwise_row_scalar(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
+                          int64_t ox_end) {
   const auto& p = a.p;
   const int64_t C = p.cin;
   float* yrow = a.y + (n * p.oh + oy) * p.ow * C;
-  for (int64_t ox = 0; ox < p.ow; ++ox) {
+  for (int64_t ox = ox_begin; ox < ox_end; ++ox) {
     float* yp = yrow + ox * C;
     std::copy(a.bias, a.bias + C, yp);
     for (int ky = 0; ky < p.kh; ++ky) {
@@ -55,9 +66,27 @@ void DepthwiseConv2d::run(const reference::Conv2dParams& p, const float* x, cons
   a.bias = bias_.data();
   a.residual = residual;
   a.y = y;
+  // Outputs larger than the caches go straight to memory (64-byte aligned y, as the runtime's
+  // arena gives); smaller ones stay cached for the next layer.
+  const size_t out_bytes = size_t(p.n * p.oh * p.ow * p.cout) * sizeof(float);
+  a.stream = out_bytes >= kStreamBytes && reinterpret_cast<uintptr_t>(y) % 64 == 0;
+  // Strip width: the KH input row segments under a strip take about kStripBytes (L2).
+  const int64_t seg_px_bytes = int64_t(p.kh) * p.stride_w * p.cin * int64_t(sizeof(float));
+  int64_t strip = std::max<int64_t>(8, kStripBytes / std::max<int64_t>(seg_px_bytes, 1) / 4 * 4);
+  if (strip >= p.ow) strip = p.ow;
   const int64_t rows = p.n * p.oh;
-#pragma omp parallel for schedule(static) num_threads(num_threads)
-  for (int64_t r = 0; r < rows; ++r) row_(a, r / p.oh, r % p.oh);
+  const int threads = static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(num_threads, rows)));
+#pragma omp parallel num_threads(threads)
+  {
+    // A contiguous band of rows per thread, walked strip by strip.
+    const int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
+    const int64_t r0 = rows * t / nt, r1 = rows * (t + 1) / nt;
+    for (int64_t ox0 = 0; ox0 < p.ow; ox0 += strip) {
+      const int64_t ox1 = std::min(p.ow, ox0 + strip);
+      for (int64_t r = r0; r < r1; ++r) row_(a, r / p.oh, r % p.oh, ox0, ox1);
+    }
+    if (a.stream) _mm_sfence();  // make the non-temporal stores visible before the barrier
+  }
 }
 
 }  // namespace mopt::kernels::cpu

@@ -1,8 +1,12 @@
 // Fast depthwise Conv2d (groups == Cin == Cout, weights [C, KH, KW, 1]): a direct kernel vectorised
-// over channels (NHWC). Per output row, pixels outermost, then channel blocks (memory in order); the
-// interior takes 4 pixels at a time without bounds checks, sharing each weight vector (from L1); the
-// borders check each tap. 3x3 and 5x5 are unrolled; other sizes use the generic loop. (Channel blocks
-// outermost with the weights in registers measured 1.5-2x slower here: strided DRAM access.)
+// over channels (NHWC). Each thread takes a band of output rows and walks it in vertical strips of
+// output pixels, so the KH input row segments under a strip stay in L2 while the strip moves down
+// (each input pixel is read from DRAM about once, not KH / stride times). Within a row segment,
+// pixels outermost, then channel blocks (memory in order); the interior takes 4 pixels at a time
+// without bounds checks, sharing each weight vector (from L1); the borders check each tap. Large
+// outputs are written with non-temporal stores (no read-for-ownership of lines we overwrite whole).
+// 3x3 and 5x5 are unrolled; other sizes use the generic loop. (Channel blocks outermost with the
+// weights in registers measured 1.5-2x slower here: strided DRAM access.)
 #pragma once
 
 #include <cstdint>
@@ -20,12 +24,18 @@ struct DepthwiseArgs {
   const float* bias = nullptr;  // [C], never null (zeros when the op has none)
   const float* residual = nullptr;
   float* y = nullptr;
+  bool stream = false;  // non-temporal stores where y's vectors are aligned (the caller fences)
 };
 
-// One output row (n, oy) for each ISA.
-void depthwise_row_scalar(const DepthwiseArgs& a, int64_t n, int64_t oy);
-void depthwise_row_avx2(const DepthwiseArgs& a, int64_t n, int64_t oy);
-void depthwise_row_avx512(const DepthwiseArgs& a, int64_t n, int64_t oy);
+// Output pixels [ox_begin, ox_end) of row (n, oy), for each ISA.
+using DepthwiseRowFn = void (*)(const DepthwiseArgs&, int64_t n, int64_t oy, int64_t ox_begin,
+                                int64_t ox_end);
+void depthwise_row_scalar(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
+                          int64_t ox_end);
+void depthwise_row_avx2(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
+                        int64_t ox_end);
+void depthwise_row_avx512(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
+                          int64_t ox_end);
 
 class DepthwiseConv2d {
  public:
@@ -35,7 +45,7 @@ class DepthwiseConv2d {
 
  private:
   std::vector<float> w_, bias_;
-  void (*row_)(const DepthwiseArgs&, int64_t, int64_t) = nullptr;
+  DepthwiseRowFn row_ = nullptr;
 };
 
 }  // namespace mopt::kernels::cpu

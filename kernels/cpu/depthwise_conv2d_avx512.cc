@@ -3,8 +3,9 @@
 
 namespace mopt::kernels::cpu {
 
-void depthwise_row_avx512(const DepthwiseArgs& a, int64_t n, int64_t oy) {
-  dw_row_dispatch<V16>(a, n, oy);
+void depthwise_row_avx512(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
+                          int64_t ox_end) {
+  dw_row_dispatch<V16>(a, n, oy, ox_begin, ox_end);
 }
 
 }  // namespace mopt::kernels::cpu

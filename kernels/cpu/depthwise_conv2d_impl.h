@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 
 #include "kernels/cpu/depthwise_conv2d.h"
 
@@ -17,7 +18,8 @@ inline typename V::T dw_epilogue(typename V::T x, const mopt::kernels::reference
 
 // KH, KW > 0: unrolled taps with weights in registers; 0: generic sizes (weights loaded per tap).
 template <class V, int KH, int KW>
-inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_t oy) {
+inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_t oy,
+                   int64_t ox_begin, int64_t ox_end) {
   using T = typename V::T;
   constexpr int W = V::kWidth;
   const auto& p = a.p;
@@ -42,9 +44,11 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
   // Pixels outermost, then channel blocks: memory is read and written in order (whole pixels), and
   // the weights of a block (KH*KW vectors) come from L1, shared by 4 pixels in the interior.
   const int64_t step = sw * C;
-  int64_t ox = 0;
-  while (ox < p.ow) {
-    const bool quad = ox >= ox_lo && ox + 4 <= ox_hi;
+  // Non-temporal stores only where every full vector is aligned, so each line is written whole.
+  const bool nt = a.stream && C % W == 0 && reinterpret_cast<uintptr_t>(a.y) % 64 == 0;
+  int64_t ox = ox_begin;
+  while (ox < ox_end) {
+    const bool quad = ox >= ox_lo && ox + 4 <= std::min(ox_hi, ox_end);
     const bool inner = ox >= ox_lo && ox < ox_hi;
     const int count = quad ? 4 : 1;
     const int64_t ix0 = ox * sw - p.pad_left;
@@ -63,7 +67,9 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
           return;
         }
         if (rrow) acc = V::add(acc, ld(rrow + o * C + cb));
-        if (full)
+        if (nt)
+          V::stream(yp, acc);
+        else if (full)
           V::store(yp, acc);
         else
           V::store_partial(yp, acc, cols);
@@ -105,11 +111,12 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
 }
 
 template <class V>
-inline void dw_row_dispatch(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_t oy) {
+inline void dw_row_dispatch(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_t oy,
+                            int64_t ox_begin, int64_t ox_end) {
   if (a.p.kh == 3 && a.p.kw == 3)
-    dw_row<V, 3, 3>(a, n, oy);
+    dw_row<V, 3, 3>(a, n, oy, ox_begin, ox_end);
   else if (a.p.kh == 5 && a.p.kw == 5)
-    dw_row<V, 5, 5>(a, n, oy);
+    dw_row<V, 5, 5>(a, n, oy, ox_begin, ox_end);
   else
-    dw_row<V, 0, 0>(a, n, oy);
+    dw_row<V, 0, 0>(a, n, oy, ox_begin, ox_end);
 }

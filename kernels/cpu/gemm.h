@@ -22,6 +22,7 @@ struct Epilogue {
   int64_t ldr = 0;
   Activation act = Activation::None;
   float slope = 0.01f;
+  bool stream = false;  // non-temporal stores for full, 64-byte aligned vectors (caller fences)
 };
 
 // first: C is overwritten (else accumulated into). epi: non-null on the last call for the tile.
@@ -64,6 +65,10 @@ PackedB pack_b(const float* w, int64_t n, int64_t k, int64_t ldw, const GemmKern
 void gemm(const GemmKernel& g, int64_t m, const float* a, int64_t lda, const PackedB& b,
           const float* bias, const float* residual, int64_t ldr, float* c, int64_t ldc,
           Activation act, float slope, int num_threads);
+
+// Outputs of at least this size are written with non-temporal stores (they would not stay cached
+// for the next layer anyway, and the stores skip reading the lines first).
+constexpr size_t kStreamBytes = size_t(8) << 20;
 
 // Blocking: K is split into chunks of at most kKc so a B chunk stays in L1/L2.
 constexpr int64_t kKc = 512;

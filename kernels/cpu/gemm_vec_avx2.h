@@ -18,6 +18,8 @@ struct V8 {
   }
   static void store(float* p, T v) { _mm256_storeu_ps(p, v); }
   static void store_partial(float* p, T v, int n) { _mm256_maskstore_ps(p, mask(n), v); }
+  // Non-temporal (p 32-byte aligned): two of them fill a cache line without reading it first.
+  static void stream(float* p, T v) { _mm256_stream_ps(p, v); }
   static T set1(float x) { return _mm256_set1_ps(x); }
   static T zero() { return _mm256_setzero_ps(); }
   static T fma(T a, T b, T c) { return _mm256_fmadd_ps(a, b, c); }

@@ -23,6 +23,8 @@ struct V16 {
   }
   static void store(float* p, T v) { _mm512_storeu_ps(p, v); }
   static void store_partial(float* p, T v, int n) { _mm512_mask_storeu_ps(p, mask(n), v); }
+  // Non-temporal (p 64-byte aligned): a full cache line, written without reading it first.
+  static void stream(float* p, T v) { _mm512_stream_ps(p, v); }
   static T set1(float x) { return _mm512_set1_ps(x); }
   static T zero() { return _mm512_setzero_ps(); }
   static T fma(T a, T b, T c) { return _mm512_fmadd_ps(a, b, c); }
