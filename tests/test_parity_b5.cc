@@ -3,6 +3,11 @@
 // `python3 -m mopt_export.fixtures`; nothing is committed. Slow (a B5 torch forward plus one
 // runtime run per variant), so the test case is hidden ([.]) and registered in tests/python.cmake
 // as `parity_b5` with the ctest label "slow": run it with `ctest -L slow`.
+// Checks the dense outputs (1e-4 of max |torch|) and issue 4's bounds on the instance and tracking
+// heads (proposals and detections: same counts and classes, boxes 1e-3 px, scores 1e-5; mask
+// logits and embeddings 1e-4 of max |torch|). Rows of near-equal score (within 1e-5) may come in
+// another order than torch's (its sort is not stable; at this size a few such pairs exist), so rows
+// are paired by score, class and box before comparing (test_parity_util.h, match_rows).
 #include <catch2/catch.hpp>
 #include <cstdlib>
 #include <fstream>
@@ -30,12 +35,23 @@ std::string generate_b5() {
   return dir;
 }
 
+// Issue 4's bounds (boxes 1e-3 px, scores 1e-5, mask logits and embeddings 1e-4 of max |torch|).
+const InstanceTolerance kB5Tolerance{};
+
 }  // namespace
 
-TEST_CASE("parity b5 384x1248: dense outputs match PyTorch with passes on/off and every ISA",
-          "[.][slow]") {
+TEST_CASE(
+    "parity b5 384x1248: dense and instance outputs match PyTorch with passes on/off and every ISA",
+    "[.][slow]") {
   const std::string dir = generate_b5();
   Fixtures fx(dir);
+  // More candidates than max_det: torchvision's post-processing without the cut keeps more than
+  // max_det.
+  const auto& det = fx.manifest().at("detection");
+  const int max_det = det.at("max_det").get<int>();
+  CHECK(max_det == 100);
+  CHECK(det.at("after_nms").get<int>() > max_det);
+  CHECK(fx.shape("det_boxes") == std::vector<int64_t>{max_det, 4});
   // The reference kernels are left out here (too slow at this size); test_parity_tiny covers them.
   for (const auto& variant : all_variants(/*with_reference=*/false)) {
     INFO("variant " << variant.label);
@@ -50,7 +66,10 @@ TEST_CASE("parity b5 384x1248: dense outputs match PyTorch with passes on/off an
       CHECK(d.max_abs_diff <= 1e-4 * d.max_abs_ref);
     }
     CHECK(argmax_agreement(session.output("semantic_logits"), fx.f32("semantic_logits")) >= 0.9999);
-    auto det = session.output("det_boxes");
-    CHECK(det.shape[0] == fx.shape("det_boxes")[0]);
+    CHECK(session.output("det_boxes").shape == std::vector<int64_t>{max_det, 4});
+    auto rep = check_instance_outputs(session, fx, variant.label, kB5Tolerance);
+    // Only rows of (near-)equal torch score may come in the other order (a pair counts twice).
+    CHECK(rep.proposals_swapped <= 2 * near_equal_pairs(fx.f32("rpn.scores"), kB5Tolerance.score));
+    CHECK(rep.detections_swapped <= 2 * near_equal_pairs(fx.f32("det_scores"), kB5Tolerance.score));
   }
 }

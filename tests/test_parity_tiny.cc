@@ -44,7 +44,10 @@ TEST_CASE(
     auto model = Model::load(kDir + "/graph.mopt", variant.options);
     Session session(model);
     run_on_image(session, fx);
-    check_instance_outputs(session, fx, variant.label);
+    auto rep = check_instance_outputs(session, fx, variant.label);
+    // No equal scores in these fixtures: the order must be PyTorch's exactly.
+    CHECK(rep.proposals_swapped == 0);
+    CHECK(rep.detections_swapped == 0);
   }
 }
 

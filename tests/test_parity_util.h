@@ -138,36 +138,145 @@ struct InstanceTolerance {
   double relative = 1e-4;  // mask logits and embeddings: max|diff| <= relative * max|torch|
 };
 
-// Proposals, detections (same count, same classes in the same order, boxes/scores within the
-// bounds), mask logits and embeddings (exact shapes, relative bound) of a run against fixtures
-// `fx`. `label` names the variant.
-inline void check_instance_outputs(const Session& session, Fixtures& fx, const std::string& label,
-                                   const InstanceTolerance& tol = {}) {
-  struct Item {
-    const char* name;
-    double bound;  // absolute; < 0: relative to max|torch|
+// Pairs each PyTorch row i (score, 4 box values, optional class) with a runtime row. Rows are
+// sorted by score and the sort order of equal scores is unspecified (torch.topk/sort are not
+// stable), so row i may pair with another runtime row j whose score is within `score_tol`, class
+// equal, box nearest. Returns got-row per want-row (-1: none); `swapped` counts pairs with j != i.
+inline std::vector<int64_t> match_rows(const float* got_s, const float* got_b, const int32_t* got_c,
+                                       int64_t n_got, const std::vector<float>& want_s,
+                                       const std::vector<float>& want_b, const int32_t* want_c,
+                                       double score_tol, double box_tol, int* swapped) {
+  const int64_t n = static_cast<int64_t>(want_s.size());
+  std::vector<int64_t> perm(n, -1);
+  std::vector<bool> used(n_got, false);
+  auto box_diff = [&](int64_t i, int64_t j) {
+    double e = 0;
+    for (int k = 0; k < 4; ++k)
+      e = std::max(e, std::fabs(static_cast<double>(got_b[j * 4 + k]) - want_b[i * 4 + k]));
+    return e;
   };
-  const Item items[] = {{"rpn.proposals", tol.box_px},  {"rpn.scores", tol.score},
-                        {"det_boxes", tol.box_px},      {"det_scores", tol.score},
-                        {"mask_logits", -tol.relative}, {"embeddings", -tol.relative}};
-  for (const Item& it : items) {
-    INFO("tensor " << it.name);
-    auto got = session.output(it.name);
-    // Exact shapes: the variable dimension (count) must equal PyTorch's.
-    CHECK(got.shape == fx.shape(it.name));
-    auto d = compare(got, fx.f32(it.name));
-    report(label, it.name, d.max_abs_diff, d.max_abs_ref);
-    CHECK(d.shape_ok);
-    const double bound = it.bound >= 0 ? it.bound : -it.bound * d.max_abs_ref;
-    CHECK(d.max_abs_diff <= bound);
+  auto fits = [&](int64_t i, int64_t j) {
+    return std::fabs(static_cast<double>(got_s[j]) - want_s[i]) <= score_tol &&
+           (!want_c || got_c[j] == want_c[i]);
+  };
+  *swapped = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    if (i < n_got && !used[i] && fits(i, i) && box_diff(i, i) <= box_tol) {
+      perm[i] = i;
+    } else {
+      double best = INFINITY;
+      for (int64_t j = 0; j < n_got; ++j)
+        if (!used[j] && fits(i, j) && box_diff(i, j) < best) best = box_diff(i, j), perm[i] = j;
+      if (perm[i] < 0) continue;
+      *swapped += perm[i] != i;
+    }
+    used[perm[i]] = true;
   }
+  return perm;
+}
+
+// Max |got row perm[i] - want row i| over rows of `row` floats; INFINITY if a row is unmatched.
+inline Diff compare_rows(const TensorView& got, const std::vector<float>& want,
+                         const std::vector<int64_t>& perm, int64_t row) {
+  Diff d;
+  d.shape_ok = got.dtype == DType::F32 && got.num_elements() == static_cast<int64_t>(want.size()) &&
+               static_cast<int64_t>(perm.size()) * row == static_cast<int64_t>(want.size());
+  for (float w : want) d.max_abs_ref = std::max(d.max_abs_ref, static_cast<double>(std::fabs(w)));
+  if (!d.shape_ok) {
+    d.max_abs_diff = INFINITY;
+    return d;
+  }
+  const float* g = got.f32();
+  for (size_t i = 0; i < perm.size(); ++i) {
+    if (perm[i] < 0) {
+      d.max_abs_diff = INFINITY;
+      continue;
+    }
+    for (int64_t k = 0; k < row; ++k) {
+      double e = std::fabs(static_cast<double>(g[perm[i] * row + k]) - want[i * row + k]);
+      if (!(e <= d.max_abs_diff)) d.max_abs_diff = std::isnan(e) ? INFINITY : e;
+    }
+  }
+  return d;
+}
+
+// Adjacent rows of a score-sorted torch tensor whose scores are within `tol` (where the order is
+// arbitrary).
+inline int near_equal_pairs(const std::vector<float>& scores, double tol) {
+  int n = 0;
+  for (size_t i = 1; i < scores.size(); ++i)
+    n += std::fabs(static_cast<double>(scores[i]) - scores[i - 1]) <= tol;
+  return n;
+}
+
+struct InstanceReport {
+  int proposals_swapped = 0;   // proposal rows paired with another row (near-equal torch score)
+  int detections_swapped = 0;  // same for detections
+};
+
+// Proposals and detections (exact counts, the same set: every torch row paired with a runtime
+// row of equal class, boxes and scores within the bounds; equal-score rows in either order), mask
+// logits and embeddings (exact shapes, relative bound, rows paired as the detections) of a run
+// against fixtures `fx`. `label` names the variant for MOPT_PARITY_VERBOSE.
+inline InstanceReport check_instance_outputs(const Session& session, Fixtures& fx,
+                                             const std::string& label,
+                                             const InstanceTolerance& tol = {}) {
+  InstanceReport rep;
+  auto check = [&](const char* name, const Diff& d, double bound) {
+    INFO("tensor " << name);
+    report(label, name, d.max_abs_diff, d.max_abs_ref);
+    CHECK(d.shape_ok);
+    CHECK(d.max_abs_diff <= bound);
+  };
+  for (const char* name : {"rpn.proposals", "rpn.scores", "det_boxes", "det_scores", "det_classes",
+                           "mask_logits", "embeddings"}) {
+    INFO("tensor " << name);
+    // Exact shapes: the variable dimension (count) must equal PyTorch's.
+    CHECK(session.output(name).shape == fx.shape(name));
+  }
+  {
+    auto boxes = session.output("rpn.proposals");
+    auto scores = session.output("rpn.scores");
+    auto want_b = fx.f32("rpn.proposals");
+    auto want_s = fx.f32("rpn.scores");
+    REQUIRE(scores.num_elements() * 4 == boxes.num_elements());
+    auto perm = match_rows(scores.f32(), boxes.f32(), nullptr, scores.num_elements(), want_s,
+                           want_b, nullptr, tol.score, tol.box_px, &rep.proposals_swapped);
+    check("rpn.proposals", compare_rows(boxes, want_b, perm, 4), tol.box_px);
+    check("rpn.scores", compare_rows(scores, want_s, perm, 1), tol.score);
+  }
+  auto boxes = session.output("det_boxes");
+  auto scores = session.output("det_scores");
   auto cls = session.output("det_classes");
-  auto want = fx.i32("det_classes");
-  CHECK(cls.dtype == DType::I32);
-  REQUIRE(cls.num_elements() == static_cast<int64_t>(want.size()));
-  int mismatched = 0;
-  for (size_t i = 0; i < want.size(); ++i) mismatched += cls.i32()[i] != want[i];
-  CHECK(mismatched == 0);
+  auto want_b = fx.f32("det_boxes");
+  auto want_s = fx.f32("det_scores");
+  auto want_c = fx.i32("det_classes");
+  REQUIRE(cls.dtype == DType::I32);
+  REQUIRE(cls.num_elements() == static_cast<int64_t>(want_c.size()));
+  REQUIRE(scores.num_elements() == cls.num_elements());
+  REQUIRE(boxes.num_elements() == 4 * cls.num_elements());
+  // Classes take part in the pairing: a row with another class stays unmatched and fails below.
+  auto perm = match_rows(scores.f32(), boxes.f32(), cls.i32(), cls.num_elements(), want_s, want_b,
+                         want_c.data(), tol.score, tol.box_px, &rep.detections_swapped);
+  int unmatched = 0;
+  for (int64_t j : perm) unmatched += j < 0;
+  CHECK(unmatched == 0);
+  check("det_boxes", compare_rows(boxes, want_b, perm, 4), tol.box_px);
+  check("det_scores", compare_rows(scores, want_s, perm, 1), tol.score);
+  const int64_t d = static_cast<int64_t>(want_c.size());
+  for (const char* name : {"mask_logits", "embeddings"}) {
+    auto got = session.output(name);
+    auto want = fx.f32(name);
+    const int64_t row = d ? static_cast<int64_t>(want.size()) / d : 0;
+    auto diff = compare_rows(got, want, perm, row);
+    check(name, diff, tol.relative * diff.max_abs_ref);
+  }
+  if (std::getenv("MOPT_PARITY_VERBOSE"))
+    std::printf(
+        "parity %-32s rows of near-equal score in another order than torch: %d proposals, %d "
+        "detections\n",
+        label.c_str(), rep.proposals_swapped, rep.detections_swapped);
+  return rep;
 }
 
 // Loads the graph at `path` with its single DetectionOutput node's score_threshold set to
