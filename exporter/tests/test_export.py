@@ -243,3 +243,13 @@ def test_cli_exports_and_reports_errors():
     assert r.returncode == 1 and "input size '64by128'" in r.stderr
     r = _cli("--arch", "tiny", "--input", "64x128", "--weights", "/nonexistent.pt", "--out", _tmp("x.mopt"))
     assert r.returncode == 1 and "/nonexistent.pt" in r.stderr
+
+
+def test_cli_score_threshold_is_written_and_checked():
+    out = _tmp("thresh.mopt")
+    r = _cli("--arch", "tiny", "--input", "64x128", "--out", out, "--score-thresh", "0.9")
+    assert r.returncode == 0, r.stderr
+    det = [n for n in read_graph(out)["nodes"] if n["op"] == "DetectionOutput"]
+    assert len(det) == 1 and det[0]["attrs"]["score_threshold"] == pytest.approx(0.9)
+    r = _cli("--arch", "tiny", "--input", "64x128", "--out", _tmp("x.mopt"), "--score-thresh", "1.5")
+    assert r.returncode == 1 and "score threshold 1.5" in r.stderr
