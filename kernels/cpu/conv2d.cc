@@ -1,8 +1,10 @@
 #include "kernels/cpu/conv2d.h"
 
+#include <immintrin.h>
 #include <omp.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
 
 namespace mopt::kernels::cpu {
@@ -39,104 +41,116 @@ void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const flo
   const int64_t bx = (p.ow + block_w - 1) / block_w;
   const int64_t items = p.n * p.oh * bx;
   const size_t buf_floats = per_thread_floats(mr, cin_g);
-#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
-  for (int64_t item = 0; item < items; ++item) {
-    float* buf = scratch + buf_floats * omp_get_thread_num();
-    const int64_t n = item / (p.oh * bx), oy = (item / bx) % p.oh, xb = item % bx;
-    const int64_t ox_begin = xb * block_w, ox_end = std::min(p.ow, ox_begin + block_w);
-    float* yrow = y + (n * p.oh + oy) * p.ow * p.cout;
-    const float* rrow = residual ? residual + (n * p.oh + oy) * p.ow * p.cout : nullptr;
-    for (int g = 0; g < p.groups; ++g) {
-      const PackedB& pb = packed_[g];
-      // Small weights (e.g. 1x1 convs) stay in L1/L2 whole: take every panel of a tile while its
-      // rows are in L1. Large ones: take every tile of a panel while the panel is in L2.
-      const int64_t panels = pb.num_panels(), tiles = (ox_end - ox_begin + mr - 1) / mr;
-      const bool small_b = pb.data.size() * sizeof(float) <= (size_t(192) << 10);
-      for (int64_t j = 0; j < panels * tiles; ++j) {
-        const int64_t pi = small_b ? j % panels : j / tiles;
-        const int64_t ox0 = ox_begin + (small_b ? j / panels : j % tiles) * mr;
-        const int pw = pb.panel_width(pi);
-        const int nr = static_cast<int>(std::min<int64_t>(pb.nr, pb.n - pi * pb.nr));
-        const int64_t col0 = g * cout_g + pi * pb.nr;
-        {
-          const int rows = static_cast<int>(std::min<int64_t>(mr, ox_end - ox0));
-          // 1x1 convs stream their input from DRAM: fetch the next tile's pixels while this one
-          // computes.
-          if (small_b && pi == 0 && p.kh * p.kw == 1 && ox0 + mr < ox_end) {
-            const int64_t iy = oy * p.stride_h - p.pad_top;
-            if (iy >= 0 && iy < p.h) {
-              const float* row = x + (n * p.h + iy) * p.w * p.cin + g * cin_g;
-              for (int r = 0; r < mr; ++r) {
-                const int64_t ix = (ox0 + mr + r) * p.stride_w - p.pad_left;
-                if (ix < 0 || ix >= p.w) continue;
-                const char* q = reinterpret_cast<const char*>(row + ix * p.cin);
-                for (int64_t off = 0; off < cin_g * int64_t(sizeof(float)); off += 64)
-                  __builtin_prefetch(q + off, 0, 3);
-              }
-            }
-          }
-          Epilogue epi;
-          epi.bias = bias ? bias + col0 : nullptr;
-          epi.residual = rrow ? rrow + ox0 * p.cout + col0 : nullptr;
-          epi.ldr = p.cout;
-          epi.act = p.act;
-          epi.slope = p.leaky_slope;
-          float* c = yrow + ox0 * p.cout + col0;
-          // Taps that touch no input pixel of this tile are skipped; first/last mark the
-          // accumulation.
-          auto valid = [&](int tap) {
-            const int ky = tap / p.kw, kx = tap % p.kw;
-            const int64_t iy = oy * p.stride_h + ky * p.dilation_h - p.pad_top;
-            if (iy < 0 || iy >= p.h) return false;
-            const int64_t ix0 = ox0 * p.stride_w + kx * p.dilation_w - p.pad_left;
-            return ix0 + int64_t(rows - 1) * p.stride_w >= 0 && ix0 < p.w;
-          };
-          const int num_taps = p.kh * p.kw;
-          int first_tap = -1, last_tap = -1;
-          for (int tap = 0; tap < num_taps; ++tap)
-            if (valid(tap)) {
-              if (first_tap < 0) first_tap = tap;
-              last_tap = tap;
-            }
-          if (first_tap < 0) {  // only padding under this tile: y = act(bias) + residual
-            g_.ukernel(rows, nr, 0, buf, 0, pb.panel(pi), c, p.cout, true, &epi);
-            continue;
-          }
-          for (int tap = first_tap; tap <= last_tap; ++tap) {
-            if (!valid(tap)) continue;
-            const int ky = tap / p.kw, kx = tap % p.kw;
-            const int64_t iy = oy * p.stride_h + ky * p.dilation_h - p.pad_top;
-            const int64_t ix0 = ox0 * p.stride_w + kx * p.dilation_w - p.pad_left;
-            const int64_t ix_last = ix0 + int64_t(rows - 1) * p.stride_w;
-            const bool inside = ix0 >= 0 && ix_last < p.w;
-            const float* xrow = x + (n * p.h + iy) * p.w * p.cin + g * cin_g;
-            for (int64_t k0 = 0; k0 < cin_g; k0 += kKc) {
-              const int64_t kc = std::min(kKc, cin_g - k0);
-              const float* a;
-              int64_t lda;
-              if (inside) {
-                a = xrow + ix0 * p.cin + k0;
-                lda = p.stride_w * p.cin;
-              } else {  // border tile: gather the rows, zeros for the padding
-                for (int r = 0; r < rows; ++r) {
-                  const int64_t ix = ix0 + int64_t(r) * p.stride_w;
-                  if (ix >= 0 && ix < p.w)
-                    std::memcpy(buf + r * kc, xrow + ix * p.cin + k0, kc * sizeof(float));
-                  else
-                    std::memset(buf + r * kc, 0, kc * sizeof(float));
+  // Large outputs skip the caches (non-temporal stores) where every vector of a row tile is a whole
+  // aligned cache line: 64-byte aligned y and 16-channel multiples.
+  const size_t out_bytes = size_t(p.n * p.oh * p.ow * p.cout) * sizeof(float);
+  const bool stream = out_bytes >= kStreamBytes && reinterpret_cast<uintptr_t>(y) % 64 == 0 &&
+                      cout_g % 16 == 0 && p.cout % 16 == 0;
+#pragma omp parallel num_threads(threads)
+  {
+#pragma omp for schedule(dynamic, 1) nowait
+    for (int64_t item = 0; item < items; ++item) {
+      float* buf = scratch + buf_floats * omp_get_thread_num();
+      const int64_t n = item / (p.oh * bx), oy = (item / bx) % p.oh, xb = item % bx;
+      const int64_t ox_begin = xb * block_w, ox_end = std::min(p.ow, ox_begin + block_w);
+      float* yrow = y + (n * p.oh + oy) * p.ow * p.cout;
+      const float* rrow = residual ? residual + (n * p.oh + oy) * p.ow * p.cout : nullptr;
+      for (int g = 0; g < p.groups; ++g) {
+        const PackedB& pb = packed_[g];
+        // One panel, or weights that fit L1 beside the tiles: every panel of a tile while its rows
+        // are in L1. Otherwise every tile of the block per panel, so one panel (e.g. 40 x 48 of a
+        // 40->240 1x1: 7.5 KB) and the block's rows share L1 instead of all the weights (38 KB)
+        // cycling through it.
+        const int64_t panels = pb.num_panels(), tiles = (ox_end - ox_begin + mr - 1) / mr;
+        const bool small_b = panels == 1 || pb.data.size() * sizeof(float) <= (size_t(16) << 10);
+        for (int64_t j = 0; j < panels * tiles; ++j) {
+          const int64_t pi = small_b ? j % panels : j / tiles;
+          const int64_t ox0 = ox_begin + (small_b ? j / panels : j % tiles) * mr;
+          const int pw = pb.panel_width(pi);
+          const int nr = static_cast<int>(std::min<int64_t>(pb.nr, pb.n - pi * pb.nr));
+          const int64_t col0 = g * cout_g + pi * pb.nr;
+          {
+            const int rows = static_cast<int>(std::min<int64_t>(mr, ox_end - ox0));
+            // 1x1 convs stream their input from DRAM: fetch the next tile's pixels while this one
+            // computes.
+            if (pi == 0 && p.kh * p.kw == 1 && ox0 + mr < ox_end) {
+              const int64_t iy = oy * p.stride_h - p.pad_top;
+              if (iy >= 0 && iy < p.h) {
+                const float* row = x + (n * p.h + iy) * p.w * p.cin + g * cin_g;
+                for (int r = 0; r < mr; ++r) {
+                  const int64_t ix = (ox0 + mr + r) * p.stride_w - p.pad_left;
+                  if (ix < 0 || ix >= p.w) continue;
+                  const char* q = reinterpret_cast<const char*>(row + ix * p.cin);
+                  for (int64_t off = 0; off < cin_g * int64_t(sizeof(float)); off += 64)
+                    __builtin_prefetch(q + off, 0, 3);
                 }
-                a = buf;
-                lda = kc;
               }
-              const bool first = tap == first_tap && k0 == 0;
-              const bool last = tap == last_tap && k0 + kc >= cin_g;
-              const float* b = pb.panel(pi) + (int64_t(tap) * cin_g + k0) * pw;
-              g_.ukernel(rows, nr, kc, a, lda, b, c, p.cout, first, last ? &epi : nullptr);
+            }
+            Epilogue epi;
+            epi.bias = bias ? bias + col0 : nullptr;
+            epi.residual = rrow ? rrow + ox0 * p.cout + col0 : nullptr;
+            epi.ldr = p.cout;
+            epi.act = p.act;
+            epi.slope = p.leaky_slope;
+            epi.stream = stream;
+            float* c = yrow + ox0 * p.cout + col0;
+            // Taps that touch no input pixel of this tile are skipped; first/last mark the
+            // accumulation.
+            auto valid = [&](int tap) {
+              const int ky = tap / p.kw, kx = tap % p.kw;
+              const int64_t iy = oy * p.stride_h + ky * p.dilation_h - p.pad_top;
+              if (iy < 0 || iy >= p.h) return false;
+              const int64_t ix0 = ox0 * p.stride_w + kx * p.dilation_w - p.pad_left;
+              return ix0 + int64_t(rows - 1) * p.stride_w >= 0 && ix0 < p.w;
+            };
+            const int num_taps = p.kh * p.kw;
+            int first_tap = -1, last_tap = -1;
+            for (int tap = 0; tap < num_taps; ++tap)
+              if (valid(tap)) {
+                if (first_tap < 0) first_tap = tap;
+                last_tap = tap;
+              }
+            if (first_tap < 0) {  // only padding under this tile: y = act(bias) + residual
+              g_.ukernel(rows, nr, 0, buf, 0, pb.panel(pi), c, p.cout, true, &epi);
+              continue;
+            }
+            for (int tap = first_tap; tap <= last_tap; ++tap) {
+              if (!valid(tap)) continue;
+              const int ky = tap / p.kw, kx = tap % p.kw;
+              const int64_t iy = oy * p.stride_h + ky * p.dilation_h - p.pad_top;
+              const int64_t ix0 = ox0 * p.stride_w + kx * p.dilation_w - p.pad_left;
+              const int64_t ix_last = ix0 + int64_t(rows - 1) * p.stride_w;
+              const bool inside = ix0 >= 0 && ix_last < p.w;
+              const float* xrow = x + (n * p.h + iy) * p.w * p.cin + g * cin_g;
+              for (int64_t k0 = 0; k0 < cin_g; k0 += kKc) {
+                const int64_t kc = std::min(kKc, cin_g - k0);
+                const float* a;
+                int64_t lda;
+                if (inside) {
+                  a = xrow + ix0 * p.cin + k0;
+                  lda = p.stride_w * p.cin;
+                } else {  // border tile: gather the rows, zeros for the padding
+                  for (int r = 0; r < rows; ++r) {
+                    const int64_t ix = ix0 + int64_t(r) * p.stride_w;
+                    if (ix >= 0 && ix < p.w)
+                      std::memcpy(buf + r * kc, xrow + ix * p.cin + k0, kc * sizeof(float));
+                    else
+                      std::memset(buf + r * kc, 0, kc * sizeof(float));
+                  }
+                  a = buf;
+                  lda = kc;
+                }
+                const bool first = tap == first_tap && k0 == 0;
+                const bool last = tap == last_tap && k0 + kc >= cin_g;
+                const float* b = pb.panel(pi) + (int64_t(tap) * cin_g + k0) * pw;
+                g_.ukernel(rows, nr, kc, a, lda, b, c, p.cout, first, last ? &epi : nullptr);
+              }
             }
           }
         }
       }
     }
+    if (stream) _mm_sfence();  // the non-temporal stores are visible before the region ends
   }
 }
 

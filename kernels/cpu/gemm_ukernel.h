@@ -6,6 +6,7 @@
 #pragma once
 
 #include <cmath>
+#include <cstdint>
 
 #include "kernels/cpu/gemm.h"
 
@@ -16,6 +17,7 @@ inline void ukernel_tile(int64_t kc, const float* a, int64_t lda, const float* b
   using T = typename V::T;
   constexpr int W = V::kWidth;
   T acc[MR][NV];
+#pragma GCC unroll 16
   for (int r = 0; r < MR; ++r)
     for (int v = 0; v < NV; ++v) acc[r][v] = V::zero();
   for (int64_t k = 0; k < kc; ++k) {
@@ -28,8 +30,12 @@ inline void ukernel_tile(int64_t kc, const float* a, int64_t lda, const float* b
   }
   const bool full = nr == NV * W;
   const bool sigmoid = epi && epi->act == mopt::Activation::Sigmoid;
+  const bool nt = epi && epi->stream && !sigmoid;  // sigmoid re-reads C below
+  // Fully unrolled so the accumulators stay in registers (no round trip through the stack).
+#pragma GCC unroll 16
   for (int r = 0; r < MR; ++r) {
     float* cr = c + r * ldc;
+#pragma GCC unroll 4
     for (int v = 0; v < NV; ++v) {
       const int cols = nr - v * W;
       if (cols <= 0) break;
@@ -46,13 +52,19 @@ inline void ukernel_tile(int64_t kc, const float* a, int64_t lda, const float* b
         if (epi->residual && !sigmoid)
           x = V::add(x, V::load_partial(epi->residual + r * epi->ldr + v * W, cols));
       }
-      if (full || cols >= W)
+      if (nt && cols >= W && reinterpret_cast<uintptr_t>(cr + v * W) % (W * sizeof(float)) == 0)
+        V::stream(cr + v * W, x);
+      else if (full || cols >= W)
         V::store(cr + v * W, x);
       else
         V::store_partial(cr + v * W, x, cols);
     }
-    if (sigmoid) {
-      // Rare (no conv in the network uses it): a scalar pass keeps the SIMD path free of exp.
+  }
+  if (sigmoid) {
+    // Rare (no conv in the network uses it): a scalar pass after the stores keeps the SIMD path
+    // free of exp (a call there would force the accumulators through the stack).
+    for (int r = 0; r < MR; ++r) {
+      float* cr = c + r * ldc;
       for (int j = 0; j < nr; ++j) {
         float s = 1.f / (1.f + std::exp(-cr[j]));
         cr[j] = epi->residual ? s + epi->residual[r * epi->ldr + j] : s;
