@@ -22,11 +22,11 @@ const fs::path kModel = fs::path(MOPT_SOURCE_DIR) / "graphs" / "models" / "ptn_t
 // sequence; the shipped model does NOT reach it (graphs/models/README.md), so these are the numbers
 // it measurably reaches on this sequence (Scene01 of the model card's held-out set), a little below
 // the measured values so that kernel-level float differences between ISAs cannot flip the test.
-constexpr double kMinSptqEmbedding = 0.40;  // measured: see the model card
-constexpr double kMinPq = 0.42;
-constexpr int kMaxIdsEmbedding = 14;  // the embedding tracker (mopt run's default)
-constexpr double kMinSptqMaskIou = 0.42;
-constexpr int kMaxIdsMaskIou = 5;  // --tracker mask-iou
+constexpr double kMinSptqEmbedding = 0.46;  // measured 0.481
+constexpr double kMinPq = 0.48;             // measured 0.505 (both trackers)
+constexpr int kMaxIdsEmbedding = 14;      // measured 12; the embedding tracker (mopt run's default)
+constexpr double kMinSptqMaskIou = 0.47;  // measured 0.499
+constexpr int kMaxIdsMaskIou = 4;         // measured 3; --tracker mask-iou
 
 struct Result {
   int code;
@@ -90,7 +90,7 @@ TEST_CASE("shipped model: quality on a held-out synthetic sequence, embedding tr
   CHECK(pq >= kMinPq);
   CHECK(ids <= kMaxIdsEmbedding);
   // Things must be found, not only stuff: a dead instance head fails this.
-  CHECK(j.at("things").at("TP").get<int>() >= 40);
+  CHECK(j.at("things").at("TP").get<int>() >= 50);  // measured 60
 }
 
 TEST_CASE("shipped model: quality on a held-out synthetic sequence, mask-IoU tracker") {
