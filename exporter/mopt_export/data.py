@@ -20,6 +20,13 @@ VOID = 255
 _FRAME_RE = re.compile(r"_(\d+)\.(png|jpg|jpeg)$", re.IGNORECASE)
 
 
+def _read(path):
+    try:
+        return read_image(path)
+    except RuntimeError as e:  # e.g. 16-bit PNGs (synth sequences of > 255 tracks), corrupt files
+        raise ExportError(f"'{path}': cannot read: {e}") from None
+
+
 def _frame_number(path):
     m = _FRAME_RE.search(os.path.basename(path))
     if not m:
@@ -51,11 +58,11 @@ class Scene:
             for p in (cls_path, ins_path):
                 if not os.path.isfile(p):
                     raise ExportError(f"'{p}': missing (needed for frame {n} of '{root}')")
-            img = read_image(path)
+            img = _read(path)
             if img.shape[0] != 3:
                 raise ExportError(f"'{path}': expected a 3-channel image, got {img.shape[0]} channels")
-            sem = _colours_to_ids(read_image(cls_path), colour_to_id, cls_path)
-            ins = read_image(ins_path).to(torch.int32)
+            sem = _colours_to_ids(_read(cls_path), colour_to_id, cls_path)
+            ins = _read(ins_path).to(torch.int32)
             if ins.shape[0] != 1 or ins.shape[1:] != img.shape[1:] or sem.shape != img.shape[1:]:
                 raise ExportError(f"frame {n} of '{root}': image, class and instance maps differ in size")
             self.names.append(n)

@@ -165,3 +165,13 @@ def test_photometric_gain_and_clip(tmp_path):
     for _ in range(20):
         _, _, _, (gains, offset) = sampler.next()
         assert all(0.8 * 0.9 - 1e-9 <= g <= 1.2 * 1.1 + 1e-9 for g in gains) and abs(offset) <= 8.0
+
+
+def test_unreadable_frame_names_the_file(tmp_path):
+    root = _write_scene(str(tmp_path))
+    bad = os.path.join(root, "Scene01", "clone", "frames", "instanceSegmentation", "Camera_0", "instancegt_00002.png")
+    with open(bad, "wb") as f:
+        f.write(b"not a png")
+    from mopt_export.config import ExportError
+    with pytest.raises(ExportError, match="instancegt_00002.png': cannot read"):
+        Scene(os.path.join(root, "Scene01", "clone"), ModelConfig(arch="tiny", input_h=64, input_w=128))
