@@ -17,7 +17,10 @@ inline typename V::T dw_epilogue(typename V::T x, const mopt::kernels::reference
 }
 
 // KH, KW > 0: unrolled taps with weights in registers; 0: generic sizes (weights loaded per tap).
-template <class V, int KH, int KW>
+// SW, DW > 0 (the row's stride and dilation, known at compile time, AVX-512 only: it needs the
+// registers): the interior takes 8 pixels per step and loads each input vector under them once
+// (10 loads per kernel row for 3x3, not 24), as the quads are load-bound.
+template <class V, int KH, int KW, int SW = 0, int DW = 0>
 inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_t oy,
                    int64_t ox_begin, int64_t ox_end) {
   using T = typename V::T;
@@ -48,10 +51,22 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
   const bool nt = a.stream && C % W == 0 && reinterpret_cast<uintptr_t>(a.y) % 64 == 0;
   int64_t ox = ox_begin;
   while (ox < ox_end) {
-    const bool quad = ox >= ox_lo && ox + 4 <= std::min(ox_hi, ox_end);
+    constexpr bool kOct = KH > 0 && KW > 0 && SW > 0 && DW > 0 && W == 16;
+    const bool oct = kOct && ox >= ox_lo && ox + 8 <= std::min(ox_hi, ox_end);
+    // Quads also cover the borders: per kx, a tap is inside for all 4 pixels (the usual case,
+    // e.g. the DPC's dilated convs, where most pixels are borders), for none, or for some (checked
+    // per pixel).
+    const bool quad = !oct && ox + 4 <= ox_end;
     const bool inner = ox >= ox_lo && ox < ox_hi;
-    const int count = quad ? 4 : 1;
+    const int count = oct ? 8 : quad ? 4 : 1;
     const int64_t ix0 = ox * sw - p.pad_left;
+    constexpr int kMaxKw = 16;
+    signed char kx_mode[kMaxKw];  // 1: all 4 pixels inside, 0: none, -1: some
+    if (quad)
+      for (int kx = 0; kx < kw; ++kx) {
+        const int64_t ixa = ix0 + int64_t(kx) * dw, ixb = ixa + 3 * sw;
+        kx_mode[kx] = ixa >= 0 && ixb < p.w ? 1 : (ixb < 0 || ixa >= p.w) ? 0 : -1;
+      }
     for (int64_t cb = 0; cb < C; cb += W) {
       const int cols = static_cast<int>(std::min<int64_t>(W, C - cb));
       const bool full = cols == W;
@@ -75,18 +90,53 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
           V::store_partial(yp, acc, cols);
       };
       const T bias = ld(a.bias + cb);
+      if constexpr (kOct) {
+        if (oct) {
+          constexpr int kSw = SW > 0 ? SW : 1, kDw = DW > 0 ? DW : 1, kKw = KW > 0 ? KW : 1;
+          constexpr int kIn = 7 * kSw + (kKw - 1) * kDw + 1;  // input pixels under 8 outputs
+          T acc[8];
+#pragma GCC unroll 8
+          for (int j = 0; j < 8; ++j) acc[j] = bias;
+          for (int ky = 0; ky < KH; ++ky) {
+            if (!xrows[ky]) continue;
+            const float* xp = xrows[ky] + ix0 * C + cb;
+            T xin[kIn];
+#pragma GCC unroll 32
+            for (int i = 0; i < kIn; ++i) xin[i] = ld(xp + i * C);
+#pragma GCC unroll 8
+            for (int kx = 0; kx < kKw; ++kx) {
+              const T wv = ld(a.w + (ky * kKw + kx) * C + cb);
+#pragma GCC unroll 8
+              for (int j = 0; j < 8; ++j) acc[j] = V::fma(xin[j * kSw + kx * kDw], wv, acc[j]);
+            }
+          }
+#pragma GCC unroll 8
+          for (int j = 0; j < 8; ++j) finish(acc[j], ox + j);
+          continue;
+        }
+      }
       if (quad) {
         T acc0 = bias, acc1 = bias, acc2 = bias, acc3 = bias;
         for (int ky = 0; ky < kh; ++ky) {
           if (!xrows[ky]) continue;
-          const float* xp = xrows[ky] + ix0 * C + cb;
           for (int kx = 0; kx < kw; ++kx) {
+            if (kx_mode[kx] == 0) continue;
             const T wv = ld(a.w + (ky * kw + kx) * C + cb);
-            const float* q = xp + kx * dw * C;
-            acc0 = V::fma(ld(q), wv, acc0);
-            acc1 = V::fma(ld(q + step), wv, acc1);
-            acc2 = V::fma(ld(q + 2 * step), wv, acc2);
-            acc3 = V::fma(ld(q + 3 * step), wv, acc3);
+            const int64_t ixa = ix0 + int64_t(kx) * dw;
+            if (kx_mode[kx] > 0) {
+              const float* q = xrows[ky] + ixa * C + cb;
+              acc0 = V::fma(ld(q), wv, acc0);
+              acc1 = V::fma(ld(q + step), wv, acc1);
+              acc2 = V::fma(ld(q + 2 * step), wv, acc2);
+              acc3 = V::fma(ld(q + 3 * step), wv, acc3);
+            } else {
+              auto in = [&](int j) { return ixa + j * sw >= 0 && ixa + j * sw < p.w; };
+              auto at = [&](int j) { return ld(xrows[ky] + (ixa + j * sw) * C + cb); };
+              if (in(0)) acc0 = V::fma(at(0), wv, acc0);
+              if (in(1)) acc1 = V::fma(at(1), wv, acc1);
+              if (in(2)) acc2 = V::fma(at(2), wv, acc2);
+              if (in(3)) acc3 = V::fma(at(3), wv, acc3);
+            }
           }
         }
         finish(acc0, ox);
@@ -113,8 +163,13 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
 template <class V>
 inline void dw_row_dispatch(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_t oy,
                             int64_t ox_begin, int64_t ox_end) {
-  if (a.p.kh == 3 && a.p.kw == 3)
+  const bool unit = a.p.stride_w == 1 && a.p.dilation_w == 1;
+  if (a.p.kh == 3 && a.p.kw == 3 && unit)
+    dw_row<V, 3, 3, 1, 1>(a, n, oy, ox_begin, ox_end);
+  else if (a.p.kh == 3 && a.p.kw == 3)
     dw_row<V, 3, 3>(a, n, oy, ox_begin, ox_end);
+  else if (a.p.kh == 5 && a.p.kw == 5 && a.p.stride_w == 2 && a.p.dilation_w == 1)
+    dw_row<V, 5, 5, 2, 1>(a, n, oy, ox_begin, ox_end);
   else if (a.p.kh == 5 && a.p.kw == 5)
     dw_row<V, 5, 5>(a, n, oy, ox_begin, ox_end);
   else
