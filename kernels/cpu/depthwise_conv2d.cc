@@ -49,8 +49,8 @@ DepthwiseConv2d::DepthwiseConv2d(const reference::Conv2dParams& p, const float* 
     for (int64_t t = 0; t < taps; ++t) w_[t * C + c] = w[c * taps + t];
   bias_.assign(static_cast<size_t>(C), 0.f);
   if (bias) std::copy(bias, bias + C, bias_.begin());
-  // The SIMD rows keep at most 16 input row pointers and 16 column modes on the stack.
-  if (p.kh > 16 || p.kw > 16) isa = Isa::Scalar;
+  // The SIMD rows keep at most 16 input row pointers on the stack.
+  if (p.kh > 16) isa = Isa::Scalar;
   row_ = isa == Isa::Avx512 ? depthwise_row_avx512
          : isa == Isa::Avx2 ? depthwise_row_avx2
                             : depthwise_row_scalar;

@@ -53,20 +53,10 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
   while (ox < ox_end) {
     constexpr bool kOct = KH > 0 && KW > 0 && SW > 0 && DW > 0 && W == 16;
     const bool oct = kOct && ox >= ox_lo && ox + 8 <= std::min(ox_hi, ox_end);
-    // Quads also cover the borders: per kx, a tap is inside for all 4 pixels (the usual case,
-    // e.g. the DPC's dilated convs, where most pixels are borders), for none, or for some (checked
-    // per pixel).
-    const bool quad = !oct && ox + 4 <= ox_end;
+    const bool quad = !oct && ox >= ox_lo && ox + 4 <= std::min(ox_hi, ox_end);
     const bool inner = ox >= ox_lo && ox < ox_hi;
     const int count = oct ? 8 : quad ? 4 : 1;
     const int64_t ix0 = ox * sw - p.pad_left;
-    constexpr int kMaxKw = 16;
-    signed char kx_mode[kMaxKw];  // 1: all 4 pixels inside, 0: none, -1: some
-    if (quad)
-      for (int kx = 0; kx < kw; ++kx) {
-        const int64_t ixa = ix0 + int64_t(kx) * dw, ixb = ixa + 3 * sw;
-        kx_mode[kx] = ixa >= 0 && ixb < p.w ? 1 : (ixb < 0 || ixa >= p.w) ? 0 : -1;
-      }
     for (int64_t cb = 0; cb < C; cb += W) {
       const int cols = static_cast<int>(std::min<int64_t>(W, C - cb));
       const bool full = cols == W;
@@ -119,24 +109,14 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
         T acc0 = bias, acc1 = bias, acc2 = bias, acc3 = bias;
         for (int ky = 0; ky < kh; ++ky) {
           if (!xrows[ky]) continue;
+          const float* xp = xrows[ky] + ix0 * C + cb;
           for (int kx = 0; kx < kw; ++kx) {
-            if (kx_mode[kx] == 0) continue;
             const T wv = ld(a.w + (ky * kw + kx) * C + cb);
-            const int64_t ixa = ix0 + int64_t(kx) * dw;
-            if (kx_mode[kx] > 0) {
-              const float* q = xrows[ky] + ixa * C + cb;
-              acc0 = V::fma(ld(q), wv, acc0);
-              acc1 = V::fma(ld(q + step), wv, acc1);
-              acc2 = V::fma(ld(q + 2 * step), wv, acc2);
-              acc3 = V::fma(ld(q + 3 * step), wv, acc3);
-            } else {
-              auto in = [&](int j) { return ixa + j * sw >= 0 && ixa + j * sw < p.w; };
-              auto at = [&](int j) { return ld(xrows[ky] + (ixa + j * sw) * C + cb); };
-              if (in(0)) acc0 = V::fma(at(0), wv, acc0);
-              if (in(1)) acc1 = V::fma(at(1), wv, acc1);
-              if (in(2)) acc2 = V::fma(at(2), wv, acc2);
-              if (in(3)) acc3 = V::fma(at(3), wv, acc3);
-            }
+            const float* q = xp + kx * dw * C;
+            acc0 = V::fma(ld(q), wv, acc0);
+            acc1 = V::fma(ld(q + step), wv, acc1);
+            acc2 = V::fma(ld(q + 2 * step), wv, acc2);
+            acc3 = V::fma(ld(q + 3 * step), wv, acc3);
           }
         }
         finish(acc0, ox);
