@@ -1,4 +1,5 @@
 // `mopt eval`: compares predicted panoptic-tracking labels with ground truth (docs/eval.md).
+#include <malloc.h>
 #include <omp.h>
 
 #include <cstdio>
@@ -82,6 +83,10 @@ class Side {
 };
 
 int run_eval(const EvalArgs& a) {
+  // Every frame decodes a few MB of images: keep freed blocks in the heap instead of returning them to the kernel,
+  // so each frame does not pay for fresh page faults (about a third of the run time otherwise).
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 512 << 20);
   const Format gf = parse_format(a.gt_format);
   const Format pf = parse_format(a.pred_format.empty()
                                      ? (gf == Format::kSemanticKitti || gf == Format::kKittiMotsTxt
