@@ -29,7 +29,8 @@ struct Result {
 };
 
 Result sh(const std::string& cmd) {
-  const std::string log = (kWork / "last_command.log").string();
+  // One log per process: ctest runs the cases of this program in parallel.
+  const std::string log = (kWork / ("last_command." + std::to_string(::getpid()) + ".log")).string();
   const int rc = std::system((cmd + " > " + log + " 2>&1").c_str());
   std::ifstream in(log);
   std::stringstream ss;
