@@ -2,6 +2,8 @@
 // with the reference kernel or a fast kernel at a given ISA, and compare.
 #pragma once
 
+#include <catch2/catch.hpp>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -177,6 +179,29 @@ inline double max_rel_diff(const std::vector<float>& a, const std::vector<float>
   }
   if (a.size() != b.size()) return INFINITY;
   return diff / scale;
+}
+
+// The reference kernel, and the fast kernel at an ISA.
+inline const KernelConfig kReference{kernels::Isa::Scalar, true};
+inline KernelConfig fast(kernels::Isa isa) { return KernelConfig{isa, false}; }
+
+// Fails on any NaN and on |a - b| > rel * max|b| + abs.
+inline void expect_close(const std::vector<float>& a, const std::vector<float>& b,
+                                   double rel = 1e-5, double abs = 1e-6) {
+  REQUIRE(a.size() == b.size());
+  double scale = 0;
+  for (float v : b) scale = std::max(scale, static_cast<double>(std::fabs(v)));
+  double worst = 0;
+  size_t bad = a.size();
+  for (size_t i = 0; i < a.size(); ++i) {
+    double d = std::fabs(static_cast<double>(a[i]) - b[i]);
+    if (std::isnan(a[i]) != std::isnan(b[i]) || d > worst) {
+      worst = std::isnan(d) ? INFINITY : d;
+      bad = i;
+    }
+  }
+  INFO("worst element " << bad << " of " << a.size() << ", diff " << worst << ", scale " << scale);
+  CHECK(worst <= rel * scale + abs);
 }
 
 }  // namespace mopt::test

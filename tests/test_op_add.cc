@@ -11,28 +11,9 @@ using mopt::KernelConfig;
 using mopt::kernels::Isa;
 using mopt::test::OpHarness;
 
-const KernelConfig kReference{Isa::Scalar, true};
-
-KernelConfig fast(Isa isa) { return KernelConfig{isa, false}; }
-
-// Fails on any NaN and on |a - b| > rel * max|b| + abs.
-[[maybe_unused]] void expect_close(const std::vector<float>& a, const std::vector<float>& b,
-                                   double rel = 1e-5, double abs = 1e-6) {
-  REQUIRE(a.size() == b.size());
-  double scale = 0;
-  for (float v : b) scale = std::max(scale, static_cast<double>(std::fabs(v)));
-  double worst = 0;
-  size_t bad = a.size();
-  for (size_t i = 0; i < a.size(); ++i) {
-    double d = std::fabs(static_cast<double>(a[i]) - b[i]);
-    if (std::isnan(a[i]) != std::isnan(b[i]) || d > worst) {
-      worst = std::isnan(d) ? INFINITY : d;
-      bad = i;
-    }
-  }
-  INFO("worst element " << bad << " of " << a.size() << ", diff " << worst << ", scale " << scale);
-  CHECK(worst <= rel * scale + abs);
-}
+using mopt::test::expect_close;
+using mopt::test::fast;
+using mopt::test::kReference;
 
 }  // namespace
 
