@@ -1,10 +1,9 @@
-// Runs single ops outside a Session, for kernel tests: build tensors, add one node, infer its outputs, run it
-// with the reference kernel or a fast kernel at a given ISA, and compare.
+// Runs single ops outside a Session, for kernel tests: build tensors, add one node, infer its
+// outputs, run it with the reference kernel or a fast kernel at a given ISA, and compare.
 #pragma once
 
-#include <catch2/catch.hpp>
-
 #include <algorithm>
+#include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdint>
 #include <random>
@@ -49,7 +48,8 @@ class OpHarness {
   int constant(const std::string& name, std::vector<int64_t> shape, std::vector<float> values) {
     return graph.add_constant(name, std::move(shape), std::move(values));
   }
-  // Adds the node, infers and creates its outputs (named "<name>:<i>"). Throws mopt::Error like the loader.
+  // Adds the node, infers and creates its outputs (named "<name>:<i>"). Throws mopt::Error like the
+  // loader.
   const Node& node(const std::string& name, const Attributes& attrs, std::vector<int> inputs) {
     Node n;
     n.name = name;
@@ -66,7 +66,8 @@ class OpHarness {
         descs.push_back({t.dtype, t.shape, t.variable_dim});
       }
     }
-    for (size_t k = 0; k < n.inputs.size(); ++k) in.push_back(n.inputs[k] < 0 ? nullptr : &descs[k]);
+    for (size_t k = 0; k < n.inputs.size(); ++k)
+      in.push_back(n.inputs[k] < 0 ? nullptr : &descs[k]);
     auto outs = op_def(n.op).infer(n, graph, in);
     for (size_t k = 0; k < outs.size(); ++k) {
       TensorInfo t;
@@ -87,8 +88,9 @@ class OpHarness {
     std::vector<int32_t> i32;
   };
 
-  // Runs the last node. `data` holds one vector per activation input (in the order they were added), with
-  // int32 inputs passed as float values; `actual_shapes` overrides the shapes of inputs with a variable dim.
+  // Runs the last node. `data` holds one vector per activation input (in the order they were
+  // added), with int32 inputs passed as float values; `actual_shapes` overrides the shapes of
+  // inputs with a variable dim.
   std::vector<Output> run(const KernelConfig& config, const std::vector<std::vector<float>>& data,
                           const std::vector<std::vector<int64_t>>& actual_shapes = {},
                           int num_threads = 2) {
@@ -101,7 +103,8 @@ class OpHarness {
       int idx = activation_inputs[k];
       auto& t = graph.tensors[idx];
       td[idx].dtype = t.dtype;
-      td[idx].shape = k < actual_shapes.size() && !actual_shapes[k].empty() ? actual_shapes[k] : t.shape;
+      td[idx].shape =
+          k < actual_shapes.size() && !actual_shapes[k].empty() ? actual_shapes[k] : t.shape;
       if (t.dtype == DType::I32) {
         i32_store[idx].assign(data.at(k).begin(), data.at(k).end());
         i32_store[idx].resize(std::max<int64_t>(count_of(t.shape), 1));
@@ -120,7 +123,8 @@ class OpHarness {
         td[idx].shape = t.shape;
       }
     }
-    // Outputs: the maximum shape; a variable leading dim follows the first variable input's actual count.
+    // Outputs: the maximum shape; a variable leading dim follows the first variable input's actual
+    // count.
     int64_t var_count = -1;
     for (size_t k = 0; k < activation_inputs.size(); ++k) {
       auto& t = graph.tensors[activation_inputs[k]];
@@ -171,7 +175,8 @@ class OpHarness {
 };
 
 // max |a - b| / max(max |b|, floor).
-inline double max_rel_diff(const std::vector<float>& a, const std::vector<float>& b, double floor = 1e-6) {
+inline double max_rel_diff(const std::vector<float>& a, const std::vector<float>& b,
+                           double floor = 1e-6) {
   double diff = 0, scale = floor;
   for (size_t i = 0; i < a.size() && i < b.size(); ++i) {
     diff = std::max(diff, static_cast<double>(std::fabs(a[i] - b[i])));
@@ -187,7 +192,7 @@ inline KernelConfig fast(kernels::Isa isa) { return KernelConfig{isa, false}; }
 
 // Fails on any NaN and on |a - b| > rel * max|b| + abs.
 inline void expect_close(const std::vector<float>& a, const std::vector<float>& b,
-                                   double rel = 1e-5, double abs = 1e-6) {
+                         double rel = 1e-5, double abs = 1e-6) {
   REQUIRE(a.size() == b.size());
   double scale = 0;
   for (float v : b) scale = std::max(scale, static_cast<double>(std::fabs(v)));
