@@ -170,6 +170,29 @@ TEST_CASE("conv2d fast kernels match the reference: 1x1 and dense k x k") {
   }
 }
 
+TEST_CASE("conv2d fast kernels match the reference: row-pair kernels for 8, 24 and 40 channels") {
+  // AVX-512 computes two output pixels per vector pass for these widths: odd row counts leave a
+  // lone last row, K tails and K > 128 cross the packing rounds, groups make ldc != cout.
+  Padding none{0, 0, 0, 0}, same1{1, 1, 1, 1};
+  std::vector<Case> cases{
+      {1, 5, 13, 37, 40, 1, 1, attrs(1, 1, 1, 1, none, 1, Activation::LeakyRelu), true, true},
+      {1, 3, 29, 240, 40, 1, 1, attrs(1, 1, 1, 1, none, 1, Activation::Relu), true, true},
+      {1, 7, 9, 150, 24, 1, 1, attrs(1, 1, 1, 1, none, 1, Activation::Sigmoid), true, true},
+      {1, 4, 11, 600, 8, 1, 1, attrs(1, 1, 1, 1, none), true},
+      {2, 5, 7, 7, 24, 1, 1, attrs(2, 2, 1, 1, none, 1, Activation::Relu), false, true},
+      {1, 9, 11, 17, 40, 3, 3, attrs(1, 1, 1, 1, same1, 1, Activation::Relu), true, true},
+      {1, 7, 9, 48, 80, 3, 3, attrs(1, 1, 1, 1, same1, 2), true, true},  // 40 per group
+      {1, 6, 5, 16, 48, 1, 1, attrs(1, 1, 1, 1, none, 2, Activation::LeakyRelu), true},
+      {1, 1, 1, 9, 40, 1, 1, attrs(1, 1, 1, 1, none), true, true},  // a single row
+  };
+  uint32_t seed = 500;
+  for (const auto& c : cases) {
+    INFO("case " << seed << " cout " << c.cout);
+    CHECK(worst_error(c, seed) <= 2e-5);
+    seed += 10;
+  }
+}
+
 TEST_CASE("conv2d fast kernels match the reference: variable batch N = 0 and N > 1") {
   Padding same1{1, 1, 1, 1};
   for (int64_t n : {0, 1, 3}) {

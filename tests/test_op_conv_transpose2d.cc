@@ -80,12 +80,14 @@ TEST_CASE("conv_transpose2d reference: overlapping 3x3 stride 2 with cropping an
 
 TEST_CASE("conv_transpose2d fast kernel matches the reference") {
   uint32_t seed = 1;
-  for (int64_t c : {1, 7, 16, 17, 40}) {
+  for (int64_t c : {1, 7, 8, 16, 17, 24, 40}) {  // 8, 24, 40: row pairs, ldc = stride * cout
     INFO("C " << c);
     CHECK(worst_error(2, 7, 5, c, 33, 2, 2, attrs(2, 2), true, seed++) <= 2e-5);
     CHECK(worst_error(1, 5, 9, 17, c, 3, 3, attrs(2, 2, Padding{1, 1, 0, 1}, Activation::Relu),
                       c % 2, seed++) <= 2e-5);
   }
+  CHECK(worst_error(1, 5, 9, 17, 40, 3, 3, attrs(2, 2, Padding{1, 1, 0, 1}, Activation::LeakyRelu),
+                    true, seed++) <= 2e-5);
   CHECK(worst_error(1, 4, 6, 176, 16, 4, 4, attrs(2, 2, Padding{1, 1, 1, 1}), true, seed++) <=
         2e-5);
   CHECK(worst_error(1, 3, 5, 8, 9, 3, 2, attrs(3, 1, Padding{0, 1, 2, 0}, Activation::LeakyRelu),

@@ -51,8 +51,11 @@ TEST_CASE("linear fast kernel matches the reference, flattening NHWC inputs and 
       {{100, 7, 7, 8}, 176, Activation::None, true, 0, 37},      // variable batch
       {{100, 256}, 128, Activation::LeakyRelu, true, 0, 0},      // N = 0
       {{10, 256}, 96, Activation::Sigmoid, true, 0, 10},
-      {{9, 40}, 240, Activation::Relu, true, -1, -1},   // 48-wide panels
-      {{30, 50}, 60, Activation::None, false, -1, -1},  // one 64-wide panel, 60 valid
+      {{9, 40}, 240, Activation::Relu, true, -1, -1},      // 48-wide panels
+      {{30, 50}, 60, Activation::None, false, -1, -1},     // one 64-wide panel, 60 valid
+      {{7, 33}, 40, Activation::LeakyRelu, true, -1, -1},  // row pairs, odd rows
+      {{25, 300}, 24, Activation::Relu, true, -1, -1},     // row pairs, K > 128
+      {{5, 9}, 8, Activation::Sigmoid, true, -1, -1},      // row pairs
   };
   uint32_t seed = 7;
   for (const auto& c : cases) {

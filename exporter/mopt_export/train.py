@@ -38,7 +38,7 @@ from torchvision.models.detection.roi_heads import RoIHeads, project_masks_on_bo
 
 from .config import ExportError, ModelConfig, parse_size
 from .data import MiniSequenceSampler, load_scenes, make_batch
-from .losses import batch_hard_triplet_loss, semantic_loss
+from .losses import balanced_class_weights, batch_hard_triplet_loss, semantic_loss
 from .model import BOX_WEIGHTS, STRIDES, InPlaceABN, build_model
 
 MARGIN = 0.2
@@ -68,9 +68,10 @@ class TrainingGraph:
     """The model plus torchvision's RPN and RoIHeads set up for training with the model's own heads.
     The wrappers are held outside the model so its state dict (and the export) stays unchanged."""
 
-    def __init__(self, model, box_batch=256, track_jitter=0):
+    def __init__(self, model, box_batch=256, track_jitter=0, class_weights=None):
         self.model = model
         self.track_jitter = track_jitter
+        self.class_weights = class_weights
         cfg = model.cfg
         self.rpn = model._tv.rpn  # its head is model.rpn_head
         self.roi_heads = RoIHeads(_PerImageRoI(model.bbox_roi), _Identity(), model.bbox_head,
@@ -89,7 +90,7 @@ class TrainingGraph:
         size = (cfg.input_h, cfg.input_w)
         out = model.dense(images, size)
         feats = OrderedDict((f"p{s}", out[f"fpn.p{s}"]) for s in STRIDES)
-        losses = {"sem": semantic_loss(out["semantic_logits"], semantic)}
+        losses = {"sem": semantic_loss(out["semantic_logits"], semantic, class_weights=self.class_weights)}
         tv_targets = [dict(boxes=t["boxes"], labels=t["labels"], masks=t["masks"]) for t in targets]
         image_list = ImageList(images, [size] * images.shape[0])
         proposals, rpn_losses = self.rpn(image_list, feats, tv_targets)
@@ -244,6 +245,9 @@ def main(argv=None):
                         "(0: none)")
     p.add_argument("--track-jitter", type=int, default=0,
                    help="also pool embeddings on this many jittered copies of each GT box (0: GT boxes only)")
+    p.add_argument("--balance", type=float, default=0.0,
+                   help="semantic class weights (median frequency / frequency) ** x over the training pixels, "
+                        "clipped to [1, 4] (0: all 1)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
     p.add_argument("--stop-after", type=int, default=0,
                    help="stop (with a checkpoint, no calibration) once this many steps are done; --resume "
@@ -275,7 +279,16 @@ def run(a):
     torch.manual_seed(a.seed)
     model = build_model(cfg, a.seed)
     reset_head_init(model, a.seed)
-    graph = TrainingGraph(model, track_jitter=a.track_jitter)
+    class_weights = None
+    if a.balance:
+        counts = torch.zeros(cfg.num_classes, dtype=torch.float64)
+        for s in scenes:
+            for sem in s.semantic:
+                v = sem[sem != 255].long()
+                counts += torch.bincount(v.flatten(), minlength=cfg.num_classes)[:cfg.num_classes].double()
+        class_weights = balanced_class_weights(counts, a.balance)
+        print("train: class weights " + " ".join(f"{w:.2f}" for w in class_weights.tolist()), file=sys.stderr)
+    graph = TrainingGraph(model, track_jitter=a.track_jitter, class_weights=class_weights)
     decay, no_decay = [], []
     for n, prm in model.named_parameters():
         (no_decay if prm.dim() == 1 else decay).append(prm)

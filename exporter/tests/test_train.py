@@ -10,7 +10,7 @@ from torchvision.io import write_png
 
 from mopt_export.config import VKITTI2, ModelConfig
 from mopt_export.data import VOID, MiniSequenceSampler, Scene, make_batch
-from mopt_export.losses import batch_hard_triplet_loss, semantic_loss
+from mopt_export.losses import balanced_class_weights, batch_hard_triplet_loss, semantic_loss
 from mopt_export import train
 
 
@@ -46,6 +46,23 @@ def test_semantic_loss_worst_quarter_and_void():
     # 7 valid pixels, k = int(7 * 0.25) = 1: the worst valid one is pixel 1
     assert semantic_loss(logits, target).item() == pytest.approx(per[1], rel=1e-5)
     assert semantic_loss(logits, target, 1.0).item() == pytest.approx(sum(per[1:]) / 7, rel=1e-5)
+
+
+def test_balanced_class_weights_hand_computed():
+    # present counts 400, 100, 25, 4, 1: median 25
+    w = balanced_class_weights(torch.tensor([400.0, 100.0, 25.0, 0.0, 4.0, 1.0]), power=0.5, cap=4.0)
+    # (25/400)^.5 = 0.25 -> 1; (25/100)^.5 = 0.5 -> 1; 1; absent -> 1; (25/4)^.5 = 2.5; 5 -> cap 4
+    assert w.tolist() == pytest.approx([1.0, 1.0, 1.0, 1.0, 2.5, 4.0], rel=1e-6)
+
+
+def test_semantic_loss_class_weights_scale_pixels():
+    # 2 pixels, both class 1 with logits 0 (loss log 2 each); weight 3 on class 1 triples the loss.
+    logits = torch.zeros(1, 2, 1, 2)
+    target = torch.ones(1, 1, 2, dtype=torch.int64)
+    plain = semantic_loss(logits, target, 1.0)
+    weighted = semantic_loss(logits, target, 1.0, class_weights=torch.tensor([1.0, 3.0]))
+    assert plain.item() == pytest.approx(math.log(2), rel=1e-6)
+    assert weighted.item() == pytest.approx(3 * math.log(2), rel=1e-6)
 
 
 def _write_scene(root, frames=4, h=64, w=128):

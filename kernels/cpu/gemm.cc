@@ -54,6 +54,15 @@ PackedB pack_b(const float* w, int64_t n, int64_t k, int64_t ldw, const GemmKern
   pb.n = n;
   pb.nr = g.nr;
   pb.nr_min = g.nr_min;
+  pb.paired = g.paired;
+  if (g.paired) {
+    pb.nr = static_cast<int>(n);
+    pb.data.assign(static_cast<size_t>(std::max<int64_t>(2 * n * k, 1)), 0.f);
+    for (int64_t kk = 0; kk < k; ++kk)
+      for (int64_t j = 0; j < n; ++j)
+        pb.data[size_t(2 * (kk * n + j))] = pb.data[size_t(2 * (kk * n + j) + 1)] = w[j * ldw + kk];
+    return pb;
+  }
   const int64_t panels = pb.num_panels();
   int64_t total = 0;
   for (int64_t p = 0; p < panels; ++p) total += int64_t(pb.panel_width(p)) * k;

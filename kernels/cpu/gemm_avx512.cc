@@ -1,10 +1,152 @@
 // AVX-512 GEMM micro-kernels: 12 x 32, 8 x 48 or 6 x 64 (24 zmm accumulators); narrower last
-// panels.
+// panels; row pairs (interleaved lanes) for 8, 24 and 40 columns.
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
 #include "kernels/cpu/gemm.h"
 #include "kernels/cpu/gemm_ukernel.h"
 #include "kernels/cpu/gemm_vec_avx512.h"
 
 namespace {
+
+using mopt::kernels::cpu::Epilogue;
+
+// Row pairs (GemmKernel::paired), n = 8V columns: vector v of a pair holds columns 8v..8v+7 of
+// row 0 in its even lanes and of row 1 in its odd lanes, so every FMA lane is a real output where
+// one row of 40 columns would fill 2.5 vectors. The A operand alternates the two rows' values: each
+// pair's A is packed as (a0[k], a1[k]) and read with one 64-bit broadcast per k.
+constexpr int kPairChunk = 128;    // k per packing round (the packed pairs stay in L1)
+constexpr int kPrefetchTiles = 2;  // how far ahead A is fetched (1 and 4 measured slower)
+
+inline void pack_pair(const float* x, const float* y, int64_t kk, float* dst) {
+  const __m512i lo = _mm512_set_epi32(23, 7, 22, 6, 21, 5, 20, 4, 19, 3, 18, 2, 17, 1, 16, 0);
+  const __m512i hi = _mm512_set_epi32(31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8);
+  for (int64_t j = 0; j < kk; j += 16) {
+    const __mmask16 m = kk - j >= 16 ? __mmask16(0xFFFF) : V16::mask(static_cast<int>(kk - j));
+    const __m512 vx = _mm512_maskz_loadu_ps(m, x + j);
+    const __m512 vy = y ? _mm512_maskz_loadu_ps(m, y + j) : _mm512_setzero_ps();
+    _mm512_storeu_ps(dst + 2 * j, _mm512_permutex2var_ps(vx, lo, vy));
+    _mm512_storeu_ps(dst + 2 * j + 16, _mm512_permutex2var_ps(vx, hi, vy));
+  }
+}
+
+// 8 floats of row 0 in the low half, 8 of row 1 (if any) in the high half. row1 - 8 stays inside
+// the rows: ldc >= 8.
+inline __m512 load_halves(const float* row0, const float* row1) {
+  const __m512 lo = _mm512_maskz_loadu_ps(0x00FF, row0);
+  return row1 ? _mm512_mask_loadu_ps(lo, 0xFF00, row1 - 8) : lo;
+}
+
+inline void store_halves(float* row0, float* row1, __m512 v) {
+  _mm512_mask_storeu_ps(row0, 0x00FF, v);
+  if (row1) _mm512_mask_storeu_ps(row1 - 8, 0xFF00, v);
+}
+
+// P pairs (2P rows, the last one absent when `odd`), V vectors per pair.
+template <int V, int P>
+void pairs_tile(bool odd, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
+                int64_t ldc, bool first, const Epilogue* epi) {
+  __m512 acc[P][V];
+#pragma GCC unroll 16
+  for (int p = 0; p < P; ++p)
+    for (int v = 0; v < V; ++v) acc[p][v] = _mm512_setzero_ps();
+  alignas(64) float packed[P][2 * kPairChunk];
+  for (int64_t k0 = 0; k0 < kc; k0 += kPairChunk) {
+    const int64_t kk = std::min<int64_t>(kPairChunk, kc - k0);
+    for (int p = 0; p < P; ++p) {
+      const float* x = a + (2 * p) * lda + k0;
+      const float* y = odd && p == P - 1 ? nullptr : x + lda;
+      pack_pair(x, y, kk, packed[p]);
+    }
+    const float* bk = b + k0 * 16 * V;
+    // Rows follow each other in A (1x1 convs, Linear): fetch this chunk of the tile after next,
+    // one cache line per k, while this one computes (the packing reads the chunk in one burst).
+    const float* ahead = a + int64_t(kPrefetchTiles * 2 * P) * lda + k0;
+    const int64_t lines = int64_t(2 * P) * ((kk + 15) / 16);
+    for (int64_t k = 0; k < kk; ++k, bk += 16 * V) {
+      if (k < lines)
+        _mm_prefetch(
+            reinterpret_cast<const char*>(ahead + (k % (2 * P)) * lda + (k / (2 * P)) * 16),
+            _MM_HINT_T0);
+      __m512 bv[V];
+      for (int v = 0; v < V; ++v) bv[v] = _mm512_loadu_ps(bk + 16 * v);
+      for (int p = 0; p < P; ++p) {
+        double both;
+        std::memcpy(&both, &packed[p][2 * k], sizeof both);
+        const __m512 a01 = _mm512_castpd_ps(_mm512_set1_pd(both));
+        for (int v = 0; v < V; ++v) acc[p][v] = _mm512_fmadd_ps(a01, bv[v], acc[p][v]);
+      }
+    }
+  }
+  // Even lanes (row 0) to the low half, odd lanes (row 1) to the high half.
+  const __m512i deinterleave =
+      _mm512_set_epi32(15, 13, 11, 9, 7, 5, 3, 1, 14, 12, 10, 8, 6, 4, 2, 0);
+  const bool sigmoid = epi && epi->act == mopt::Activation::Sigmoid;
+  const bool add_residual = epi && epi->residual && !sigmoid;  // sigmoid adds it below
+#pragma GCC unroll 16
+  for (int p = 0; p < P; ++p) {
+    float* row0 = c + (2 * p) * ldc;
+    float* row1 = odd && p == P - 1 ? nullptr : row0 + ldc;
+    const float* res0 = add_residual ? epi->residual + (2 * p) * epi->ldr : nullptr;
+    const float* res1 = add_residual && row1 ? res0 + epi->ldr : nullptr;
+    for (int v = 0; v < V; ++v) {
+      __m512 x = _mm512_maskz_permutexvar_ps(0xFFFF, deinterleave,
+                                             acc[p][v]);  // maskz: GCC 12 warns on the plain form
+      if (!first) x = _mm512_add_ps(x, load_halves(row0 + 8 * v, row1 ? row1 + 8 * v : nullptr));
+      if (epi) {
+        if (epi->bias)
+          x = _mm512_add_ps(x, _mm512_broadcast_f32x8(_mm256_loadu_ps(epi->bias + 8 * v)));
+        if (epi->act == mopt::Activation::Relu) {
+          x = _mm512_max_ps(x, _mm512_setzero_ps());
+        } else if (epi->act == mopt::Activation::LeakyRelu) {
+          x = _mm512_fmadd_ps(_mm512_set1_ps(epi->slope), _mm512_min_ps(x, _mm512_setzero_ps()),
+                              _mm512_max_ps(x, _mm512_setzero_ps()));
+        }
+        if (res0) x = _mm512_add_ps(x, load_halves(res0 + 8 * v, res1 ? res1 + 8 * v : nullptr));
+      }
+      store_halves(row0 + 8 * v, row1 ? row1 + 8 * v : nullptr, x);
+    }
+  }
+  if (sigmoid) {
+    for (int r = 0; r < 2 * P - (odd ? 1 : 0); ++r) {
+      float* cr = c + r * ldc;
+      for (int j = 0; j < 8 * V; ++j) {
+        const float s = 1.f / (1.f + std::exp(-cr[j]));
+        cr[j] = epi->residual ? s + epi->residual[r * epi->ldr + j] : s;
+      }
+    }
+  }
+}
+
+template <int Q, int P>
+void pairs_rows(int mr, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
+                int64_t ldc, bool first, const Epilogue* epi) {
+  if constexpr (P > 0) {
+    if ((mr + 1) / 2 == P)
+      pairs_tile<Q, P>(mr % 2 == 1, kc, a, lda, b, c, ldc, first, epi);
+    else
+      pairs_rows<Q, P - 1>(mr, kc, a, lda, b, c, ldc, first, epi);
+  }
+}
+
+// Pairs per tile for 8, 24 and 40 columns: 12, 24 and 20 accumulators.
+constexpr int kPairs8 = 12, kPairs24 = 8, kPairs40 = 4;
+
+void ukernel_pairs_avx512(int mr, int nr, int64_t kc, const float* a, int64_t lda, const float* b,
+                          float* c, int64_t ldc, bool first, const Epilogue* epi) {
+  switch (nr) {
+    case 8:
+      pairs_rows<1, kPairs8>(mr, kc, a, lda, b, c, ldc, first, epi);
+      break;
+    case 24:
+      pairs_rows<3, kPairs24>(mr, kc, a, lda, b, c, ldc, first, epi);
+      break;
+    default:
+      pairs_rows<5, kPairs40>(mr, kc, a, lda, b, c, ldc, first, epi);
+      break;
+  }
+}
 
 void ukernel_avx512(int mr, int nr, int64_t kc, const float* a, int64_t lda, const float* b,
                     float* c, int64_t ldc, bool first, const mopt::kernels::cpu::Epilogue* epi) {
@@ -29,10 +171,14 @@ void ukernel_avx512(int mr, int nr, int64_t kc, const float* a, int64_t lda, con
 
 namespace mopt::kernels::cpu {
 
-// Every shape keeps 24 zmm accumulators: 12 x 32, 8 x 48 or 6 x 64. A layer that fits one panel
+// 8, 24 and 40 columns (e.g. the 40- and 24-channel projection convs) take row pairs. Otherwise
+// every shape keeps 24 zmm accumulators: 12 x 32, 8 x 48 or 6 x 64. A layer that fits one panel
 // takes the narrowest that covers it (so A is read once, e.g. 40 columns = one 48-wide panel);
 // wider layers take 32 unless 48 divides them exactly (240 = 5 x 48).
 GemmKernel gemm_kernel_avx512(int64_t n) {
+  if (n == 8) return {2 * kPairs8, 8, 16, ukernel_pairs_avx512, true};
+  if (n == 24) return {2 * kPairs24, 24, 16, ukernel_pairs_avx512, true};
+  if (n == 40) return {2 * kPairs40, 40, 16, ukernel_pairs_avx512, true};
   if (n <= 32) return {12, 32, 16, ukernel_avx512};
   if (n <= 48) return {8, 48, 16, ukernel_avx512};
   if (n <= 64) return {6, 64, 16, ukernel_avx512};
