@@ -90,7 +90,8 @@ mopt::TrackerParams params(int window = 3) {
 }  // namespace
 
 TEST_CASE(
-    "embedding tracker: an object hidden for up to N_T frames keeps its id, longer gets a new one") {
+    "embedding tracker: an object hidden for up to N_T frames keeps its id, longer gets a new "
+    "one") {
   mopt::EmbeddingTracker tr(params(3));
   const Obj a{0, kR1, kE1}, b{0, kR2, kE2};
   const auto f0 = step(tr, {a, b});
@@ -190,6 +191,52 @@ TEST_CASE("embedding tracker: only fusion survivors update the state; gate; scor
   // propose() reports no match for it.
   Frame f({weak});
   CHECK(low.propose(f.dets()) == std::vector<int>{0});
+}
+
+TEST_CASE("embedding tracker with box_iou_weight: motion breaks embedding ties, gates far pairs") {
+  mopt::TrackerParams p = params();
+  p.box_iou_weight = 2.0f;
+  // Two cars of one class with the same embedding, moving right 3 px per frame side by side.
+  // Embeddings alone cannot tell them apart; the predicted boxes can.
+  mopt::EmbeddingTracker tr(p);
+  const std::vector<float> e{1, 0, 0, 0};
+  const auto f0 = step(tr, {Obj{0, cv::Rect(0, 0, 6, 6), e}, Obj{0, cv::Rect(0, 10, 6, 6), e}});
+  // Detections listed in the other order: the ids follow the boxes.
+  const auto f1 = step(tr, {Obj{0, cv::Rect(3, 10, 6, 6), e}, Obj{0, cv::Rect(3, 0, 6, 6), e}});
+  CHECK(f1[0] == f0[1]);
+  CHECK(f1[1] == f0[0]);
+  // Both hidden for 2 frames (within N_T = 3), then back where their velocity puts them: x = 12.
+  step(tr, {});
+  step(tr, {});
+  const auto f4 = step(tr, {Obj{0, cv::Rect(12, 0, 6, 6), e}, Obj{0, cv::Rect(12, 10, 6, 6), e}});
+  CHECK(f4[0] == f0[0]);
+  CHECK(f4[1] == f0[1]);
+  // A same-class object whose box does not overlap any prediction starts a new track even though
+  // its embedding is identical.
+  const auto f5 = step(tr, {Obj{0, cv::Rect(32, 12, 6, 6), e}});
+  CHECK(f5[0] != f0[0]);
+  CHECK(f5[0] != f0[1]);
+
+  // The embedding still counts: each detection overlaps both tracks equally (IoU 0.12), the
+  // embeddings decide.
+  mopt::EmbeddingTracker t2(p);
+  const auto g0 = step(t2, {Obj{0, cv::Rect(0, 0, 30, 8), {0, 0, 0, 0}},
+                            Obj{0, cv::Rect(0, 10, 30, 8), {5, 0, 0, 0}}});
+  const auto g1 = step(t2, {Obj{0, cv::Rect(0, 5, 12, 8), {5, 0, 0, 0}},
+                            Obj{0, cv::Rect(15, 5, 12, 8), {0, 0, 0, 0}}});
+  CHECK(g1[0] == g0[1]);
+  CHECK(g1[1] == g0[0]);
+
+  // box_iou_weight needs the boxes.
+  mopt::EmbeddingTracker t3(p);
+  Frame f({Obj{0, kR1, kE1}});
+  mopt::Detections d = f.dets();
+  d.boxes = nullptr;
+  CHECK_THROWS_AS(t3.update(d, f.fused), mopt::Error);
+  mopt::PostopsParams pp;
+  mopt::set_postops_param(pp, "box_iou_weight", 1.5);
+  CHECK(pp.tracker.box_iou_weight == 1.5f);
+  CHECK_THROWS_AS(mopt::set_postops_param(pp, "box_iou_weight", -1), mopt::Error);
 }
 
 TEST_CASE("embedding tracker: bad input is a mopt::Error") {

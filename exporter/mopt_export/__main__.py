@@ -21,15 +21,37 @@ def add_model_args(p):
                    help="FPN output convs: separable (paper) or regular (EfficientPS code/checkpoints)")
     p.add_argument("--u-a", type=int, help="minimum stuff area (default: the class set's, scaled by input area)")
     p.add_argument("--distance-gate", type=float, default=0.0, help="embedding distance gate (<= 0: none)")
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="post-op default written to the metadata: " + ", ".join(POSTOP_KEYS))
     p.add_argument("--random-seed", type=int, default=0, help="seed of the random weights (0)")
     p.add_argument("--weights", help="a state dict / EfficientPS checkpoint to load (.pt)")
 
 
+POSTOP_KEYS = {"u_s": float, "u_p": float, "u_a": int, "n_t": int, "distance_gate": float,
+               "box_iou_weight": float, "overlap_thr": float, "mask_logit_scale": float}
+
+
+def postop_overrides(items):
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in POSTOP_KEYS:
+            raise ExportError(f"--param '{item}': expected KEY=VALUE with KEY one of {', '.join(POSTOP_KEYS)}")
+        try:
+            out[key] = POSTOP_KEYS[key](value)
+        except ValueError:
+            raise ExportError(f"--param '{item}': '{value}' is not a valid {POSTOP_KEYS[key].__name__}") from None
+    return out
+
+
 def config_from_args(a):
     h, w = parse_size(a.input)
+    extra = postop_overrides(getattr(a, "param", []))
+    extra.setdefault("u_a", a.u_a)
+    extra.setdefault("distance_gate", a.distance_gate)
     return ModelConfig(arch=a.arch, classes=a.classes, in_channels=a.in_channels, num_stuff=a.num_stuff,
                        num_thing=a.num_thing, input_h=h, input_w=w, max_det=a.max_det, fpn_conv=a.fpn_conv,
-                       u_a=a.u_a, distance_gate=a.distance_gate, box_score_thresh=a.score_thresh)
+                       box_score_thresh=a.score_thresh, **extra)
 
 
 def main(argv=None):

@@ -163,6 +163,7 @@ class ModelConfig:
     u_a: Optional[int] = None              # default: the class set's value scaled by the input area
     n_t: int = 3
     distance_gate: float = 0.0
+    box_iou_weight: float = 0.0
     overlap_thr: float = 0.5
     mask_logit_scale: float = 4.0
 

@@ -484,7 +484,8 @@ def graph_metadata(cfg: ModelConfig):
     mean, std = cfg.mean_std()
     params = {
         "u_s": ("Float", cfg.u_s), "u_p": ("Float", cfg.u_p), "u_a": ("Int", cfg.u_a), "n_t": ("Int", cfg.n_t),
-        "distance_gate": ("Float", cfg.distance_gate), "overlap_thr": ("Float", cfg.overlap_thr),
+        "distance_gate": ("Float", cfg.distance_gate), "box_iou_weight": ("Float", cfg.box_iou_weight),
+        "overlap_thr": ("Float", cfg.overlap_thr),
         "mask_logit_scale": ("Float", cfg.mask_logit_scale), "num_stuff": ("Int", cfg.num_stuff),
         "num_thing": ("Int", cfg.num_thing),
     }

@@ -54,7 +54,7 @@ def test_reads_back_with_metadata(tiny_graph):
     assert g["param_keys"] == sorted(g["param_keys"])
     p = g["params"]
     assert p["u_s"] == 0.5 and p["u_p"] == 0.5 and p["n_t"] == 3 and p["overlap_thr"] == 0.5
-    assert p["mask_logit_scale"] == 4.0 and p["distance_gate"] == 0.0
+    assert p["mask_logit_scale"] == 4.0 and p["distance_gate"] == 0.0 and p["box_iou_weight"] == 0.0
     assert p["num_stuff"] == 11 and p["num_thing"] == 3
     # u_a: 375 px at 375x1242, scaled by the input area: 375 * 5000 / 465750 = 4.03 -> 4.
     assert p["u_a"] == 4
@@ -253,3 +253,16 @@ def test_cli_score_threshold_is_written_and_checked():
     assert len(det) == 1 and det[0]["attrs"]["score_threshold"] == pytest.approx(0.9)
     r = _cli("--arch", "tiny", "--input", "64x128", "--out", _tmp("x.mopt"), "--score-thresh", "1.5")
     assert r.returncode == 1 and "score threshold 1.5" in r.stderr
+
+
+def test_cli_postop_params_are_written_and_checked():
+    out = _tmp("params.mopt")
+    r = _cli("--arch", "tiny", "--input", "64x128", "--out", out, "--param", "box_iou_weight=2.5",
+             "--param", "n_t=6", "--param", "u_a=20")
+    assert r.returncode == 0, r.stderr
+    p = read_graph(out)["params"]
+    assert p["box_iou_weight"] == pytest.approx(2.5) and p["n_t"] == 6 and p["u_a"] == 20
+    r = _cli("--arch", "tiny", "--input", "64x128", "--out", _tmp("x.mopt"), "--param", "bogus=1")
+    assert r.returncode == 1 and "--param 'bogus=1'" in r.stderr
+    r = _cli("--arch", "tiny", "--input", "64x128", "--out", _tmp("x.mopt"), "--param", "n_t=2.5")
+    assert r.returncode == 1 and "not a valid int" in r.stderr

@@ -39,6 +39,10 @@ struct TrackerParams {
   float distance_gate =
       0.0f;              // embedding tracker: max Euclidean distance of a match; <= 0 = no gate
   float min_iou = 0.1f;  // mask-IoU tracker: min IoU of a match (IoU 0 never matches)
+  // Embedding tracker: > 0 adds w * (1 - IoU) of the detection's box and the track's box moved on
+  // at its last velocity to the embedding distance, and disallows pairs whose IoU is 0. 0 = the
+  // paper's embedding-only association.
+  float box_iou_weight = 0.0f;
 };
 
 struct PostopsParams {
@@ -47,8 +51,8 @@ struct PostopsParams {
 };
 
 // Sets one parameter by its metadata key ("u_p", "overlap_thr", "mask_logit_scale", "u_a", "u_s",
-// "n_t", "distance_gate", "min_iou"; an optional "postops." prefix is accepted). Throws mopt::Error
-// for an unknown key or an out-of-range value.
+// "n_t", "distance_gate", "min_iou", "box_iou_weight"; an optional "postops." prefix is accepted).
+// Throws mopt::Error for an unknown key or an out-of-range value.
 void set_postops_param(PostopsParams& params, const std::string& key, double value);
 // Applies every key of `values` (e.g. the graph's metadata params) that set_postops_param knows;
 // other keys are ignored unless they start with "postops.", which must be known.
@@ -135,6 +139,8 @@ class EmbeddingTracker : public Tracker {
     int class_id;
     int64_t last_seen;
     std::vector<float> embedding;
+    float box[4];       // last box
+    float velocity[4];  // box change per frame between its last two sightings (0 for a new track)
   };
   TrackerParams params_;
   std::vector<Track> tracks_;

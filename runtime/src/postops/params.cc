@@ -16,7 +16,7 @@ std::string strip_prefix(const std::string& key) {
 
 bool known_key(const std::string& k) {
   return k == "u_p" || k == "overlap_thr" || k == "mask_logit_scale" || k == "u_a" || k == "u_s" ||
-         k == "n_t" || k == "distance_gate" || k == "min_iou";
+         k == "n_t" || k == "distance_gate" || k == "min_iou" || k == "box_iou_weight";
 }
 
 void require(bool ok, const std::string& key, double value, const char* what) {
@@ -55,10 +55,14 @@ void set_postops_param(PostopsParams& params, const std::string& raw_key, double
   } else if (key == "min_iou") {
     require(value >= 0 && value <= 1, raw_key, value, "must be in [0, 1]");
     params.tracker.min_iou = static_cast<float>(value);
+  } else if (key == "box_iou_weight") {
+    require(value >= 0, raw_key, value, "must be >= 0");
+    params.tracker.box_iou_weight = static_cast<float>(value);
   } else {
     throw Error(
         "unknown post-op parameter '" + raw_key +
-        "' (known: u_p, overlap_thr, mask_logit_scale, u_a, u_s, n_t, distance_gate, min_iou)");
+        "' (known: u_p, overlap_thr, mask_logit_scale, u_a, u_s, n_t, distance_gate, min_iou, "
+        "box_iou_weight)");
   }
 }
 

@@ -56,6 +56,16 @@ void assign(std::vector<double>& cost, const std::vector<char>& allowed, int row
   }
 }
 
+double box_iou(const float* a, const float* b) {
+  const double iw = std::min(a[2], b[2]) - std::max(a[0], b[0]);
+  const double ih = std::min(a[3], b[3]) - std::max(a[1], b[1]);
+  if (iw <= 0 || ih <= 0) return 0.0;
+  const double inter = iw * ih;
+  const double area_a = double(a[2] - a[0]) * (a[3] - a[1]);
+  const double area_b = double(b[2] - b[0]) * (b[3] - b[1]);
+  return inter / (area_a + area_b - inter);
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------------------
@@ -77,6 +87,8 @@ const std::vector<int>& EmbeddingTracker::propose(const Detections& dets) {
     throw Error("embedding tracker: detection scores, classes or embeddings are missing");
   }
   if (dets.embedding_dim <= 0) throw Error("embedding tracker: embedding_dim must be > 0");
+  const bool motion = params_.box_iou_weight > 0;
+  if (motion && !dets.boxes) throw Error("embedding tracker: box_iou_weight > 0 needs the boxes");
   if (dim_ >= 0 && dets.embedding_dim != dim_) {
     throw Error("embedding tracker: embedding_dim changed from " + std::to_string(dim_) + " to " +
                 std::to_string(dets.embedding_dim));
@@ -118,7 +130,8 @@ const std::vector<int>& EmbeddingTracker::propose(const Detections& dets) {
     for (int r = 0; r < R; ++r) {
       const float* a = dets.embeddings + static_cast<size_t>(rows[r]) * E;
       for (int k = 0; k < K; ++k) {
-        const float* b = tracks_[cols[k]].embedding.data();
+        const Track& track = tracks_[cols[k]];
+        const float* b = track.embedding.data();
         double sum = 0.0;
         for (int e = 0; e < E; ++e) {
           const double diff = static_cast<double>(a[e]) - b[e];
@@ -128,6 +141,15 @@ const std::vector<int>& EmbeddingTracker::propose(const Detections& dets) {
         const size_t idx = static_cast<size_t>(r) * K + k;
         cost[idx] = dist;
         if (params_.distance_gate > 0 && dist > params_.distance_gate) allowed[idx] = 0;
+        if (motion) {
+          // Where the track would be now if it kept its last velocity.
+          float predicted[4];
+          const float frames = static_cast<float>(frame_ - track.last_seen);
+          for (int i = 0; i < 4; ++i) predicted[i] = track.box[i] + frames * track.velocity[i];
+          const double iou = box_iou(dets.boxes + static_cast<size_t>(rows[r]) * 4, predicted);
+          cost[idx] += params_.box_iou_weight * (1.0 - iou);
+          if (iou <= 0) allowed[idx] = 0;
+        }
       }
     }
     assign(cost, allowed, R, K, match);
@@ -155,10 +177,18 @@ void EmbeddingTracker::commit(const Detections& dets, FusionResult& fused) {
         if (t.id == id) track = &t;
       }
     }
+    const float* box = dets.boxes ? dets.boxes + static_cast<size_t>(d) * 4 : nullptr;
     if (!track) {
       id = next_id_++;  // unmatched, or score <= u_s: a new track
-      tracks_.push_back(Track{id, dets.classes[d], frame_, {}});
+      tracks_.push_back(Track{id, dets.classes[d], frame_, {}, {0, 0, 0, 0}, {0, 0, 0, 0}});
       track = &tracks_.back();
+      if (box) std::copy(box, box + 4, track->box);
+    } else if (box) {
+      const float frames = static_cast<float>(std::max<int64_t>(1, frame_ - track->last_seen));
+      for (int i = 0; i < 4; ++i) {
+        track->velocity[i] = (box[i] - track->box[i]) / frames;
+        track->box[i] = box[i];
+      }
     }
     seg.track_id = id;
     track->last_seen = frame_;
