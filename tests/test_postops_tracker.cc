@@ -171,6 +171,15 @@ TEST_CASE("embedding tracker: only fusion survivors update the state; gate; scor
   const auto f3 = step(tr, {Obj{0, kR1, {3.5f, 0, 0, 0}}, Obj{1, kR2, kE2}});
   CHECK(f3[1] == f0[0] + 1);
 
+  // A duplicate that fusion drops cannot take the track: the closer (dropped) detection would win
+  // if it were matched, the surviving one keeps the id.
+  mopt::EmbeddingTracker dup(params());
+  const auto d0 = step(dup, {Obj{0, kR1, kE1}});
+  Obj duplicate{0, kR2, {0.1f, 0, 0, 0}};
+  duplicate.survives = false;
+  const auto d1 = step(dup, {Obj{0, kR1, {1, 0, 0, 0}}, duplicate});
+  CHECK(d1[0] == d0[0]);
+
   // Distance gate 1: a detection 2 away starts a new track.
   mopt::TrackerParams p = params();
   p.distance_gate = 1.0f;

@@ -294,7 +294,7 @@ std::function<int()> setup_run(CLI::App& app) {
   cmd->add_option("--tracker", a->tracker, "embedding or mask-iou")->capture_default_str();
   cmd->add_option("--param", a->params,
                   "post-op override key=value (u_s, u_p, u_a, n_t, distance_gate, overlap_thr, "
-                  "mask_logit_scale, min_iou); repeatable");
+                  "mask_logit_scale, min_iou, box_iou_weight); repeatable");
   cmd->add_option("--threads", a->threads, "kernel threads (default: all cores)");
   cmd->add_option("--on-error", a->on_error, "an unreadable frame: stop or skip")
       ->capture_default_str();

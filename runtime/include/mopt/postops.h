@@ -126,10 +126,14 @@ class EmbeddingTracker : public Tracker {
  public:
   explicit EmbeddingTracker(const TrackerParams& params);
   // Before fusion: tentative track id per detection (> 0 = matched an existing track, 0 = none:
-  // score <= u_s or unmatched). Valid until the next call.
-  const std::vector<int>& propose(const Detections& dets);
+  // score <= u_s or unmatched). Valid until the next call. `candidates` (one flag per detection),
+  // if given, limits the matching to the flagged detections.
+  const std::vector<int>& propose(const Detections& dets,
+                                  const std::vector<char>* candidates = nullptr);
   // After fusion: surviving segments take their proposed id or a new one; the state is updated.
   void commit(const Detections& dets, FusionResult& fused);
+  // Matches only the detections that survived fusion (a duplicate that fusion drops cannot take
+  // a track from the detection that stays), then commits.
   void update(const Detections& dets, FusionResult& fused) override;
   void reset() override;
 

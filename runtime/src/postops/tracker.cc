@@ -79,7 +79,8 @@ void EmbeddingTracker::reset() {
   frame_ = 0;
 }
 
-const std::vector<int>& EmbeddingTracker::propose(const Detections& dets) {
+const std::vector<int>& EmbeddingTracker::propose(const Detections& dets,
+                                                  const std::vector<char>* candidates) {
   proposed_.clear();  // a failed propose() leaves nothing for commit()
   if (dets.count < 0) throw Error("embedding tracker: negative detection count");
   if (dets.count == 0) return proposed_;
@@ -108,8 +109,13 @@ const std::vector<int>& EmbeddingTracker::propose(const Detections& dets) {
   std::vector<double> cost;
   std::vector<char> allowed;
   std::vector<int> classes;
+  if (candidates && candidates->size() != static_cast<size_t>(dets.count))
+    throw Error("embedding tracker: one candidate flag per detection expected");
+  auto eligible = [&](int d) {
+    return dets.scores[d] > params_.u_s && (!candidates || (*candidates)[d]);
+  };
   for (int d = 0; d < dets.count; ++d) {
-    if (dets.scores[d] > params_.u_s) classes.push_back(dets.classes[d]);
+    if (eligible(d)) classes.push_back(dets.classes[d]);
   }
   std::sort(classes.begin(), classes.end());
   classes.erase(std::unique(classes.begin(), classes.end()), classes.end());
@@ -117,7 +123,7 @@ const std::vector<int>& EmbeddingTracker::propose(const Detections& dets) {
     rows.clear();
     cols.clear();
     for (int d = 0; d < dets.count; ++d) {
-      if (dets.scores[d] > params_.u_s && dets.classes[d] == c) rows.push_back(d);
+      if (eligible(d) && dets.classes[d] == c) rows.push_back(d);
     }
     for (int t = 0; t < static_cast<int>(tracks_.size()); ++t) {
       if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window - 1)
@@ -209,7 +215,12 @@ void EmbeddingTracker::commit(const Detections& dets, FusionResult& fused) {
 }
 
 void EmbeddingTracker::update(const Detections& dets, FusionResult& fused) {
-  propose(dets);
+  validate_dets(dets, fused, "embedding tracker");
+  std::vector<char> survived(static_cast<size_t>(std::max(0, dets.count)), 0);
+  for (size_t s = 0; s < fused.detection.size(); ++s) {
+    if (fused.frame.segments[s].is_thing) survived[static_cast<size_t>(fused.detection[s])] = 1;
+  }
+  propose(dets, &survived);
   commit(dets, fused);
 }
 
