@@ -119,14 +119,23 @@ void pairs_tile(bool odd, int64_t kc, const float* a, int64_t lda, const float* 
   }
 }
 
-template <int Q, int P>
+// A full tile, or (row tails) one pair at a time: two instantiations per width, because every
+// P would be unrolled in full, which a sanitizer build turns into minutes of compile time.
+template <int V, int P>
 void pairs_rows(int mr, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
                 int64_t ldc, bool first, const Epilogue* epi) {
-  if constexpr (P > 0) {
-    if ((mr + 1) / 2 == P)
-      pairs_tile<Q, P>(mr % 2 == 1, kc, a, lda, b, c, ldc, first, epi);
-    else
-      pairs_rows<Q, P - 1>(mr, kc, a, lda, b, c, ldc, first, epi);
+  if (mr == 2 * P) {
+    pairs_tile<V, P>(false, kc, a, lda, b, c, ldc, first, epi);
+    return;
+  }
+  for (int r = 0; r < mr; r += 2) {
+    Epilogue rows_epi;
+    if (epi) {
+      rows_epi = *epi;
+      if (epi->residual) rows_epi.residual = epi->residual + r * epi->ldr;
+    }
+    pairs_tile<V, 1>(r + 1 == mr, kc, a + r * lda, lda, b, c + r * ldc, ldc, first,
+                     epi ? &rows_epi : nullptr);
   }
 }
 
