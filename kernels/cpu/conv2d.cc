@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <cstdint>
-#include <cstring>
 
 namespace mopt::kernels::cpu {
 
@@ -130,13 +129,7 @@ void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const flo
                   a = xrow + ix0 * p.cin + k0;
                   lda = p.stride_w * p.cin;
                 } else {  // border tile: gather the rows, zeros for the padding
-                  for (int r = 0; r < rows; ++r) {
-                    const int64_t ix = ix0 + int64_t(r) * p.stride_w;
-                    if (ix >= 0 && ix < p.w)
-                      std::memcpy(buf + r * kc, xrow + ix * p.cin + k0, kc * sizeof(float));
-                    else
-                      std::memset(buf + r * kc, 0, kc * sizeof(float));
-                  }
+                  gather_rows(xrow, ix0, p.stride_w, rows, p.w, p.cin, k0, kc, buf);
                   a = buf;
                   lda = kc;
                 }

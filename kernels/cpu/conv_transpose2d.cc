@@ -3,7 +3,6 @@
 #include <omp.h>
 
 #include <algorithm>
-#include <cstring>
 
 namespace mopt::kernels::cpu {
 
@@ -91,13 +90,7 @@ void ConvTranspose2dGemm::run(const reference::ConvTranspose2dParams& p, const f
               a = xrow + ix0 * p.cin + k0;
               lda = p.cin;
             } else {
-              for (int r = 0; r < rows; ++r) {
-                const int64_t ix = ix0 + r;
-                if (ix >= 0 && ix < p.w)
-                  std::memcpy(buf + r * kc, xrow + ix * p.cin + k0, kc * sizeof(float));
-                else
-                  std::memset(buf + r * kc, 0, kc * sizeof(float));
-              }
+              gather_rows(xrow, ix0, 1, rows, p.w, p.cin, k0, kc, buf);
               a = buf;
               lda = kc;
             }

@@ -1,6 +1,7 @@
 #include "kernels/cpu/gemm.h"
 
 #include <algorithm>
+#include <cstring>
 
 #include "kernels/reference/conv2d.h"
 
@@ -77,6 +78,17 @@ PackedB pack_b(const float* w, int64_t n, int64_t k, int64_t ldw, const GemmKern
     }
   }
   return pb;
+}
+
+void gather_rows(const float* xrow, int64_t ix0, int64_t step, int rows, int64_t w, int64_t cin,
+                 int64_t k0, int64_t kc, float* buf) {
+  for (int r = 0; r < rows; ++r) {
+    const int64_t ix = ix0 + int64_t(r) * step;
+    if (ix >= 0 && ix < w)
+      std::memcpy(buf + r * kc, xrow + ix * cin + k0, kc * sizeof(float));
+    else
+      std::memset(buf + r * kc, 0, kc * sizeof(float));
+  }
 }
 
 void gemm(const GemmKernel& g, int64_t m, const float* a, int64_t lda, const PackedB& b,

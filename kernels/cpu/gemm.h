@@ -74,6 +74,11 @@ void gemm(const GemmKernel& g, int64_t m, const float* a, int64_t lda, const Pac
           const float* bias, const float* residual, int64_t ldr, float* c, int64_t ldc,
           Activation act, float slope, int num_threads);
 
+// A border tile's A rows: input pixels ix0, ix0 + step, ... (rows of them) of one NHWC row,
+// channels [k0, k0 + kc), into buf as rows of kc floats; zeros for pixels outside [0, w).
+void gather_rows(const float* xrow, int64_t ix0, int64_t step, int rows, int64_t w, int64_t cin,
+                 int64_t k0, int64_t kc, float* buf);
+
 // Outputs of at least this size are written with non-temporal stores (they would not stay cached
 // for the next layer anyway, and the stores skip reading the lines first).
 constexpr size_t kStreamBytes = size_t(8) << 20;
