@@ -12,6 +12,7 @@
 #include <opencv2/videoio.hpp>
 #include <sstream>
 
+#include "command_util.h"
 #include "eval/readers.h"
 #include "graph_builder.h"
 #include "mopt/pipeline.h"
@@ -23,22 +24,15 @@ namespace {
 
 const fs::path kWork = fs::path(MOPT_BINARY_DIR) / "test-data" / "cli_run";
 
-struct Result {
-  int code;
-  std::string out;
-};
+using Result = mopt::test::CommandResult;
 
 Result sh(const std::string& cmd) {
   // One log per process: ctest runs the cases of this program in parallel.
-  const std::string log = (kWork / ("last_command." + std::to_string(::getpid()) + ".log")).string();
-  const int rc = std::system((cmd + " > " + log + " 2>&1").c_str());
-  std::ifstream in(log);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return {WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, ss.str()};
+  return mopt::test::run_command(cmd,
+                                 kWork / ("last_command." + std::to_string(::getpid()) + ".log"));
 }
 
-std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+std::string q(const fs::path& p) { return mopt::test::quote(p); }
 
 // A 64x128 tiny graph from the exporter, made once per build directory.
 std::string tiny_graph() {

@@ -11,6 +11,7 @@
 #include <set>
 #include <sstream>
 
+#include "command_util.h"
 #include "io/synth.h"
 #include "mopt/error.h"
 
@@ -56,10 +57,10 @@ SynthOptions small_options(uint64_t seed, int frames) {
 
 // Runs the CLI; returns its exit code and puts stdout+stderr in `output`.
 int run_cli(const std::string& args, std::string& output, const fs::path& log) {
-  std::string cmd = std::string(MOPT_CLI) + " " + args + " > " + log.string() + " 2>&1";
-  int status = std::system(cmd.c_str());
-  output = read_text(log);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  const mopt::test::CommandResult r =
+      mopt::test::run_command(std::string(MOPT_CLI) + " " + args, log);
+  output = r.out;
+  return r.code;
 }
 
 // Per frame: visible pixel count and amodal box per track (from the rendered maps, not the plan).

@@ -11,6 +11,8 @@
 #include <sstream>
 #include <string>
 
+#include "command_util.h"
+
 namespace fs = std::filesystem;
 
 namespace {
@@ -30,21 +32,13 @@ constexpr int kMaxIdsScene02 = 5;           // measured 4: not the bar
 constexpr int kMinThingTp = 140;            // measured 158
 constexpr double kMinSptqMaskIou = 0.58;    // measured 0.605; --tracker mask-iou
 
-struct Result {
-  int code;
-  std::string out;
-};
+using Result = mopt::test::CommandResult;
 
 Result sh(const std::string& cmd, const fs::path& dir) {
-  const std::string log = (dir / "last_command.log").string();
-  const int rc = std::system((cmd + " > '" + log + "' 2>&1").c_str());
-  std::ifstream in(log);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return {WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, ss.str()};
+  return mopt::test::run_command(cmd, dir / "last_command.log");
 }
 
-std::string q(const fs::path& p) { return "'" + p.string() + "'"; }
+std::string q(const fs::path& p) { return mopt::test::quote(p); }
 
 // Writes the held-out set (seed 777, training used seed 1, at the size the graph was exported for;
 // identical to the model card's), runs the model with `tracker` on both sequences and evaluates
