@@ -20,17 +20,15 @@ namespace {
 const fs::path kWork = fs::path(MOPT_BINARY_DIR) / "test-data" / "model_quality";
 const fs::path kModel = fs::path(MOPT_SOURCE_DIR) / "graphs" / "models" / "ptn_tiny_vkitti2.mopt";
 
-// What the test asserts, on the model card's held-out set (2 sequences, seed 777). The issue's bar
-// is sPTQ >= 0.60, PQ >= 0.60 and at most 2 ID switches per sequence. The shipped model reaches the
-// first two (measured 0.614 and 0.618) and 0 switches on Scene01, but 4 on Scene02
-// (graphs/models/README.md), so Scene02's limit is what it measurably reaches, NOT the bar. The
-// limits sit a little below the measured values so float differences between ISAs cannot flip them.
-constexpr double kMinSptqEmbedding = 0.60;  // the bar; measured 0.614
-constexpr double kMinPq = 0.60;             // the bar; measured 0.618 (both trackers)
-constexpr int kMaxIdsScene01 = 2;           // the bar; measured 0 (embedding tracker)
-constexpr int kMaxIdsScene02 = 5;           // measured 4: not the bar
-constexpr int kMinThingTp = 140;            // measured 158
-constexpr double kMinSptqMaskIou = 0.58;    // measured 0.605; --tracker mask-iou
+// What the test asserts, on the model card's held-out set (2 sequences, seed 777): the issue's bar,
+// sPTQ >= 0.60, PQ >= 0.60 and at most 2 ID switches per sequence (graphs/models/README.md has the
+// measured numbers), plus two guards a little below the measured values so float differences
+// between ISAs cannot flip them.
+constexpr double kMinSptqEmbedding = 0.60;  // the bar; measured 0.635
+constexpr double kMinPq = 0.60;             // the bar; measured 0.637 (both trackers)
+constexpr int kMaxIdsPerSequence = 2;       // the bar; measured 0 / 2 (embedding tracker)
+constexpr int kMinThingTp = 150;            // measured 165
+constexpr double kMinSptqMaskIou = 0.60;    // measured 0.625; --tracker mask-iou
 
 using Result = mopt::test::CommandResult;
 
@@ -102,8 +100,8 @@ TEST_CASE("shipped model: quality on held-out synthetic sequences, embedding tra
                << all.at("PQ_Th").get<double>() << ", PQ_St " << all.at("PQ_St").get<double>());
   CHECK(sptq >= kMinSptqEmbedding);
   CHECK(pq >= kMinPq);
-  CHECK(ids1 <= kMaxIdsScene01);
-  CHECK(ids2 <= kMaxIdsScene02);
+  CHECK(ids1 <= kMaxIdsPerSequence);
+  CHECK(ids2 <= kMaxIdsPerSequence);
   CHECK(all.at("all").at("IDS").get<int>() == ids1 + ids2);
   // Things must be found, not only stuff: a dead instance head fails this.
   CHECK(all.at("things").at("TP").get<int>() >= kMinThingTp);

@@ -23,6 +23,7 @@ random states) go to OUT/checkpoint.pt every --ckpt-every steps; --resume contin
 batch order. OUT/weights.pt is the calibrated state dict for `python3 -m mopt_export --weights`.
 """
 import argparse
+import ctypes
 import json
 import math
 import os
@@ -31,7 +32,10 @@ import sys
 import time
 from collections import OrderedDict
 
-import torch
+# torch's own OpenMP threads do the parallel work; OpenBLAS threads started from inside them oversubscribe the
+# cores (a training step took 0.68 s instead of 0.51 s on 2 cores). Read when the BLAS loads, so before torch.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import torch  # noqa: E402
 import torch.nn as nn
 from torchvision.models.detection.image_list import ImageList
 from torchvision.models.detection.roi_heads import RoIHeads, project_masks_on_boxes
@@ -260,8 +264,21 @@ def main(argv=None):
         return 1
 
 
+def keep_freed_memory():
+    """Have glibc keep freed blocks up to 32 MB for reuse instead of unmapping them: every step allocates the
+    same large tensors, and a fresh mapping costs a page fault per 4 KB page (a 20 MB add ran 50x slower on
+    fresh memory than on reused memory here)."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return
+    libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD
+    libc.mallopt(-3, 32 << 20)  # M_MMAP_THRESHOLD (glibc's maximum)
+
+
 def run(a):
     torch.set_num_threads(a.threads)
+    keep_freed_memory()
     h, w = parse_size(a.input)
     cfg = ModelConfig(arch=a.arch, classes=a.classes, input_h=h, input_w=w)
     if a.steps < 1:
