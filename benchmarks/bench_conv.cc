@@ -61,12 +61,43 @@ double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
-// Rate counters are per second of the benchmark's clock: process CPU time (all threads) in cpu
-// mode, so they are scaled by the thread count to read as the rate of `threads()` cores.
-double clock_scale() { return cpu_clock() ? double(threads()) : 1.0; }
-
 benchmark::internal::Benchmark* timed(benchmark::internal::Benchmark* b) {
   return cpu_clock() ? b->MeasureProcessCPUTime() : b->UseRealTime();
+}
+
+// Each iteration's time on the benchmark's clock. Rates are reported at the median iteration, and
+// at the mean for comparison: on the 2-vCPU VM the host now and then takes a core from one thread
+// for a few ms, which stretches single iterations (and so the mean) but not the median.
+class IterationTimes {
+ public:
+  void start() { t0_ = now_s(); }
+  void stop() { times_.push_back(now_s() - t0_); }
+  double median() const {
+    std::vector<double> t = times_;
+    if (t.empty()) return 0;
+    std::nth_element(t.begin(), t.begin() + t.size() / 2, t.end());
+    return t[t.size() / 2];
+  }
+  double mean() const {
+    double sum = 0;
+    for (double t : times_) sum += t;
+    return times_.empty() ? 0 : sum / double(times_.size());
+  }
+
+ private:
+  double t0_ = 0;
+  std::vector<double> times_;
+};
+
+// Sets `name` (at the median iteration), `name`_mean and %peak (median) for `amount` units per
+// call.
+void set_rates(benchmark::State& state, const IterationTimes& it, const char* name, double amount,
+               double peak) {
+  const double med = it.median(), mean = it.mean();
+  if (med <= 0 || mean <= 0) return;
+  state.counters[name] = amount / med;
+  state.counters[std::string(name) + "_mean"] = amount / mean;
+  if (peak > 0) state.counters["%peak"] = amount / med / peak * 100;
 }
 
 // ---- Peak: FMA throughput (independent accumulators, register-only) ----
@@ -275,34 +306,30 @@ void BM_Conv(benchmark::State& state, ConvCase c, Isa isa) {
     k.run(p, x.data(), nullptr, y.data(), nt);
     if (!verify_once(c, isa, p, x.data(), w, b, y.data()))
       state.SkipWithError("fast kernel differs from the reference");
+    IterationTimes it;
     for (auto _ : state) {
+      it.start();
       k.run(p, x.data(), nullptr, y.data(), nt);
       benchmark::ClobberMemory();
+      it.stop();
     }
     const double bytes = double(x.size() + y.size()) * sizeof(float);
-    state.counters["GB/s"] = benchmark::Counter(bytes * 1e-9 * clock_scale(),
-                                                benchmark::Counter::kIsIterationInvariantRate);
-    state.counters["GFLOP/s"] = benchmark::Counter(conv_flops(p) * 1e-9 * clock_scale(),
-                                                   benchmark::Counter::kIsIterationInvariantRate);
-    // Rate of (bytes / peak bandwidth): the share of the measured STREAM triad.
-    state.counters["%peak"] = benchmark::Counter(bytes * 1e-9 * clock_scale() / peaks().triad * 100,
-                                                 benchmark::Counter::kIsIterationInvariantRate);
+    // %peak: the share of the measured STREAM triad.
+    set_rates(state, it, "GB/s", bytes * 1e-9, peaks().triad);
   } else {
     kernels::cpu::Conv2dGemm k(p, w.data(), isa);
     std::vector<float> scratch(k.scratch_bytes() / sizeof(float) + 16);
     k.run(p, x.data(), b.data(), nullptr, y.data(), nt, scratch.data());
     if (!verify_once(c, isa, p, x.data(), w, b, y.data()))
       state.SkipWithError("fast kernel differs from the reference");
+    IterationTimes it;
     for (auto _ : state) {
+      it.start();
       k.run(p, x.data(), b.data(), nullptr, y.data(), nt, scratch.data());
       benchmark::ClobberMemory();
+      it.stop();
     }
-    state.counters["GFLOP/s"] = benchmark::Counter(conv_flops(p) * 1e-9 * clock_scale(),
-                                                   benchmark::Counter::kIsIterationInvariantRate);
-    if (fma_peak_of(isa) > 0)
-      state.counters["%peak"] =
-          benchmark::Counter(conv_flops(p) * 1e-9 * clock_scale() / fma_peak_of(isa) * 100,
-                             benchmark::Counter::kIsIterationInvariantRate);
+    set_rates(state, it, "GFLOP/s", conv_flops(p) * 1e-9, fma_peak_of(isa));
   }
 }
 
@@ -314,15 +341,14 @@ void BM_Eigen(benchmark::State& state, ConvCase c, Isa isa) {
   std::vector<float> y(size_t(m * n));
   const int nt = threads();
   kernels::cpu::eigen_gemm(isa, m, n, k, a.data(), b.data(), y.data(), nt);
+  IterationTimes it;
   for (auto _ : state) {
+    it.start();
     kernels::cpu::eigen_gemm(isa, m, n, k, a.data(), b.data(), y.data(), nt);
     benchmark::ClobberMemory();
+    it.stop();
   }
-  state.counters["GFLOP/s"] = benchmark::Counter(2.0 * m * n * k * 1e-9 * clock_scale(),
-                                                 benchmark::Counter::kIsIterationInvariantRate);
-  state.counters["%peak"] =
-      benchmark::Counter(2.0 * m * n * k * 1e-9 * clock_scale() / fma_peak_of(isa) * 100,
-                         benchmark::Counter::kIsIterationInvariantRate);
+  set_rates(state, it, "GFLOP/s", 2.0 * m * n * k * 1e-9, fma_peak_of(isa));
 }
 
 }  // namespace

@@ -224,6 +224,10 @@ TEST_CASE(
   cases.push_back({1, 9, 15, 17, 17, 3, 3, attrs(2, 2, 2, 3, Padding{0, 3, 2, 1}, 17)});
   cases.push_back(
       {1, 6, 8, 16, 16, 2, 4, attrs(1, 1, 1, 1, Padding{0, 1, 1, 2}, 16)});  // generic size
+  // Inputs of 8 MB and more: the kernel also prefetches the next row's new input rows.
+  cases.push_back(
+      {1, 64, 130, 256, 256, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1}, 256, Activation::Relu)});
+  cases.push_back({1, 65, 129, 256, 256, 5, 5, attrs(2, 2, 1, 1, Padding{2, 2, 1, 2}, 256)});
   uint32_t seed = 1000;
   for (const auto& c : cases) {
     INFO("case " << seed << " C " << c.cin << " k " << c.kh);

@@ -70,6 +70,7 @@ void DepthwiseConv2d::run(const reference::Conv2dParams& p, const float* x, cons
   // arena gives); smaller ones stay cached for the next layer.
   const size_t out_bytes = size_t(p.n * p.oh * p.ow * p.cout) * sizeof(float);
   a.stream = out_bytes >= kStreamBytes && reinterpret_cast<uintptr_t>(y) % 64 == 0;
+  a.prefetch_rows = size_t(p.n * p.h * p.w * p.cin) * sizeof(float) >= kStreamBytes;
   // Strip width: the KH input row segments under a strip take about kStripBytes (L2).
   const int64_t seg_px_bytes = int64_t(p.kh) * p.stride_w * p.cin * int64_t(sizeof(float));
   int64_t strip = std::max<int64_t>(8, kStripBytes / std::max<int64_t>(seg_px_bytes, 1) / 4 * 4);

@@ -2,6 +2,8 @@
 // TU-local V.
 #pragma once
 
+#include <immintrin.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -49,8 +51,40 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
   const int64_t step = sw * C;
   // Non-temporal stores only where every full vector is aligned, so each line is written whole.
   const bool nt = a.stream && C % W == 0 && reinterpret_cast<uintptr_t>(a.y) % 64 == 0;
+  // Large layers: the input rows that the next output row needs and this one does not come from
+  // DRAM. Fetch them into L2 now, in memory order and spread over this row's pixels, so the next
+  // row finds them cached (its own reads, a line per pixel then the next channel block, are an
+  // order the hardware prefetchers do not follow).
+  const char* pf = nullptr;
+  int64_t pf_lines = 0, pf_per_step = 0;
+  const float* pf_rows[kMaxKh];
+  int pf_num_rows = 0, pf_row = 0;
+  if (a.prefetch_rows && oy + 1 < p.oh) {
+    const int64_t lo = std::max<int64_t>(0, ox_begin * sw - p.pad_left);
+    const int64_t hi = std::min<int64_t>(p.w, (ox_end - 1) * sw - p.pad_left + span + 1);
+    for (int ky = 0; ky < kh && hi > lo; ++ky) {
+      const int64_t iy = (oy + 1) * p.stride_h + int64_t(ky) * p.dilation_h - p.pad_top;
+      if (iy < 0 || iy >= p.h) continue;
+      bool used = false;  // by this row already
+      for (int k2 = 0; k2 < kh; ++k2)
+        used |= oy * p.stride_h + int64_t(k2) * p.dilation_h - p.pad_top == iy;
+      if (!used) pf_rows[pf_num_rows++] = a.x + ((n * p.h + iy) * p.w + lo) * C;
+    }
+    pf_lines = ((hi - lo) * C * int64_t(sizeof(float)) + 63) / 64;
+    const int64_t steps = std::max<int64_t>(1, (ox_end - ox_begin) / 8);
+    pf_per_step = (pf_lines * pf_num_rows + steps - 1) / steps;
+    if (pf_num_rows) pf = reinterpret_cast<const char*>(pf_rows[0]);
+  }
+  int64_t pf_done = 0;  // lines of pf_rows[pf_row] fetched
   int64_t ox = ox_begin;
   while (ox < ox_end) {
+    for (int64_t i = 0; pf && i < pf_per_step; ++i) {
+      _mm_prefetch(pf + pf_done * 64, _MM_HINT_T1);
+      if (++pf_done == pf_lines) {
+        pf_done = 0;
+        pf = ++pf_row < pf_num_rows ? reinterpret_cast<const char*>(pf_rows[pf_row]) : nullptr;
+      }
+    }
     constexpr bool kOct = KH > 0 && KW > 0 && SW > 0 && DW > 0 && W == 16;
     const bool oct = kOct && ox >= ox_lo && ox + 8 <= std::min(ox_hi, ox_end);
     const bool quad = !oct && ox >= ox_lo && ox + 4 <= std::min(ox_hi, ox_end);
