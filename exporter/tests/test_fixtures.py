@@ -48,12 +48,15 @@ def test_committed_tiny_fixtures_are_current():
         b = np.load(os.path.join(out, n + ".npy"))
         assert a.shape == b.shape, n
         scale = max(1.0, float(np.abs(a).max()) if a.size else 1.0)
-        assert np.abs(a.astype(np.float64) - b).max(initial=0) <= 1e-5 * scale, n
+        # 1e-4: torch's BLAS backend changes the summation order (the fixtures were written with the reference
+        # BLAS; OpenBLAS, which scripts/setup.sh installs, differs by up to 4.4e-5 on mask_logits of scale 3.2).
+        assert np.abs(a.astype(np.float64) - b).max(initial=0) <= 1e-4 * scale, n
     ga, gb = read_graph(os.path.join(COMMITTED, "graph.mopt")), read_graph(os.path.join(out, "graph.mopt"))
     assert [t["name"] for t in ga["tensors"]] == [t["name"] for t in gb["tensors"]]
     assert [n["attrs"] for n in ga["nodes"]] == [n["attrs"] for n in gb["nodes"]]
     for x, y in zip(ga["buffers"], gb["buffers"]):
-        np.testing.assert_allclose(x.view(np.float32), y.view(np.float32), rtol=1e-5, atol=1e-6)
+        # The random-init calibration runs the model, so the weights also carry the BLAS rounding (1.4e-6 here).
+        np.testing.assert_allclose(x.view(np.float32), y.view(np.float32), rtol=1e-4, atol=1e-5)
     assert os.path.getsize(os.path.join(COMMITTED, "graph.mopt")) < 2 << 20
     total = sum(os.path.getsize(os.path.join(COMMITTED, f)) for f in os.listdir(COMMITTED) if f.endswith(".npy"))
     assert total < 3 << 20
