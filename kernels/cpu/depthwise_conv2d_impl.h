@@ -87,10 +87,23 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
     }
     constexpr bool kOct = KH > 0 && KW > 0 && SW > 0 && DW > 0 && W == 16;
     const bool oct = kOct && ox >= ox_lo && ox + 8 <= std::min(ox_hi, ox_end);
-    const bool quad = !oct && ox >= ox_lo && ox + 4 <= std::min(ox_hi, ox_end);
     const bool inner = ox >= ox_lo && ox < ox_hi;
-    const int count = oct ? 8 : quad ? 4 : 1;
     const int64_t ix0 = ox * sw - p.pad_left;
+    // Quads: 4 pixels whose taps inside the row are the same kx range (the interior, and runs of
+    // border pixels: with dilation 21 on 78 columns more than half the row is border).
+    int kx_lo = 0, kx_hi = kw - 1;
+    bool quad = false;
+    if (!oct && ox + 4 <= ox_end) {
+      const int64_t last = ix0 + 3 * sw;
+      auto lo_of = [&](int64_t ix) { return ix >= 0 ? 0 : int((-ix + dw - 1) / dw); };
+      auto hi_of = [&](int64_t ix) {
+        return ix < p.w ? int(std::min<int64_t>(kw - 1, (p.w - 1 - ix) / dw)) : -1;
+      };
+      kx_lo = lo_of(ix0);
+      kx_hi = hi_of(ix0);
+      quad = kx_lo <= kx_hi && lo_of(last) == kx_lo && hi_of(last) == kx_hi;
+    }
+    const int count = oct ? 8 : quad ? 4 : 1;
     for (int64_t cb = 0; cb < C; cb += W) {
       const int cols = static_cast<int>(std::min<int64_t>(W, C - cb));
       const bool full = cols == W;
@@ -144,7 +157,7 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
         for (int ky = 0; ky < kh; ++ky) {
           if (!xrows[ky]) continue;
           const float* xp = xrows[ky] + ix0 * C + cb;
-          for (int kx = 0; kx < kw; ++kx) {
+          for (int kx = kx_lo; kx <= kx_hi; ++kx) {
             const T wv = ld(a.w + (ky * kw + kx) * C + cb);
             const float* q = xp + kx * dw * C;
             acc0 = V::fma(ld(q), wv, acc0);
