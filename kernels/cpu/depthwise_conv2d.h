@@ -25,8 +25,8 @@ struct DepthwiseArgs {
   const float* residual = nullptr;
   float* y = nullptr;
   bool stream = false;  // non-temporal stores where y's vectors are aligned (the caller fences)
-  bool prefetch_rows =
-      false;  // fetch the next output row's new input rows (inputs beyond the caches)
+  // Fetch the next output row's new input rows ahead (inputs larger than the caches).
+  bool prefetch_rows = false;
 };
 
 // Output pixels [ox_begin, ox_end) of row (n, oy), for each ISA.

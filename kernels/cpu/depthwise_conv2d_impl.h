@@ -18,6 +18,45 @@ inline typename V::T dw_epilogue(typename V::T x, const mopt::kernels::reference
   return x;
 }
 
+// Large layers: the input rows that the next output row needs and this one does not come from
+// DRAM. plan() lists them; step(), once per block of pixels, fetches the next share of their lines
+// into L2, in memory order, so the next row finds them cached (the row's own reads, a line per
+// pixel then the next channel block, are an order the hardware prefetchers do not follow).
+struct NextRowPrefetch {
+  static constexpr int kMaxRows = 16;
+  const float* rows[kMaxRows];
+  int num_rows = 0, row = 0;
+  int64_t lines = 0, per_step = 0, done = 0;
+
+  void plan(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
+            int64_t ox_end, int kh, int64_t span, const float* const* xrows) {
+    const auto& p = a.p;
+    if (oy + 1 >= p.oh) return;
+    const int64_t lo = std::max<int64_t>(0, ox_begin * p.stride_w - p.pad_left);
+    const int64_t hi = std::min<int64_t>(p.w, (ox_end - 1) * p.stride_w - p.pad_left + span + 1);
+    if (hi <= lo) return;
+    for (int ky = 0; ky < kh; ++ky) {
+      const int64_t iy = (oy + 1) * p.stride_h + int64_t(ky) * p.dilation_h - p.pad_top;
+      if (iy < 0 || iy >= p.h) continue;
+      const float* r = a.x + (n * p.h + iy) * p.w * p.cin;
+      if (std::find(xrows, xrows + kh, r) == xrows + kh) rows[num_rows++] = r + lo * p.cin;
+    }
+    lines = ((hi - lo) * p.cin * int64_t(sizeof(float)) + 63) / 64;
+    const int64_t steps = std::max<int64_t>(1, (ox_end - ox_begin) / 8);
+    per_step = (lines * num_rows + steps - 1) / steps;
+  }
+
+  void step() {
+    for (int64_t i = 0; row < num_rows && i < per_step; ++i) {
+      _mm_prefetch(reinterpret_cast<const char*>(rows[row]) + done * 64, _MM_HINT_T1);
+      if (++done == lines) {
+        done = 0;
+        ++row;
+      }
+    }
+  }
+};
+
 // KH, KW > 0: unrolled taps with weights in registers; 0: generic sizes (weights loaded per tap).
 // SW, DW > 0 (the row's stride and dilation, known at compile time, AVX-512 only: it needs the
 // registers): the interior takes 8 pixels per step and loads each input vector under them once
@@ -51,58 +90,25 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
   const int64_t step = sw * C;
   // Non-temporal stores only where every full vector is aligned, so each line is written whole.
   const bool nt = a.stream && C % W == 0 && reinterpret_cast<uintptr_t>(a.y) % 64 == 0;
-  // Large layers: the input rows that the next output row needs and this one does not come from
-  // DRAM. Fetch them into L2 now, in memory order and spread over this row's pixels, so the next
-  // row finds them cached (its own reads, a line per pixel then the next channel block, are an
-  // order the hardware prefetchers do not follow).
-  const char* pf = nullptr;
-  int64_t pf_lines = 0, pf_per_step = 0;
-  const float* pf_rows[kMaxKh];
-  int pf_num_rows = 0, pf_row = 0;
-  if (a.prefetch_rows && oy + 1 < p.oh) {
-    const int64_t lo = std::max<int64_t>(0, ox_begin * sw - p.pad_left);
-    const int64_t hi = std::min<int64_t>(p.w, (ox_end - 1) * sw - p.pad_left + span + 1);
-    for (int ky = 0; ky < kh && hi > lo; ++ky) {
-      const int64_t iy = (oy + 1) * p.stride_h + int64_t(ky) * p.dilation_h - p.pad_top;
-      if (iy < 0 || iy >= p.h) continue;
-      bool used = false;  // by this row already
-      for (int k2 = 0; k2 < kh; ++k2)
-        used |= oy * p.stride_h + int64_t(k2) * p.dilation_h - p.pad_top == iy;
-      if (!used) pf_rows[pf_num_rows++] = a.x + ((n * p.h + iy) * p.w + lo) * C;
-    }
-    pf_lines = ((hi - lo) * C * int64_t(sizeof(float)) + 63) / 64;
-    const int64_t steps = std::max<int64_t>(1, (ox_end - ox_begin) / 8);
-    pf_per_step = (pf_lines * pf_num_rows + steps - 1) / steps;
-    if (pf_num_rows) pf = reinterpret_cast<const char*>(pf_rows[0]);
-  }
-  int64_t pf_done = 0;  // lines of pf_rows[pf_row] fetched
+  NextRowPrefetch prefetch;
+  if (a.prefetch_rows) prefetch.plan(a, n, oy, ox_begin, ox_end, kh, span, xrows);
   int64_t ox = ox_begin;
   while (ox < ox_end) {
-    for (int64_t i = 0; pf && i < pf_per_step; ++i) {
-      _mm_prefetch(pf + pf_done * 64, _MM_HINT_T1);
-      if (++pf_done == pf_lines) {
-        pf_done = 0;
-        pf = ++pf_row < pf_num_rows ? reinterpret_cast<const char*>(pf_rows[pf_row]) : nullptr;
-      }
-    }
+    prefetch.step();
     constexpr bool kOct = KH > 0 && KW > 0 && SW > 0 && DW > 0 && W == 16;
     const bool oct = kOct && ox >= ox_lo && ox + 8 <= std::min(ox_hi, ox_end);
-    const bool inner = ox >= ox_lo && ox < ox_hi;
     const int64_t ix0 = ox * sw - p.pad_left;
-    // Quads: 4 pixels whose taps inside the row are the same kx range (the interior, and runs of
-    // border pixels: with dilation 21 on 78 columns more than half the row is border).
-    int kx_lo = 0, kx_hi = kw - 1;
-    bool quad = false;
-    if (!oct && ox + 4 <= ox_end) {
-      const int64_t last = ix0 + 3 * sw;
-      auto lo_of = [&](int64_t ix) { return ix >= 0 ? 0 : int((-ix + dw - 1) / dw); };
-      auto hi_of = [&](int64_t ix) {
-        return ix < p.w ? int(std::min<int64_t>(kw - 1, (p.w - 1 - ix) / dw)) : -1;
-      };
-      kx_lo = lo_of(ix0);
-      kx_hi = hi_of(ix0);
-      quad = kx_lo <= kx_hi && lo_of(last) == kx_lo && hi_of(last) == kx_hi;
-    }
+    // The kx taps inside the row for a pixel at input column ix. Quads: 4 pixels with the same
+    // range (the interior, and runs of border pixels: with dilation 21 on 78 columns more than
+    // half the row is border).
+    auto lo_of = [&](int64_t ix) { return ix >= 0 ? 0 : int((-ix + dw - 1) / dw); };
+    auto hi_of = [&](int64_t ix) {
+      return ix < p.w ? int(std::min<int64_t>(kw - 1, (p.w - 1 - ix) / dw)) : -1;
+    };
+    const int kx_lo = lo_of(ix0), kx_hi = hi_of(ix0);
+    const int64_t last = ix0 + 3 * sw;
+    const bool quad =
+        !oct && ox + 4 <= ox_end && kx_lo <= kx_hi && lo_of(last) == kx_lo && hi_of(last) == kx_hi;
     const int count = oct ? 8 : quad ? 4 : 1;
     for (int64_t cb = 0; cb < C; cb += W) {
       const int cols = static_cast<int>(std::min<int64_t>(W, C - cb));
@@ -174,9 +180,8 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
         T acc = bias;
         for (int ky = 0; ky < kh; ++ky) {
           if (!xrows[ky]) continue;
-          for (int kx = 0; kx < kw; ++kx) {
+          for (int kx = kx_lo; kx <= kx_hi; ++kx) {
             const int64_t ix = ix0 + kx * dw;
-            if (!inner && (ix < 0 || ix >= p.w)) continue;  // border: check each tap
             acc = V::fma(ld(xrows[ky] + ix * C + cb), ld(a.w + (ky * kw + kx) * C + cb), acc);
           }
         }
