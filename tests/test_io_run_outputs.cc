@@ -126,6 +126,31 @@ TEST_CASE("a Virtual KITTI 2 scene folder is found from the variation, frames/ o
                     Catch::Contains("no images"));
 }
 
+TEST_CASE("a frame missing from a Virtual KITTI 2 scene comes back as an error naming it") {
+  const fs::path cam =
+      fresh_dir("vkitti_gap") / "Scene01" / "clone" / "frames" / "rgb" / "Camera_0";
+  fs::create_directories(cam);
+  for (int i : {0, 1, 3}) {
+    char name[32];
+    std::snprintf(name, sizeof(name), "rgb_%05d.jpg", i);
+    cv::imwrite((cam / name).string(), solid(100));
+  }
+  auto src = io::open_source(cam.string());
+  CHECK(src->size() == 4);
+  io::SourceFrame f;
+  for (int64_t expected : {0, 1, 2, 3}) {
+    REQUIRE(src->next(f));
+    CHECK(f.number == expected);
+    if (expected == 2) {
+      CHECK(f.bgr.empty());
+      CHECK_THAT(f.error, Catch::Contains("rgb_00002.jpg") && Catch::Contains("missing"));
+    } else {
+      CHECK(f.error.empty());
+    }
+  }
+  CHECK_FALSE(src->next(f));
+}
+
 TEST_CASE("an unreadable frame comes back with an error naming the file") {
   const fs::path d = fresh_dir("broken");
   cv::imwrite((d / "f0.png").string(), solid(1));

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cstdio>
 #include <filesystem>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
@@ -30,6 +31,30 @@ int64_t number_in_name(const std::string& path) {
   while (begin > 0 && std::isdigit(static_cast<unsigned char>(stem[begin - 1]))) --begin;
   if (end - begin + 1 > 15) return -1;
   return std::stoll(stem.substr(begin, end - begin + 1));
+}
+
+// A gap in a Virtual KITTI 2 scene's frame numbers is a missing frame: its expected name
+// (rgb_%05d and the others' extension) joins the list, so reading it reports the file as missing
+// and `--on-error` decides, instead of the sequence silently closing up.
+void list_missing_frames(const fs::path& rgb, std::vector<std::string>& files) {
+  std::set<int64_t> numbers;
+  for (const auto& f : files) {
+    const int64_t n = number_in_name(f);
+    if (n < 0 || !numbers.insert(n).second) return;  // not numbered frames
+  }
+  const std::string ext = fs::path(files.front()).extension().string();
+  bool added = false;
+  for (int64_t n = *numbers.begin(); n < *numbers.rbegin(); ++n) {
+    if (numbers.count(n)) continue;
+    char name[48];
+    std::snprintf(name, sizeof(name), "rgb_%05lld", static_cast<long long>(n));
+    files.push_back((rgb / (name + ext)).string());
+    added = true;
+  }
+  if (added)
+    std::sort(files.begin(), files.end(), [](const std::string& a, const std::string& b) {
+      return number_in_name(a) < number_in_name(b);
+    });
 }
 
 // A list of image files read in order.
@@ -203,6 +228,7 @@ std::unique_ptr<FrameSource> open_source(const std::string& path, int camera) {
         if (fs::path(f).filename().string().rfind("rgb_", 0) == 0) files.push_back(f);
       if (files.empty())
         throw Error(rgb.string() + ": a Virtual KITTI 2 camera folder without rgb_*.jpg frames");
+      list_missing_frames(rgb, files);
       // Sequence: <scene>/<variation> as in Virtual KITTI 2 (the two folders above frames/).
       fs::path frames = rgb.parent_path().parent_path();
       fs::path var = frames.filename() == "frames" ? frames.parent_path() : frames;
