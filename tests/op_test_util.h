@@ -179,6 +179,10 @@ inline double max_rel_diff(const std::vector<float>& a, const std::vector<float>
                            double floor = 1e-6) {
   double diff = 0, scale = floor;
   for (size_t i = 0; i < a.size() && i < b.size(); ++i) {
+    // A NaN on one side only (e.g. an output element the kernel never wrote: outputs start as NaN)
+    // is a mismatch; std::max would skip it.
+    if (std::isnan(a[i]) != std::isnan(b[i])) return INFINITY;
+    if (a[i] == b[i]) continue;
     diff = std::max(diff, static_cast<double>(std::fabs(a[i] - b[i])));
     scale = std::max(scale, static_cast<double>(std::fabs(b[i])));
   }

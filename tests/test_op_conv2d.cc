@@ -221,6 +221,11 @@ TEST_CASE(
     cases.push_back(
         {1, 13, 47, 40, 40, 3, 3,
          attrs(1, 1, r[0], r[1], Padding{r[0], r[1], r[0], r[1]}, 40, Activation::Relu)});
+  // Vertical dilation walks the rows by phase (oy mod d): two images, rows not a multiple of d,
+  // asymmetric padding, and an 8 MB input (next-row prefetch d rows down).
+  cases.push_back(
+      {2, 14, 19, 24, 24, 3, 3, attrs(1, 1, 4, 2, Padding{3, 2, 5, 1}, 24), true, true});
+  cases.push_back({1, 67, 123, 256, 256, 3, 3, attrs(1, 1, 2, 2, Padding{2, 2, 2, 2}, 256)});
   cases.push_back({1, 9, 15, 17, 17, 3, 3, attrs(2, 2, 2, 3, Padding{0, 3, 2, 1}, 17)});
   cases.push_back(
       {1, 6, 8, 16, 16, 2, 4, attrs(1, 1, 1, 1, Padding{0, 1, 1, 2}, 16)});  // generic size

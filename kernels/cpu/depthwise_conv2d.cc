@@ -76,15 +76,25 @@ void DepthwiseConv2d::run(const reference::Conv2dParams& p, const float* x, cons
   int64_t strip = std::max<int64_t>(8, kStripBytes / std::max<int64_t>(seg_px_bytes, 1) / 4 * 4);
   if (strip >= p.ow) strip = p.ow;
   const int64_t rows = p.n * p.oh;
+  const int64_t d = p.stride_h == 1 && p.dilation_h > 1 && p.oh > p.dilation_h ? p.dilation_h : 1;
+  a.row_step = d;
+  // Row j of an image in walking order: phases (oy mod d) one after the other; the first
+  // oh mod d phases have one row more.
+  const int64_t base = p.oh / d, extra = p.oh % d, long_rows = extra * (base + 1);
+  auto output_row = [&](int64_t j) {
+    if (j < long_rows) return j / (base + 1) + j % (base + 1) * d;
+    j -= long_rows;
+    return extra + j / base + j % base * d;
+  };
   const int threads = static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(num_threads, rows)));
 #pragma omp parallel num_threads(threads)
   {
-    // A contiguous band of rows per thread, walked strip by strip.
+    // A contiguous band of rows (in walking order) per thread, walked strip by strip.
     const int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
     const int64_t r0 = rows * t / nt, r1 = rows * (t + 1) / nt;
     for (int64_t ox0 = 0; ox0 < p.ow; ox0 += strip) {
       const int64_t ox1 = std::min(p.ow, ox0 + strip);
-      for (int64_t r = r0; r < r1; ++r) row_(a, r / p.oh, r % p.oh, ox0, ox1);
+      for (int64_t r = r0; r < r1; ++r) row_(a, r / p.oh, output_row(r % p.oh), ox0, ox1);
     }
     if (a.stream) _mm_sfence();  // make the non-temporal stores visible before the barrier
   }

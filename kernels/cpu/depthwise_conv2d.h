@@ -5,8 +5,10 @@
 // pixels outermost, then channel blocks (memory in order); the interior takes 4 pixels at a time
 // without bounds checks, sharing each weight vector (from L1); the borders check each tap. Large
 // outputs are written with non-temporal stores (no read-for-ownership of lines we overwrite whole).
-// 3x3 and 5x5 are unrolled; other sizes use the generic loop. (Channel blocks outermost with the
-// weights in registers measured 1.5-2x slower here: strided DRAM access.)
+// 3x3 and 5x5 are unrolled; other sizes use the generic loop. With vertical dilation d (stride 1),
+// rows oy and oy + 1 share no input row but oy and oy + d share KH - 1, so the rows are walked
+// oy = 0, d, 2d, ..., then 1, 1 + d, ...: the shared rows are still in L2. (Channel blocks
+// outermost with the weights in registers measured 1.5-2x slower here: strided DRAM access.)
 #pragma once
 
 #include <cstdint>
@@ -27,6 +29,9 @@ struct DepthwiseArgs {
   bool stream = false;  // non-temporal stores where y's vectors are aligned (the caller fences)
   // Fetch the next output row's new input rows ahead (inputs larger than the caches).
   bool prefetch_rows = false;
+  // The output row walked after oy is oy + row_step (dilation_h for dilated stride-1 layers,
+  // below).
+  int64_t row_step = 1;
 };
 
 // Output pixels [ox_begin, ox_end) of row (n, oy), for each ISA.

@@ -31,12 +31,13 @@ struct NextRowPrefetch {
   void plan(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
             int64_t ox_end, int kh, int64_t span, const float* const* xrows) {
     const auto& p = a.p;
-    if (oy + 1 >= p.oh) return;
+    const int64_t next = oy + a.row_step;
+    if (next >= p.oh) return;
     const int64_t lo = std::max<int64_t>(0, ox_begin * p.stride_w - p.pad_left);
     const int64_t hi = std::min<int64_t>(p.w, (ox_end - 1) * p.stride_w - p.pad_left + span + 1);
     if (hi <= lo) return;
     for (int ky = 0; ky < kh; ++ky) {
-      const int64_t iy = (oy + 1) * p.stride_h + int64_t(ky) * p.dilation_h - p.pad_top;
+      const int64_t iy = next * p.stride_h + int64_t(ky) * p.dilation_h - p.pad_top;
       if (iy < 0 || iy >= p.h) continue;
       const float* r = a.x + (n * p.h + iy) * p.w * p.cin;
       if (std::find(xrows, xrows + kh, r) == xrows + kh) rows[num_rows++] = r + lo * p.cin;
