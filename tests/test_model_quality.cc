@@ -24,11 +24,11 @@ const fs::path kModel = fs::path(MOPT_SOURCE_DIR) / "graphs" / "models" / "ptn_t
 // sPTQ >= 0.60, PQ >= 0.60 and at most 2 ID switches per sequence (graphs/models/README.md has the
 // measured numbers), plus two guards a little below the measured values so float differences
 // between ISAs cannot flip them.
-constexpr double kMinSptqEmbedding = 0.60;  // the bar; measured 0.635
-constexpr double kMinPq = 0.60;             // the bar; measured 0.637 (both trackers)
-constexpr int kMaxIdsPerSequence = 2;       // the bar; measured 0 / 2 (embedding tracker)
-constexpr int kMinThingTp = 150;            // measured 165
-constexpr double kMinSptqMaskIou = 0.60;    // measured 0.625; --tracker mask-iou
+constexpr double kMinSptqEmbedding = 0.60;  // the bar; measured 0.641
+constexpr double kMinPq = 0.60;             // the bar; measured 0.642 (both trackers)
+constexpr int kMaxIdsPerSequence = 2;       // the bar; measured 0 / 1 (embedding tracker)
+constexpr int kMinThingTp = 150;            // measured 159
+constexpr double kMinSptqMaskIou = 0.60;    // measured 0.630; --tracker mask-iou
 
 using Result = mopt::test::CommandResult;
 

@@ -202,7 +202,7 @@ TEST_CASE("embedding tracker: only fusion survivors update the state; gate; scor
   CHECK(low.propose(f.dets()) == std::vector<int>{0});
 }
 
-TEST_CASE("embedding tracker with box_iou_weight: motion breaks embedding ties, gates far pairs") {
+TEST_CASE("embedding tracker with box_iou_weight: motion breaks embedding ties, never gates") {
   mopt::TrackerParams p = params();
   p.box_iou_weight = 2.0f;
   // Two cars of one class with the same embedding, moving right 3 px per frame side by side.
@@ -217,14 +217,25 @@ TEST_CASE("embedding tracker with box_iou_weight: motion breaks embedding ties, 
   // Both hidden for 2 frames (within N_T = 3), then back where their velocity puts them: x = 12.
   step(tr, {});
   step(tr, {});
-  const auto f4 = step(tr, {Obj{0, cv::Rect(12, 0, 6, 6), e}, Obj{0, cv::Rect(12, 10, 6, 6), e}});
-  CHECK(f4[0] == f0[0]);
-  CHECK(f4[1] == f0[1]);
-  // A same-class object whose box does not overlap any prediction starts a new track even though
-  // its embedding is identical.
+  const auto f4 = step(tr, {Obj{0, cv::Rect(12, 10, 6, 6), e}, Obj{0, cv::Rect(12, 0, 6, 6), e}});
+  CHECK(f4[0] == f0[1]);
+  CHECK(f4[1] == f0[0]);
+  // A same-class object far from every prediction (IoU 0) is not gated: with the same embedding
+  // it takes a track (the one that fits its box best, here neither, so the first) rather than
+  // starting a new id.
   const auto f5 = step(tr, {Obj{0, cv::Rect(32, 12, 6, 6), e}});
-  CHECK(f5[0] != f0[0]);
-  CHECK(f5[0] != f0[1]);
+  CHECK((f5[0] == f0[0] || f5[0] == f0[1]));
+
+  // Two cars hidden for 2 frames come back far from their predictions and in swapped rows: the
+  // motion term is the same for every pair, so the embeddings decide.
+  mopt::EmbeddingTracker t1(p);
+  const std::vector<float> ea{0, 0, 0, 0}, eb{5, 0, 0, 0};
+  const auto h0 = step(t1, {Obj{0, cv::Rect(0, 0, 6, 6), ea}, Obj{0, cv::Rect(0, 10, 6, 6), eb}});
+  step(t1, {});
+  step(t1, {});
+  const auto h3 = step(t1, {Obj{0, cv::Rect(30, 0, 6, 6), eb}, Obj{0, cv::Rect(30, 10, 6, 6), ea}});
+  CHECK(h3[0] == h0[1]);
+  CHECK(h3[1] == h0[0]);
 
   // The embedding still counts: each detection overlaps both tracks equally (IoU 0.12), the
   // embeddings decide.

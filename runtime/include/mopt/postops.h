@@ -40,8 +40,8 @@ struct TrackerParams {
       0.0f;              // embedding tracker: max Euclidean distance of a match; <= 0 = no gate
   float min_iou = 0.1f;  // mask-IoU tracker: min IoU of a match (IoU 0 never matches)
   // Embedding tracker: > 0 adds w * (1 - IoU) of the detection's box and the track's box moved on
-  // at its last velocity to the embedding distance, and disallows pairs whose IoU is 0. 0 = the
-  // paper's embedding-only association.
+  // at its last velocity to the embedding distance (no pair is disallowed by it). 0 = the paper's
+  // embedding-only association.
   float box_iou_weight = 0.0f;
 };
 

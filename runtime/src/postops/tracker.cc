@@ -152,9 +152,10 @@ const std::vector<int>& EmbeddingTracker::propose(const Detections& dets,
           float predicted[4];
           const float frames = static_cast<float>(frame_ - track.last_seen);
           for (int i = 0; i < 4; ++i) predicted[i] = track.box[i] + frames * track.velocity[i];
+          // No gate on IoU 0: an object hidden for a few frames rarely reappears where a
+          // constant velocity puts it, and the embedding alone must be able to match it then.
           const double iou = box_iou(dets.boxes + static_cast<size_t>(rows[r]) * 4, predicted);
           cost[idx] += params_.box_iou_weight * (1.0 - iou);
-          if (iou <= 0) allowed[idx] = 0;
         }
       }
     }
