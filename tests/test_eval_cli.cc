@@ -99,6 +99,22 @@ TEST_CASE("mopt eval: VKITTI2 ground truth against mopt PNGs paired by frame num
   CHECK(j["all"]["mIoU"].get<double>() == Approx(1.0));
   CHECK(j["STQ"]["AQ"].get<double>() == Approx((50.0 / 75 * 50 / 75 + 25.0 / 75 * 25 / 75)));
 
+  // GT scene folders that are symlinks to data elsewhere keep their own names (Scene01/clone,
+  // Scene02/clone), so two of them still pair with their predictions by name.
+  const fs::path linked = d / "gt_linked", pred2 = d / "pred2";
+  fs::create_directories(linked);
+  fs::create_directory_symlink(fs::absolute(d / "gt/Scene01"), linked / "Scene01");
+  fs::create_directory_symlink(fs::absolute(d / "gt/Scene01"), linked / "Scene02");
+  fs::create_directories(pred2);
+  fs::copy(d / "pred", pred2, fs::copy_options::recursive);
+  fs::rename(pred2 / "Scene01", pred2 / "Scene02");
+  fs::copy(d / "pred/Scene01", pred2 / "Scene01", fs::copy_options::recursive);
+  r = run("--gt " + linked.string() + "/ --pred " + pred2.string() + " --json " + json.string());
+  INFO(r.output);
+  REQUIRE(r.code == 0);
+  CHECK(load(json)["sequences"] == 2);
+  CHECK(load(json)["classes"][12]["IDS"] == 2);
+
   // The official script's convention: absent classes average in as 0.
   r = run("--gt " + (d / "gt").string() + " --pred " + (d / "pred").string() +
           " --absent-as-zero --no-vpq --json " + json.string());

@@ -30,8 +30,16 @@ cv::Mat imread_checked(const std::string& path, int flags) {
   return m;
 }
 
+// `p` relative to `root` as written, not through symlinks: fs::relative resolves them, so a scene
+// folder that is a link elsewhere would get a "../elsewhere/..." name that no prediction has.
+fs::path relative_to(const fs::path& p, const fs::path& root) {
+  fs::path r = fs::absolute(root).lexically_normal();
+  if (!r.has_filename() && r.has_parent_path() && r != r.root_path()) r = r.parent_path();
+  return fs::absolute(p).lexically_normal().lexically_relative(r);
+}
+
 std::string seq_for(const fs::path& root, const fs::path& file) {
-  const fs::path rel_dir = fs::relative(file.parent_path(), root);
+  const fs::path rel_dir = relative_to(file.parent_path(), root);
   std::string seq = rel_dir.generic_string();
   if (seq == ".") seq.clear();
   if (seq.empty()) {
@@ -173,7 +181,7 @@ std::vector<FrameRef> list_frames(Format format, const std::string& root, int ca
       break;
     case Format::kSemanticKitti:
       for (const auto& p : files_with(root, ".label")) {
-        fs::path dir = fs::relative(p.parent_path(), rootp);
+        fs::path dir = relative_to(p.parent_path(), rootp);
         const std::string last = dir.filename().string();
         if (last == "labels" || last == "predictions") dir = dir.parent_path();
         std::string seq = dir.generic_string();
@@ -197,7 +205,7 @@ std::vector<FrameRef> list_frames(Format format, const std::string& root, int ca
           }
           frames.insert(t);
         }
-        const std::string seq = fs::relative(p, rootp).replace_extension("").generic_string();
+        const std::string seq = relative_to(p, rootp).replace_extension("").generic_string();
         for (int64_t t : frames) refs.push_back({seq, t, p.string(), ""});
       }
       break;
@@ -220,7 +228,7 @@ std::vector<FrameRef> list_frames(Format format, const std::string& root, int ca
           continue;
         }
         fs::path var = frames_dir.filename() == "frames" ? frames_dir.parent_path() : frames_dir;
-        std::string seq = fs::relative(var, rootp).generic_string();
+        std::string seq = relative_to(var, rootp).generic_string();
         if (seq == ".") seq.clear();
         refs.push_back({seq, frame_number(p.string()), p.string(), inst.string()});
       }
