@@ -106,10 +106,12 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
     auto hi_of = [&](int64_t ix) {
       return ix < p.w ? int(std::min<int64_t>(kw - 1, (p.w - 1 - ix) / dw)) : -1;
     };
-    const int kx_lo = lo_of(ix0), kx_hi = hi_of(ix0);
+    // Interior quads (most pixels) need no divisions.
+    const bool inner4 = ox >= ox_lo && ox + 4 <= ox_hi;
+    const int kx_lo = inner4 ? 0 : lo_of(ix0), kx_hi = inner4 ? kw - 1 : hi_of(ix0);
     const int64_t last = ix0 + 3 * sw;
-    const bool quad =
-        !oct && ox + 4 <= ox_end && kx_lo <= kx_hi && lo_of(last) == kx_lo && hi_of(last) == kx_hi;
+    const bool quad = !oct && ox + 4 <= ox_end &&
+                      (inner4 || (kx_lo <= kx_hi && lo_of(last) == kx_lo && hi_of(last) == kx_hi));
     const int count = oct ? 8 : quad ? 4 : 1;
     for (int64_t cb = 0; cb < C; cb += W) {
       const int cols = static_cast<int>(std::min<int64_t>(W, C - cb));

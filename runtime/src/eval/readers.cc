@@ -30,12 +30,17 @@ cv::Mat imread_checked(const std::string& path, int flags) {
   return m;
 }
 
-// `p` relative to `root` as written, not through symlinks: fs::relative resolves them, so a scene
-// folder that is a link elsewhere would get a "../elsewhere/..." name that no prediction has.
-fs::path relative_to(const fs::path& p, const fs::path& root) {
+// Paths are named relative to the root as written, not through symlinks: fs::relative resolves
+// them, so a scene folder that is a link elsewhere would get a "../elsewhere/..." name that no
+// prediction has. normal_root() once per listing, relative_to() per file.
+fs::path normal_root(const std::string& root) {
   fs::path r = fs::absolute(root).lexically_normal();
   if (!r.has_filename() && r.has_parent_path() && r != r.root_path()) r = r.parent_path();
-  return fs::absolute(p).lexically_normal().lexically_relative(r);
+  return r;
+}
+
+fs::path relative_to(const fs::path& p, const fs::path& normal_root) {
+  return fs::absolute(p).lexically_normal().lexically_relative(normal_root);
 }
 
 std::string seq_for(const fs::path& root, const fs::path& file) {
@@ -169,7 +174,7 @@ int64_t frame_number(const std::string& path) {
 
 std::vector<FrameRef> list_frames(Format format, const std::string& root, int camera) {
   std::vector<FrameRef> refs;
-  const fs::path rootp(root);
+  const fs::path rootp = normal_root(root);
   switch (format) {
     case Format::kMopt:
       for (const auto& p : files_with(root, ".png", {"overlay", "segments", "kitti-mots"}))

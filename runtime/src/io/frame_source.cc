@@ -37,24 +37,25 @@ int64_t number_in_name(const std::string& path) {
 // (rgb_%05d and the others' extension) joins the list, so reading it reports the file as missing
 // and `--on-error` decides, instead of the sequence silently closing up.
 void list_missing_frames(const fs::path& rgb, std::vector<std::string>& files) {
-  std::set<int64_t> numbers;
+  std::map<int64_t, std::string> by_number;
   for (const auto& f : files) {
     const int64_t n = number_in_name(f);
-    if (n < 0 || !numbers.insert(n).second) return;  // not numbered frames
+    if (n < 0 || !by_number.emplace(n, f).second) return;  // not numbered frames
   }
+  const int64_t first = by_number.begin()->first, last = by_number.rbegin()->first;
+  if (last - first + 1 == static_cast<int64_t>(files.size())) return;
   const std::string ext = fs::path(files.front()).extension().string();
-  bool added = false;
-  for (int64_t n = *numbers.begin(); n < *numbers.rbegin(); ++n) {
-    if (numbers.count(n)) continue;
+  files.clear();
+  for (int64_t n = first; n <= last; ++n) {
+    const auto it = by_number.find(n);
+    if (it != by_number.end()) {
+      files.push_back(it->second);
+      continue;
+    }
     char name[48];
     std::snprintf(name, sizeof(name), "rgb_%05lld", static_cast<long long>(n));
     files.push_back((rgb / (name + ext)).string());
-    added = true;
   }
-  if (added)
-    std::sort(files.begin(), files.end(), [](const std::string& a, const std::string& b) {
-      return number_in_name(a) < number_in_name(b);
-    });
 }
 
 // A list of image files read in order.
