@@ -91,13 +91,20 @@ class IterationTimes {
 
 // Sets `name` (at the median iteration), `name`_mean and %peak (median) for `amount` units per
 // call.
+// %adj: the same rate over a peak measured again right after this repetition's timed loop, by
+// `adjacent_peak` (the host's other tenants change the available FMA and memory throughput from
+// minute to minute, so a ratio of two rates taken seconds apart says more than one against the
+// start-of-run peak).
+template <class AdjacentPeak>
 void set_rates(benchmark::State& state, const IterationTimes& it, const char* name, double amount,
-               double peak) {
+               double peak, AdjacentPeak adjacent_peak) {
   const double med = it.median(), mean = it.mean();
   if (med <= 0 || mean <= 0) return;
   state.counters[name] = amount / med;
   state.counters[std::string(name) + "_mean"] = amount / mean;
   if (peak > 0) state.counters["%peak"] = amount / med / peak * 100;
+  const double adj = adjacent_peak();
+  if (adj > 0) state.counters["%adj"] = amount / med / adj * 100;
 }
 
 // ---- Peak: FMA throughput (independent accumulators, register-only) ----
@@ -163,6 +170,17 @@ double stream_triad_once(std::vector<float>& a, const std::vector<float>& b,
   for (int64_t i = 0; i < n; ++i) pa[i] = pb[i] + 3.f * pc[i];
   const double t = now_s() - t0;
   return 3.0 * n * sizeof(float) / t * 1e-9;
+}
+
+// The best of two triads on arrays kept for the whole run (adjacent peaks for the depthwise cases).
+double triad_now() {
+  static std::vector<float> a(kStreamN, 0.f), b(kStreamN, 1.f), c(kStreamN, 2.f);
+  return std::max(stream_triad_once(a, b, c), stream_triad_once(a, b, c));
+}
+
+double fma_now(Isa isa) {
+  if (isa == Isa::Scalar) return 0;
+  return std::max(fma_peak(isa, kFmaIters / 4), fma_peak(isa, kFmaIters / 4));
 }
 
 struct Peaks {
@@ -315,7 +333,7 @@ void BM_Conv(benchmark::State& state, ConvCase c, Isa isa) {
     }
     const double bytes = double(x.size() + y.size()) * sizeof(float);
     // %peak: the share of the measured STREAM triad.
-    set_rates(state, it, "GB/s", bytes * 1e-9, peaks().triad);
+    set_rates(state, it, "GB/s", bytes * 1e-9, peaks().triad, triad_now);
   } else {
     kernels::cpu::Conv2dGemm k(p, w.data(), isa);
     std::vector<float> scratch(k.scratch_bytes() / sizeof(float) + 16);
@@ -329,7 +347,8 @@ void BM_Conv(benchmark::State& state, ConvCase c, Isa isa) {
       benchmark::ClobberMemory();
       it.stop();
     }
-    set_rates(state, it, "GFLOP/s", conv_flops(p) * 1e-9, fma_peak_of(isa));
+    set_rates(state, it, "GFLOP/s", conv_flops(p) * 1e-9, fma_peak_of(isa),
+              [isa] { return fma_now(isa); });
   }
 }
 
@@ -348,7 +367,8 @@ void BM_Eigen(benchmark::State& state, ConvCase c, Isa isa) {
     benchmark::ClobberMemory();
     it.stop();
   }
-  set_rates(state, it, "GFLOP/s", 2.0 * m * n * k * 1e-9, fma_peak_of(isa));
+  set_rates(state, it, "GFLOP/s", 2.0 * m * n * k * 1e-9, fma_peak_of(isa),
+            [isa] { return fma_now(isa); });
 }
 
 }  // namespace
@@ -392,6 +412,8 @@ int main(int argc, char** argv) {
       "\n%%peak (a percentage; Google Benchmark writes /s after every rate counter) = GFLOP/s / "
       "the\n"
       "measured FMA peak of the ISA (dense, Eigen), GB/s / the measured STREAM triad "
-      "(depthwise)\n");
+      "(depthwise)\n"
+      "%%adj = the same over the peak measured again right after each repetition (median of the "
+      "3)\n");
   return 0;
 }

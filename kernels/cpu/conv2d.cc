@@ -47,7 +47,10 @@ void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const flo
                       cout_g % 16 == 0 && p.cout % 16 == 0;
 #pragma omp parallel num_threads(threads)
   {
-#pragma omp for schedule(dynamic, 1) nowait
+    // One contiguous share of the rows per thread: its input is one long stream for the hardware
+    // prefetchers (single items taken in turn interleave the threads' streams: the 1x1 convs at
+    // 96x312 ran about 14 % slower so).
+#pragma omp for schedule(static) nowait
     for (int64_t item = 0; item < items; ++item) {
       float* buf = scratch + buf_floats * omp_get_thread_num();
       const int64_t n = item / (p.oh * bx), oy = (item / bx) % p.oh, xb = item % bx;
