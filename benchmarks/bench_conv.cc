@@ -160,23 +160,37 @@ double fma_peak(Isa isa, int64_t iters) {
 
 constexpr int64_t kStreamN = 40'000'000;  // 160 MB per array, far above the caches
 
-double stream_triad_once(std::vector<float>& a, const std::vector<float>& b,
-                         const std::vector<float>& c) {
+// One set of triad arrays for the whole run (start-of-run peak, peak/stream_triad, adjacent peaks),
+// first-touched in parallel like STREAM.
+struct TriadArrays {
+  std::vector<float> a, b, c;
+};
+
+TriadArrays& triad_arrays() {
+  static TriadArrays t = [] {
+    TriadArrays r{std::vector<float>(kStreamN), std::vector<float>(kStreamN, 1.f),
+                  std::vector<float>(kStreamN, 2.f)};
+#pragma omp parallel for schedule(static) num_threads(threads())
+    for (int64_t i = 0; i < kStreamN; ++i) r.a[i] = 0.f;
+    return r;
+  }();
+  return t;
+}
+
+double stream_triad_once() {
+  TriadArrays& arrays = triad_arrays();
   const double t0 = now_s();
-  const int64_t n = static_cast<int64_t>(a.size());
-  float* pa = a.data();
-  const float *pb = b.data(), *pc = c.data();
+  const int64_t n = static_cast<int64_t>(arrays.a.size());
+  float* pa = arrays.a.data();
+  const float *pb = arrays.b.data(), *pc = arrays.c.data();
 #pragma omp parallel for schedule(static) num_threads(threads())
   for (int64_t i = 0; i < n; ++i) pa[i] = pb[i] + 3.f * pc[i];
   const double t = now_s() - t0;
   return 3.0 * n * sizeof(float) / t * 1e-9;
 }
 
-// The best of two triads on arrays kept for the whole run (adjacent peaks for the depthwise cases).
-double triad_now() {
-  static std::vector<float> a(kStreamN, 0.f), b(kStreamN, 1.f), c(kStreamN, 2.f);
-  return std::max(stream_triad_once(a, b, c), stream_triad_once(a, b, c));
-}
+// The best of two triads (adjacent peaks for the depthwise cases).
+double triad_now() { return std::max(stream_triad_once(), stream_triad_once()); }
 
 double fma_now(Isa isa) {
   if (isa == Isa::Scalar) return 0;
@@ -197,11 +211,7 @@ const Peaks& peaks() {
     }
     if (kernels::detected_isa() >= Isa::Avx2)
       for (int i = 0; i < 3; ++i) r.fma_avx2 = std::max(r.fma_avx2, fma_peak(Isa::Avx2, kFmaIters));
-    std::vector<float> a(kStreamN), b(kStreamN, 1.f), c(kStreamN, 2.f);
-    // First-touch in parallel, like STREAM.
-#pragma omp parallel for schedule(static) num_threads(threads())
-    for (int64_t i = 0; i < kStreamN; ++i) a[i] = 0.f;
-    for (int i = 0; i < 6; ++i) r.triad = std::max(r.triad, stream_triad_once(a, b, c));
+    for (int i = 0; i < 6; ++i) r.triad = std::max(r.triad, stream_triad_once());
     return r;
   }();
   return p;
@@ -218,9 +228,8 @@ void BM_PeakFma(benchmark::State& state, Isa isa) {
 }
 
 void BM_StreamTriad(benchmark::State& state) {
-  std::vector<float> a(kStreamN, 0.f), b(kStreamN, 1.f), c(kStreamN, 2.f);
   double g = 0;
-  for (auto _ : state) g = std::max(g, stream_triad_once(a, b, c));
+  for (auto _ : state) g = std::max(g, stream_triad_once());
   state.counters["GB/s"] = g;
 }
 
