@@ -58,10 +58,14 @@ PackedB pack_b(const float* w, int64_t n, int64_t k, int64_t ldw, const GemmKern
   pb.paired = g.paired;
   if (g.paired) {
     pb.nr = static_cast<int>(n);
-    pb.data.assign(static_cast<size_t>(std::max<int64_t>(2 * n * k, 1)), 0.f);
-    for (int64_t kk = 0; kk < k; ++kk)
-      for (int64_t j = 0; j < n; ++j)
-        pb.data[size_t(2 * (kk * n + j))] = pb.data[size_t(2 * (kk * n + j) + 1)] = w[j * ldw + kk];
+    const int64_t width = n + 8, tail = n - 8;
+    pb.data.assign(static_cast<size_t>(std::max<int64_t>(width * k, 1)), 0.f);
+    for (int64_t kk = 0; kk < k; ++kk) {
+      float* dst = pb.data.data() + kk * width;
+      for (int64_t j = 0; j < tail; ++j) dst[j] = w[j * ldw + kk];
+      for (int64_t j = 0; j < 8; ++j)
+        dst[tail + 2 * j] = dst[tail + 2 * j + 1] = w[(tail + j) * ldw + kk];
+    }
     return pb;
   }
   const int64_t panels = pb.num_panels();

@@ -34,9 +34,9 @@ struct GemmKernel {
   int nr = 16;  // columns per packed panel (the last panel may be narrower, a multiple of nr_min)
   int nr_min = 16;  // vector width
   UKernel ukernel = nullptr;
-  // Row pairs: the micro-kernel computes two C rows at once, row 0 in the even lanes and row 1 in
-  // the odd lanes, so n = 8 (mod 16) columns fill whole vectors. The single panel holds, per k,
-  // every B value twice in a row (2n floats).
+  // n = 16 k + 8 (8, 24, 40): the last 8 columns of two C rows share a vector, row 0 in the even
+  // lanes and row 1 in the odd lanes, so every lane is used. The single panel holds, per k, the
+  // first n - 8 B values and then the last 8 each twice in a row (n + 8 floats).
   bool paired = false;
 };
 
@@ -47,7 +47,7 @@ GemmKernel gemm_kernel_avx512(int64_t n);
 
 // Packed weights: panel p covers columns [p*nr, p*nr + width(p)) and holds [K][width(p)] floats
 // (zero padded to a multiple of nr_min); it starts at p*nr*K.
-// A paired layout (GemmKernel::paired) is one panel of n columns and 2n floats per k.
+// A paired layout (GemmKernel::paired) is one panel of n columns and n + 8 floats per k.
 struct PackedB {
   int64_t k = 0, n = 0;
   int nr = 16, nr_min = 16;
@@ -56,7 +56,7 @@ struct PackedB {
   int64_t num_panels() const { return (n + nr - 1) / nr; }
   // Floats per k of panel p.
   int panel_width(int64_t p) const {
-    if (paired) return static_cast<int>(2 * n);
+    if (paired) return static_cast<int>(n + 8);
     int64_t rem = n - p * nr;
     if (rem >= nr) return nr;
     return static_cast<int>((rem + nr_min - 1) / nr_min * nr_min);
