@@ -29,7 +29,7 @@ void depthwise_row_scalar(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t
         const int64_t ix = ox * p.stride_w + int64_t(kx) * p.dilation_w - p.pad_left;
         if (ix < 0 || ix >= p.w) continue;
         const float* xp = a.x + ((n * p.h + iy) * p.w + ix) * C;
-        const float* wp = a.w + (ky * p.kw + kx) * C;
+        const float* wp = a.w + (ky * p.kw + kx) * a.w_stride;
         for (int64_t c = 0; c < C; ++c) yp[c] += xp[c] * wp[c];  // vectorised over channels
       }
     }
@@ -44,9 +44,10 @@ void depthwise_row_scalar(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t
 DepthwiseConv2d::DepthwiseConv2d(const reference::Conv2dParams& p, const float* w,
                                  const float* bias, Isa isa) {
   const int64_t C = p.cout, taps = int64_t(p.kh) * p.kw;
-  w_.assign(static_cast<size_t>(taps * C), 0.f);
+  w_stride_ = C % 256 == 0 ? C + 16 : C;
+  w_.assign(static_cast<size_t>(taps * w_stride_), 0.f);
   for (int64_t c = 0; c < C; ++c)
-    for (int64_t t = 0; t < taps; ++t) w_[t * C + c] = w[c * taps + t];
+    for (int64_t t = 0; t < taps; ++t) w_[t * w_stride_ + c] = w[c * taps + t];
   bias_.assign(static_cast<size_t>(C), 0.f);
   if (bias) std::copy(bias, bias + C, bias_.begin());
   // The SIMD rows keep at most 16 input row pointers on the stack.
@@ -63,6 +64,7 @@ void DepthwiseConv2d::run(const reference::Conv2dParams& p, const float* x, cons
   a.p = p;
   a.x = x;
   a.w = w_.data();
+  a.w_stride = w_stride_;
   a.bias = bias_.data();
   a.residual = residual;
   a.y = y;

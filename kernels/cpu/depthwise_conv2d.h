@@ -22,7 +22,8 @@ namespace mopt::kernels::cpu {
 struct DepthwiseArgs {
   reference::Conv2dParams p;
   const float* x = nullptr;
-  const float* w = nullptr;     // packed [KH*KW][C]
+  const float* w = nullptr;  // packed [KH*KW][w_stride]
+  int64_t w_stride = 0;
   const float* bias = nullptr;  // [C], never null (zeros when the op has none)
   const float* residual = nullptr;
   float* y = nullptr;
@@ -52,6 +53,7 @@ class DepthwiseConv2d {
 
  private:
   std::vector<float> w_, bias_;
+  int64_t w_stride_ = 0;
   DepthwiseRowFn row_ = nullptr;
 };
 

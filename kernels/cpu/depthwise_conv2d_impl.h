@@ -151,7 +151,7 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
             for (int i = 0; i < kIn; ++i) xin[i] = ld(xp + i * C);
 #pragma GCC unroll 8
             for (int kx = 0; kx < kKw; ++kx) {
-              const T wv = ld(a.w + (ky * kKw + kx) * C + cb);
+              const T wv = ld(a.w + (ky * kKw + kx) * a.w_stride + cb);
 #pragma GCC unroll 8
               for (int j = 0; j < 8; ++j) acc[j] = V::fma(xin[j * kSw + kx * kDw], wv, acc[j]);
             }
@@ -167,7 +167,7 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
           if (!xrows[ky]) continue;
           const float* xp = xrows[ky] + ix0 * C + cb;
           for (int kx = kx_lo; kx <= kx_hi; ++kx) {
-            const T wv = ld(a.w + (ky * kw + kx) * C + cb);
+            const T wv = ld(a.w + (ky * kw + kx) * a.w_stride + cb);
             const float* q = xp + kx * dw * C;
             acc0 = V::fma(ld(q), wv, acc0);
             acc1 = V::fma(ld(q + step), wv, acc1);
@@ -185,7 +185,8 @@ inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_
           if (!xrows[ky]) continue;
           for (int kx = kx_lo; kx <= kx_hi; ++kx) {
             const int64_t ix = ix0 + kx * dw;
-            acc = V::fma(ld(xrows[ky] + ix * C + cb), ld(a.w + (ky * kw + kx) * C + cb), acc);
+            acc = V::fma(ld(xrows[ky] + ix * C + cb), ld(a.w + (ky * kw + kx) * a.w_stride + cb),
+                         acc);
           }
         }
         finish(acc, ox);
