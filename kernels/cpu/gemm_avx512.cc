@@ -40,6 +40,24 @@ inline __m512 epilogue_act(__m512 x, const Epilogue& epi) {
   return x;
 }
 
+// A shared vector (even lanes row 0, odd lanes row 1) through the epilogue into 8 columns of each
+// row (row1 null: one row). bias8 and res0 / res1 (residual rows) may be null.
+inline void finish_shared(__m512 acc, float* row0, float* row1, const float* bias8,
+                          const float* res0, const float* res1, bool first, const Epilogue* epi) {
+  // Even lanes (row 0) to the low half, odd lanes (row 1) to the high half.
+  const __m512i deinterleave =
+      _mm512_set_epi32(15, 13, 11, 9, 7, 5, 3, 1, 14, 12, 10, 8, 6, 4, 2, 0);
+  __m512 x = _mm512_maskz_permutexvar_ps(0xFFFF, deinterleave,
+                                         acc);  // maskz: GCC 12 warns on the plain form
+  if (!first) x = _mm512_add_ps(x, load_halves(row0, row1));
+  if (epi) {
+    if (bias8) x = _mm512_add_ps(x, _mm512_broadcast_f32x8(_mm256_loadu_ps(bias8)));
+    x = epilogue_act(x, *epi);
+    if (res0) x = _mm512_add_ps(x, load_halves(res0, res1));
+  }
+  store_halves(row0, row1, x);
+}
+
 // R rows (even; the last one absent when `odd`), NV full vectors per row plus the shared tail.
 template <int NV, int R>
 void paired_tile(bool odd, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
@@ -102,9 +120,6 @@ void paired_tile(bool odd, int64_t kc, const float* a, int64_t lda, const float*
         _mm512_storeu_ps(cr + 16 * v, x);
     }
   }
-  // Even lanes (row 0) to the low half, odd lanes (row 1) to the high half.
-  const __m512i deinterleave =
-      _mm512_set_epi32(15, 13, 11, 9, 7, 5, 3, 1, 14, 12, 10, 8, 6, 4, 2, 0);
   constexpr int T0 = 16 * NV;  // first column of the tail
 #pragma GCC unroll 16
   for (int p = 0; p < P; ++p) {
@@ -112,15 +127,8 @@ void paired_tile(bool odd, int64_t kc, const float* a, int64_t lda, const float*
     float* row1 = odd && p == P - 1 ? nullptr : row0 + ldc;
     const float* res0 = add_residual ? epi->residual + (2 * p) * epi->ldr + T0 : nullptr;
     const float* res1 = add_residual && row1 ? res0 + epi->ldr : nullptr;
-    __m512 x = _mm512_maskz_permutexvar_ps(0xFFFF, deinterleave,
-                                           tail[p]);  // maskz: GCC 12 warns on the plain form
-    if (!first) x = _mm512_add_ps(x, load_halves(row0, row1));
-    if (epi) {
-      if (epi->bias) x = _mm512_add_ps(x, _mm512_broadcast_f32x8(_mm256_loadu_ps(epi->bias + T0)));
-      x = epilogue_act(x, *epi);
-      if (res0) x = _mm512_add_ps(x, load_halves(res0, res1));
-    }
-    store_halves(row0, row1, x);
+    finish_shared(tail[p], row0, row1, epi && epi->bias ? epi->bias + T0 : nullptr, res0, res1,
+                  first, epi);
   }
   if (sigmoid) {
     for (int r = 0; r < rows; ++r) {
@@ -185,9 +193,6 @@ void pairs_tile(bool odd, int64_t kc, const float* a, int64_t lda, const float* 
       }
     }
   }
-  // Even lanes (row 0) to the low half, odd lanes (row 1) to the high half.
-  const __m512i deinterleave =
-      _mm512_set_epi32(15, 13, 11, 9, 7, 5, 3, 1, 14, 12, 10, 8, 6, 4, 2, 0);
   const bool sigmoid = epi && epi->act == mopt::Activation::Sigmoid;
   const bool add_residual = epi && epi->residual && !sigmoid;  // sigmoid adds it below
 #pragma GCC unroll 16
@@ -196,23 +201,10 @@ void pairs_tile(bool odd, int64_t kc, const float* a, int64_t lda, const float* 
     float* row1 = odd && p == P - 1 ? nullptr : row0 + ldc;
     const float* res0 = add_residual ? epi->residual + (2 * p) * epi->ldr : nullptr;
     const float* res1 = add_residual && row1 ? res0 + epi->ldr : nullptr;
-    for (int v = 0; v < V; ++v) {
-      __m512 x = _mm512_maskz_permutexvar_ps(0xFFFF, deinterleave,
-                                             acc[p][v]);  // maskz: GCC 12 warns on the plain form
-      if (!first) x = _mm512_add_ps(x, load_halves(row0 + 8 * v, row1 ? row1 + 8 * v : nullptr));
-      if (epi) {
-        if (epi->bias)
-          x = _mm512_add_ps(x, _mm512_broadcast_f32x8(_mm256_loadu_ps(epi->bias + 8 * v)));
-        if (epi->act == mopt::Activation::Relu) {
-          x = _mm512_max_ps(x, _mm512_setzero_ps());
-        } else if (epi->act == mopt::Activation::LeakyRelu) {
-          x = _mm512_fmadd_ps(_mm512_set1_ps(epi->slope), _mm512_min_ps(x, _mm512_setzero_ps()),
-                              _mm512_max_ps(x, _mm512_setzero_ps()));
-        }
-        if (res0) x = _mm512_add_ps(x, load_halves(res0 + 8 * v, res1 ? res1 + 8 * v : nullptr));
-      }
-      store_halves(row0 + 8 * v, row1 ? row1 + 8 * v : nullptr, x);
-    }
+    for (int v = 0; v < V; ++v)
+      finish_shared(acc[p][v], row0 + 8 * v, row1 ? row1 + 8 * v : nullptr,
+                    epi && epi->bias ? epi->bias + 8 * v : nullptr, res0 ? res0 + 8 * v : nullptr,
+                    res1 ? res1 + 8 * v : nullptr, first, epi);
   }
   if (sigmoid) {
     for (int r = 0; r < 2 * P - (odd ? 1 : 0); ++r) {
