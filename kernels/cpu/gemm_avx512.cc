@@ -12,13 +12,13 @@ namespace {
 
 using mopt::kernels::cpu::Epilogue;
 
-// n = 16 NV + 8 columns (24, 40: the 24- and 40-channel projection convs; 8: pairs_tile below),
+// n = 16 NV + 8 columns (24, 40: the 24- and 40-channel projection convs; 8: packed_pairs_tile),
 // GemmKernel::paired. Columns 0 .. 16 NV - 1 as usual, one accumulator per row and vector; the last
 // 8 columns of two rows share one vector, row 0 in the even lanes and row 1 in the odd lanes, so
 // every FMA lane is a real output where a row of 40 columns would fill 2.5 vectors. The panel
 // holds, per k, the 16 NV columns and then the last 8 each twice; the pair's A operand is the two
 // rows' broadcasts blended.
-constexpr int kPrefetchTiles = 2;  // how far ahead A is fetched (1 and 4 measured slower)
+constexpr int kPrefetchTiles = 2;  // how far ahead A is fetched (1 and 4: slower, packed pairs)
 
 // 8 floats of row 0 in the low half, 8 of row 1 (if any) in the high half. row1 - 8 stays inside
 // the rows: ldc >= 8.
@@ -159,8 +159,8 @@ inline void pack_pair(const float* x, const float* y, int64_t kk, float* dst) {
 // pairs' A is packed as (a0[k], a1[k]) and read with one 64-bit broadcast per k. P pairs (2P rows,
 // the last one absent when `odd`), V = 1 vector per pair.
 template <int V, int P>
-void pairs_tile(bool odd, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
-                int64_t ldc, bool first, const Epilogue* epi) {
+void packed_pairs_tile(bool odd, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
+                       int64_t ldc, bool first, const Epilogue* epi) {
   __m512 acc[P][V];
 #pragma GCC unroll 16
   for (int p = 0; p < P; ++p)
@@ -219,10 +219,10 @@ void pairs_tile(bool odd, int64_t kc, const float* a, int64_t lda, const float* 
 
 // A full tile, or (row tails) one pair at a time.
 template <int V, int P>
-void pairs_rows(int mr, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
-                int64_t ldc, bool first, const Epilogue* epi) {
+void packed_pairs_rows(int mr, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
+                       int64_t ldc, bool first, const Epilogue* epi) {
   if (mr == 2 * P) {
-    pairs_tile<V, P>(false, kc, a, lda, b, c, ldc, first, epi);
+    packed_pairs_tile<V, P>(false, kc, a, lda, b, c, ldc, first, epi);
     return;
   }
   for (int r = 0; r < mr; r += 2) {
@@ -231,8 +231,8 @@ void pairs_rows(int mr, int64_t kc, const float* a, int64_t lda, const float* b,
       rows_epi = *epi;
       if (epi->residual) rows_epi.residual = epi->residual + r * epi->ldr;
     }
-    pairs_tile<V, 1>(r + 1 == mr, kc, a + r * lda, lda, b, c + r * ldc, ldc, first,
-                     epi ? &rows_epi : nullptr);
+    packed_pairs_tile<V, 1>(r + 1 == mr, kc, a + r * lda, lda, b, c + r * ldc, ldc, first,
+                            epi ? &rows_epi : nullptr);
   }
 }
 
@@ -263,7 +263,7 @@ void ukernel_paired_avx512(int mr, int nr, int64_t kc, const float* a, int64_t l
                            float* c, int64_t ldc, bool first, const Epilogue* epi) {
   switch (nr) {
     case 8:
-      pairs_rows<1, kPairs8>(mr, kc, a, lda, b, c, ldc, first, epi);
+      packed_pairs_rows<1, kPairs8>(mr, kc, a, lda, b, c, ldc, first, epi);
       break;
     case 24:
       paired_rows<1, kRows24>(mr, kc, a, lda, b, c, ldc, first, epi);
