@@ -217,32 +217,17 @@ void packed_pairs_tile(bool odd, int64_t kc, const float* a, int64_t lda, const 
   }
 }
 
-// A full tile, or (row tails) one pair at a time.
-template <int V, int P>
-void packed_pairs_rows(int mr, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
-                       int64_t ldc, bool first, const Epilogue* epi) {
-  if (mr == 2 * P) {
-    packed_pairs_tile<V, P>(false, kc, a, lda, b, c, ldc, first, epi);
-    return;
-  }
-  for (int r = 0; r < mr; r += 2) {
-    Epilogue rows_epi;
-    if (epi) {
-      rows_epi = *epi;
-      if (epi->residual) rows_epi.residual = epi->residual + r * epi->ldr;
-    }
-    packed_pairs_tile<V, 1>(r + 1 == mr, kc, a + r * lda, lda, b, c + r * ldc, ldc, first,
-                            epi ? &rows_epi : nullptr);
-  }
-}
+using TileFn = void (*)(bool odd, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
+                        int64_t ldc, bool first, const Epilogue* epi);
 
-// A full tile, or (row tails) two rows at a time: two instantiations per width, because every
-// R would be unrolled in full, which a sanitizer build turns into minutes of compile time.
-template <int NV, int R>
-void paired_rows(int mr, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
-                 int64_t ldc, bool first, const Epilogue* epi) {
-  if (mr == R) {
-    paired_tile<NV, R>(false, kc, a, lda, b, c, ldc, first, epi);
+// A full tile of `Rows` rows, or (row tails) two rows at a time: two instantiations per width,
+// because every row count would be unrolled in full, which a sanitizer build turns into minutes of
+// compile time.
+template <TileFn Full, TileFn Two, int Rows>
+void tile_or_row_pairs(int mr, int64_t kc, const float* a, int64_t lda, const float* b, float* c,
+                       int64_t ldc, bool first, const Epilogue* epi) {
+  if (mr == Rows) {
+    Full(false, kc, a, lda, b, c, ldc, first, epi);
     return;
   }
   for (int r = 0; r < mr; r += 2) {
@@ -251,8 +236,7 @@ void paired_rows(int mr, int64_t kc, const float* a, int64_t lda, const float* b
       rows_epi = *epi;
       if (epi->residual) rows_epi.residual = epi->residual + r * epi->ldr;
     }
-    paired_tile<NV, 2>(r + 1 == mr, kc, a + r * lda, lda, b, c + r * ldc, ldc, first,
-                       epi ? &rows_epi : nullptr);
+    Two(r + 1 == mr, kc, a + r * lda, lda, b, c + r * ldc, ldc, first, epi ? &rows_epi : nullptr);
   }
 }
 
@@ -263,13 +247,16 @@ void ukernel_paired_avx512(int mr, int nr, int64_t kc, const float* a, int64_t l
                            float* c, int64_t ldc, bool first, const Epilogue* epi) {
   switch (nr) {
     case 8:
-      packed_pairs_rows<1, kPairs8>(mr, kc, a, lda, b, c, ldc, first, epi);
+      tile_or_row_pairs<packed_pairs_tile<1, kPairs8>, packed_pairs_tile<1, 1>, 2 * kPairs8>(
+          mr, kc, a, lda, b, c, ldc, first, epi);
       break;
     case 24:
-      paired_rows<1, kRows24>(mr, kc, a, lda, b, c, ldc, first, epi);
+      tile_or_row_pairs<paired_tile<1, kRows24>, paired_tile<1, 2>, kRows24>(mr, kc, a, lda, b, c,
+                                                                             ldc, first, epi);
       break;
     default:
-      paired_rows<2, kRows40>(mr, kc, a, lda, b, c, ldc, first, epi);
+      tile_or_row_pairs<paired_tile<2, kRows40>, paired_tile<2, 2>, kRows40>(mr, kc, a, lda, b, c,
+                                                                             ldc, first, epi);
       break;
   }
 }
