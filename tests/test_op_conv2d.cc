@@ -234,7 +234,7 @@ TEST_CASE(
       {1, 64, 130, 256, 256, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1}, 256, Activation::Relu)});
   cases.push_back({1, 65, 129, 256, 256, 5, 5, attrs(2, 2, 1, 1, Padding{2, 2, 1, 2}, 256)});
   // Channel counts that are multiples of 256 pad the packed weight rows: the DPC's (6, 21) at its
-  // B5 size, and 512 channels with a channel tail of no vector.
+  // B5 size, and 512 channels with a residual.
   cases.push_back({1, 24, 78, 256, 256, 3, 3,
                    attrs(1, 1, 6, 21, Padding{6, 21, 6, 21}, 256, Activation::LeakyRelu)});
   cases.push_back({1, 5, 9, 512, 512, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1}, 512), true});

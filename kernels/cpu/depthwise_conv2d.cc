@@ -44,6 +44,8 @@ void depthwise_row_scalar(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t
 DepthwiseConv2d::DepthwiseConv2d(const reference::Conv2dParams& p, const float* w,
                                  const float* bias, Isa isa) {
   const int64_t C = p.cout, taps = int64_t(p.kh) * p.kw;
+  // Rows of 256k channels are padded by a cache line: unpadded, the taps of a channel block lie
+  // 1 KB apart and share 4 of the 64 L1 sets with the input pixels.
   w_stride_ = C % 256 == 0 ? C + 16 : C;
   w_.assign(static_cast<size_t>(taps * w_stride_), 0.f);
   for (int64_t c = 0; c < C; ++c)

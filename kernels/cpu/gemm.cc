@@ -58,13 +58,13 @@ PackedB pack_b(const float* w, int64_t n, int64_t k, int64_t ldw, const GemmKern
   pb.paired = g.paired;
   if (g.paired) {
     pb.nr = static_cast<int>(n);
-    const int64_t width = n + 8, tail = n - 8;
+    const int64_t width = n + 8, own = n - 8;  // own: columns with a vector per row
     pb.data.assign(static_cast<size_t>(std::max<int64_t>(width * k, 1)), 0.f);
     for (int64_t kk = 0; kk < k; ++kk) {
       float* dst = pb.data.data() + kk * width;
-      for (int64_t j = 0; j < tail; ++j) dst[j] = w[j * ldw + kk];
+      for (int64_t j = 0; j < own; ++j) dst[j] = w[j * ldw + kk];
       for (int64_t j = 0; j < 8; ++j)
-        dst[tail + 2 * j] = dst[tail + 2 * j + 1] = w[(tail + j) * ldw + kk];
+        dst[own + 2 * j] = dst[own + 2 * j + 1] = w[(own + j) * ldw + kk];
     }
     return pb;
   }
