@@ -106,6 +106,8 @@ IMAGENET_MEAN = [123.675, 116.28, 103.53]
 IMAGENET_STD = [58.395, 57.12, 57.375]
 LIDAR_MEAN = [12.12, 10.88, 0.23, -1.04, 0.21]
 LIDAR_STD = [12.32, 11.47, 6.91, 0.86, 0.16]
+LIDAR_FOV_UP_DEG = 3.0  # HDL-64 (SemanticKITTI)
+LIDAR_FOV_DOWN_DEG = -25.0
 
 # Per class set: classes, modality, channels, mean, std, u_a at the native size, native (H, W).
 # u_a: MOPT paper, 375 for VKITTI2 and 32 for SemanticKITTI; 2048 for Cityscapes (EfficientPS).

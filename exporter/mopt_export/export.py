@@ -11,10 +11,10 @@ import torch
 import torch.nn as nn
 
 from . import model as M
-from .config import ExportError, ModelConfig
+from .config import LIDAR_FOV_DOWN_DEG, LIDAR_FOV_UP_DEG, ExportError, ModelConfig
 from .fb import enum, fbmod
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: GraphInput.projection (LiDAR range projection)
 DELTA_CLAMP = math.log(1000.0 / 16)
 
 
@@ -489,7 +489,15 @@ def graph_metadata(cfg: ModelConfig):
         "mask_logit_scale": ("Float", cfg.mask_logit_scale), "num_stuff": ("Int", cfg.num_stuff),
         "num_thing": ("Int", cfg.num_thing),
     }
-    return dict(mean=mean, std=std, params=params, classes=cfg.class_defs(),
+    projection = None
+    if cfg.in_channels == 5:
+        # The range image is the graph's unpadded input; the sensor's field of view (network_spec 9.1).
+        projection = dict(height=cfg.input_h, width=cfg.input_w, fov_up_deg=LIDAR_FOV_UP_DEG,
+                          fov_down_deg=LIDAR_FOV_DOWN_DEG)
+        # RangeNet++'s kNN back-projection to points (k, window, sigma, cutoff in metres).
+        params.update({"knn_k": ("Int", 5), "knn_window": ("Int", 5), "knn_sigma": ("Float", 1.0),
+                       "knn_cutoff": ("Float", 1.0)})
+    return dict(mean=mean, std=std, params=params, classes=cfg.class_defs(), projection=projection,
                 name=f"PanopticTrackNet-{cfg.arch}-{cfg.classes}-{cfg.input_h}x{cfg.input_w}")
 
 
@@ -543,6 +551,16 @@ def serialize(ex: Exporter) -> bytes:
     meta = graph_metadata(cfg)
     mean = _vector(b, meta["mean"], np.float32)
     std = _vector(b, meta["std"], np.float32)
+    proj = None
+    if cfg.in_channels == 5:
+        RangeProjection = fbmod("RangeProjection")
+        p = meta["projection"]
+        RangeProjection.RangeProjectionStart(b)
+        RangeProjection.RangeProjectionAddHeight(b, p["height"])
+        RangeProjection.RangeProjectionAddWidth(b, p["width"])
+        RangeProjection.RangeProjectionAddFovUpDeg(b, p["fov_up_deg"])
+        RangeProjection.RangeProjectionAddFovDownDeg(b, p["fov_down_deg"])
+        proj = RangeProjection.RangeProjectionEnd(b)
     GraphInput.GraphInputStart(b)
     GraphInput.GraphInputAddTensor(b, g.index["image"])
     GraphInput.GraphInputAddChannelOrder(b, enum("ChannelOrder", "Lidar5" if cfg.in_channels == 5 else "RGB"))
@@ -550,6 +568,8 @@ def serialize(ex: Exporter) -> bytes:
     GraphInput.GraphInputAddStd(b, std)
     GraphInput.GraphInputAddImageH(b, cfg.input_h)
     GraphInput.GraphInputAddImageW(b, cfg.input_w)
+    if proj is not None:
+        GraphInput.GraphInputAddProjection(b, proj)
     gin = GraphInput.GraphInputEnd(b)
 
     c_offs = []

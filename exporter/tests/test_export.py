@@ -34,7 +34,7 @@ def test_reads_back_with_metadata(tiny_graph):
     path, ex, g = tiny_graph
     with open(path, "rb") as f:
         assert f.read(8)[4:8] == b"MOPT"
-    assert g["format_version"] == 1
+    assert g["format_version"] == 2
     assert g["name"] == "PanopticTrackNet-tiny-vkitti2-50x100"
     assert len(g["tensors"]) == len(ex.g.tensors) and len(g["nodes"]) == len(ex.g.nodes)
     names = [t["name"] for t in g["tensors"]]

@@ -16,12 +16,22 @@ namespace mopt {
 enum class Modality { Camera, Lidar };
 enum class ChannelOrder { RGB, BGR, Lidar5 };
 
+// How a LiDAR scan becomes the graph's range image (graph metadata; docs/lidar.md): pixel
+// column from the azimuth, row from the elevation between fov_down and fov_up (degrees).
+struct RangeProjectionInfo {
+  int height = 64;
+  int width = 2048;
+  float fov_up_deg = 3.0f;
+  float fov_down_deg = -25.0f;
+};
+
 struct InputInfo {
   std::string name;
   std::vector<int64_t> shape;  // NHWC, padded size
   ChannelOrder channel_order = ChannelOrder::RGB;
   std::vector<float> mean, std;  // per channel, on the 0..255 scale for images
   int image_h = 0, image_w = 0;  // unpadded size the graph was built for
+  RangeProjectionInfo projection;  // LiDAR graphs (channel order Lidar5) only
 };
 
 struct OutputInfo {

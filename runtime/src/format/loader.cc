@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <unordered_set>
@@ -84,9 +85,10 @@ Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name) {
   if (!fb::VerifyGraphBuffer(verifier))
     throw Error(name + ": corrupt or truncated graph file (FlatBuffers verification failed)");
   const fb::Graph* g = fb::GetGraph(bytes);
-  if (g->format_version() != kFormatVersion)
+  if (g->format_version() < kOldestFormatVersion || g->format_version() > kFormatVersion)
     throw Error(name + ": unsupported format version " + std::to_string(g->format_version()) +
-                " (this mopt reads version " + std::to_string(kFormatVersion) + ")");
+                " (this mopt reads versions " + std::to_string(kOldestFormatVersion) + " to " +
+                std::to_string(kFormatVersion) + ")");
 
   Graph graph;
   graph.info.path = name;
@@ -187,6 +189,16 @@ Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name) {
     if (in->std()) info.std.assign(in->std()->begin(), in->std()->end());
     info.image_h = in->image_h();
     info.image_w = in->image_w();
+    if (const fb::RangeProjection* p = in->projection()) {
+      info.projection = {p->height(), p->width(), p->fov_up_deg(), p->fov_down_deg()};
+      const RangeProjectionInfo& r = info.projection;
+      if (r.height < 1 || r.height > 4096 || r.width < 1 || r.width > 65536 ||
+          !std::isfinite(r.fov_up_deg) || !std::isfinite(r.fov_down_deg) ||
+          r.fov_up_deg <= r.fov_down_deg || r.fov_up_deg > 90 || r.fov_down_deg < -90)
+        throw Error(name + ": graph input '" + t.name + "': invalid range projection (" +
+                    std::to_string(r.height) + "x" + std::to_string(r.width) + ", fov " +
+                    std::to_string(r.fov_down_deg) + ".." + std::to_string(r.fov_up_deg) + " deg)");
+    }
     graph.input_tensors.push_back(in->tensor());
     graph.info.inputs.push_back(std::move(info));
   }
@@ -248,9 +260,13 @@ std::vector<uint8_t> write_graph(const Graph& graph, uint32_t version) {
   std::vector<flatbuffers::Offset<fb::GraphInput>> inputs;
   for (size_t i = 0; i < graph.input_tensors.size(); ++i) {
     const InputInfo& in = graph.info.inputs.at(i);
+    flatbuffers::Offset<fb::RangeProjection> projection = 0;
+    if (in.channel_order == ChannelOrder::Lidar5 && version >= 2)
+      projection = fb::CreateRangeProjection(fbb, in.projection.height, in.projection.width,
+                                             in.projection.fov_up_deg, in.projection.fov_down_deg);
     inputs.push_back(fb::CreateGraphInputDirect(fbb, graph.input_tensors[i],
                                                 static_cast<fb::ChannelOrder>(in.channel_order), &in.mean,
-                                                &in.std, in.image_h, in.image_w));
+                                                &in.std, in.image_h, in.image_w, projection));
   }
   std::vector<flatbuffers::Offset<fb::ClassInfo>> classes;
   for (const auto& c : graph.info.classes) {

@@ -12,7 +12,9 @@
 
 namespace mopt::format {
 
-constexpr uint32_t kFormatVersion = 1;
+// Version 2 added GraphInput.projection; version 1 files still load.
+constexpr uint32_t kFormatVersion = 2;
+constexpr uint32_t kOldestFormatVersion = 1;
 // Dimensions and element counts above these are rejected as corrupt (and can't overflow size_t products).
 constexpr int64_t kMaxDim = int64_t{1} << 31;
 constexpr int64_t kMaxElements = int64_t{1} << 36;
