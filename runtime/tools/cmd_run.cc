@@ -12,8 +12,11 @@
 #include <vector>
 
 #include "command.h"
+#include "progress.h"
+#include "run_lidar.h"
 #include "eval/rle.h"
 #include "io/frame_source.h"
+#include "io/scan_source.h"
 #include "io/writers.h"
 #include "mopt/error.h"
 #include "mopt/pipeline.h"
@@ -24,15 +27,9 @@ namespace fs = std::filesystem;
 namespace {
 
 using Clock = std::chrono::steady_clock;
+using mopt::tools::Progress;
 
-struct RunArgs {
-  std::string model, input, output, video, format = "mopt", tracker = "embedding";
-  std::string on_error = "stop", size_mismatch = "resize", progress = "auto";
-  std::vector<std::string> params;
-  int threads = 0, camera = 0;
-  int64_t max_frames = -1;
-  bool no_overlay = false, no_segments = false, reference = false;
-};
+using mopt::tools::RunArgs;
 
 std::string frame_stem(int64_t number) {
   char buf[32];
@@ -40,62 +37,25 @@ std::string frame_stem(int64_t number) {
   return buf;
 }
 
-std::string fmt_time(double s) {
-  if (!(s >= 0) || s > 359999) return "--:--";
-  char buf[32];
-  const int t = static_cast<int>(s + 0.5);
-  if (t >= 3600)
-    std::snprintf(buf, sizeof(buf), "%d:%02d:%02d", t / 3600, t / 60 % 60, t % 60);
-  else
-    std::snprintf(buf, sizeof(buf), "%02d:%02d", t / 60, t % 60);
-  return buf;
-}
-
-// A bar that redraws itself on a terminal; plain lines (at most one a second) otherwise.
-class Progress {
- public:
-  Progress(const std::string& mode, int64_t total) : total_(total), start_(Clock::now()) {
-    tty_ = mode == "bar" || (mode == "auto" && isatty(fileno(stderr)));
-    off_ = mode == "none";
-  }
-  void update(int64_t done, bool last) {
-    if (off_) return;
-    const double el = std::chrono::duration<double>(Clock::now() - start_).count();
-    if (!last && el - last_print_ < (tty_ ? 0.1 : 1.0)) return;
-    last_print_ = el;
-    const double fps = el > 0 ? done / el : 0;
-    const double eta = total_ > 0 && fps > 0 ? (total_ - done) / fps : -1;
-    if (tty_) {
-      std::string bar;
-      if (total_ > 0) {
-        const int w = 30, fill = static_cast<int>(w * std::min<double>(1.0, double(done) / total_));
-        bar = "[" + std::string(fill, '#') + std::string(w - fill, '.') + "] ";
-      }
-      std::fprintf(stderr, "\r%s%lld/%s frames  %.1f fps  ETA %s   ", bar.c_str(),
-                   static_cast<long long>(done), total_ > 0 ? std::to_string(total_).c_str() : "?",
-                   fps, fmt_time(eta).c_str());
-      if (last) std::fprintf(stderr, "\n");
-    } else {
-      std::fprintf(stderr, "mopt run: frame %lld/%s, %.1f fps, ETA %s\n",
-                   static_cast<long long>(done), total_ > 0 ? std::to_string(total_).c_str() : "?",
-                   fps, fmt_time(eta).c_str());
-    }
-    std::fflush(stderr);
-  }
-  // A message on its own line, without breaking the bar.
-  void message(const std::string& m) {
-    if (tty_ && !off_) std::fprintf(stderr, "\r\033[K");
-    std::fprintf(stderr, "%s\n", m.c_str());
-  }
-
- private:
-  int64_t total_;
-  Clock::time_point start_;
-  bool tty_ = false, off_ = false;
-  double last_print_ = -1e9;
-};
-
 int run_run(const RunArgs& a) {
+  // A folder that cannot be written is an error before any work, the model's loading included.
+  mopt::io::check_writable_dir(a.output);
+  mopt::LoadOptions lo;
+  lo.reference_kernels = a.reference;
+  auto model = mopt::Model::load(a.model, lo);
+  if (model->info().modality == mopt::Modality::Lidar) {
+    if (!mopt::io::is_scan_input(a.input)) {
+      auto source = mopt::io::open_source(a.input, a.camera);
+      throw mopt::Error(a.model + " is a LiDAR graph (5-channel range-image input); " + a.input +
+                        " is a " + mopt::io::source_kind_name(source->kind()) +
+                        " of camera images, which it cannot take (it takes LiDAR scans: .bin files)");
+    }
+    return mopt::tools::run_lidar(a, model);
+  }
+  if (mopt::io::is_scan_input(a.input))
+    throw mopt::Error(a.input + " holds LiDAR scans (.bin); " + a.model +
+                      " is a camera graph (run a LiDAR graph, e.g. one exported with "
+                      "--classes semantickitti)");
   if (a.format != "mopt" && a.format != "kitti-mots" && a.format != "all")
     throw mopt::Error("--format must be mopt, kitti-mots or all, not '" + a.format + "'");
   if (a.on_error != "stop" && a.on_error != "skip")
@@ -128,14 +88,7 @@ int run_run(const RunArgs& a) {
   }
 
   auto source = mopt::io::open_source(a.input, a.camera);
-  mopt::LoadOptions lo;
-  lo.reference_kernels = a.reference;
-  auto model = mopt::Model::load(a.model, lo);
   const mopt::ModelInfo& info = model->info();
-  if (info.modality == mopt::Modality::Lidar)
-    throw mopt::Error(a.model + " is a LiDAR graph (5-channel range-image input); " + a.input +
-                      " is a " + mopt::io::source_kind_name(source->kind()) +
-                      " of camera images, which it cannot take");
   mopt::PipelineOptions po;
   po.num_threads = a.threads;
   po.tracker = tracker;
@@ -279,16 +232,21 @@ std::function<int()> setup_run(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "run",
       "Run a PanopticTrackNet graph over an image folder, an image, a video or a Virtual KITTI 2 "
-      "scene; write panoptic label PNGs, overlays, segment JSON and a video (docs/run.md)");
+      "scene (panoptic label PNGs, overlays, segment JSON, a video; docs/run.md), or a LiDAR "
+      "graph over KITTI scans (SemanticKITTI .label per scan, range-image overlay, bird's-eye "
+      "view; docs/lidar.md)");
   cmd->add_option("model", a->model, "graph file (.mopt)")->required();
   cmd->add_option("--input,-i", a->input,
                   "image folder (natural order), image, video file, or Virtual KITTI 2 scene "
-                  "(<scene>/<variation> with frames/rgb/Camera_N/rgb_*.jpg)")
+                  "(<scene>/<variation> with frames/rgb/Camera_N/rgb_*.jpg); LiDAR graphs: a "
+                  "SemanticKITTI sequence (sequences/08 with velodyne/), a dataset root with "
+                  "sequences/, a folder of .bin scans or one .bin")
       ->required();
   cmd->add_option("--output,-o", a->output, "output folder (created if missing)")->required();
   cmd->add_option("--format", a->format,
                   "labels: mopt (16-bit PNG, class*1000+track, 65535 void), kitti-mots (PNG + "
-                  "txt in OUT/kitti-mots/), or all")
+                  "txt in OUT/kitti-mots/), or all; LiDAR graphs write SemanticKITTI .label files "
+                  "(OUT/sequences/NN/predictions/)")
       ->capture_default_str();
   cmd->add_option("--video", a->video, "also write the overlays as a video (.avi MJPG, .mp4 mp4v)");
   cmd->add_option("--tracker", a->tracker, "embedding or mask-iou")->capture_default_str();
@@ -305,7 +263,7 @@ std::function<int()> setup_run(CLI::App& app) {
   cmd->add_option("--camera", a->camera, "Virtual KITTI 2 camera (default 0)");
   cmd->add_option("--max-frames", a->max_frames, "stop after this many frames");
   cmd->add_option("--progress", a->progress, "auto, bar, lines or none")->capture_default_str();
-  cmd->add_flag("--no-overlay", a->no_overlay, "do not write overlay PNGs");
+  cmd->add_flag("--no-overlay", a->no_overlay, "do not write overlay PNGs (LiDAR: nor bird's-eye views)");
   cmd->add_flag("--no-segments", a->no_segments, "do not write segment JSON files");
   cmd->add_flag("--reference-kernels", a->reference, "use the reference kernels (slow; testing)");
   return [a]() { return run_run(*a); };

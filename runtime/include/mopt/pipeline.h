@@ -46,9 +46,32 @@ struct PipelineOptions {
 
 // Wall-clock milliseconds of the last step().
 struct StepTimings {
-  double preprocess_ms = 0;  // colour conversion, normalisation, padding (and resize)
+  double preprocess_ms = 0;  // colour conversion, normalisation, padding (and resize); LiDAR:
+                             // the range projection
   double network_ms = 0;     // Session::run
   double postops_ms = 0;     // fusion + tracking
+  double backproject_ms = 0; // LiDAR: kNN from the range image back to the points
+};
+
+// A LiDAR scan: `count` points of `stride` floats, x, y, z (metres, sensor frame: x forward, y
+// left, z up) and remission first. Not copied: it must outlive the step() call.
+struct PointCloud {
+  const float* data = nullptr;
+  size_t count = 0;
+  size_t stride = 4;  // floats per point, >= 4
+  PointCloud() = default;
+  PointCloud(const float* points, size_t num_points, size_t floats_per_point = 4)
+      : data(points), count(num_points), stride(floats_per_point) {}
+  // An N x 4 (or wider) CV_32FC1 Mat, one point per row; throws mopt::Error otherwise.
+  explicit PointCloud(const cv::Mat& points);
+};
+
+// The result of one scan.
+struct LidarFrame {
+  std::vector<uint8_t> point_class;  // per point: class id, kVoidClass for void
+  std::vector<int32_t> point_track;  // per point: track id of a thing, 0 otherwise
+  PanopticFrame range_frame;         // the range image's panoptic frame (H x W of the graph)
+  cv::Mat range;                     // CV_32FC1 H x W: range of the closest point, 0 where empty
 };
 
 class Session;
@@ -70,6 +93,12 @@ class Pipeline {
   // bytes per row (0 = width * 3).
   PanopticFrame step(const uint8_t* data, int height, int width, ChannelOrder order,
                      size_t row_stride = 0);
+  // One LiDAR scan (LiDAR graphs only): range projection as the graph's metadata says, the
+  // graph, fusion and tracking on the range image, then every point gets the class and track
+  // of the range image's segments by kNN (also points hidden behind a closer point of the same
+  // pixel and points outside the vertical field of view). Throws mopt::Error for an empty cloud,
+  // a stride < 4 or a non-finite coordinate (naming the point).
+  LidarFrame step(const PointCloud& cloud);
   // Starts a new sequence: the tracker forgets its tracks (ids keep counting up).
   void reset();
 
@@ -90,6 +119,8 @@ class Pipeline {
   PipelineOptions options_;
   PostopsParams params_;
   std::unique_ptr<Session> session_;
+  std::vector<int32_t> pixel_of_point_, point_of_pixel_, point_segment_;
+  std::vector<float> point_range_;
   std::unique_ptr<Fusion> fusion_;
   std::unique_ptr<Tracker> tracker_;
   FusionResult result_;

@@ -45,13 +45,23 @@ struct TrackerParams {
   float box_iou_weight = 0.0f;
 };
 
+// LiDAR: the range image's labels back to points (RangeNet++'s kNN; docs/lidar.md).
+struct BackprojectionParams {
+  int k = 5;            // nearest neighbours that vote
+  int window = 5;       // odd side of the pixel window searched (<= 15)
+  float sigma = 1.0f;   // of the Gaussian that favours the centre of the window
+  float cutoff = 1.0f;  // metres: neighbours farther in range do not vote
+};
+
 struct PostopsParams {
   FusionParams fusion;
   TrackerParams tracker;
+  BackprojectionParams knn;
 };
 
 // Sets one parameter by its metadata key ("u_p", "overlap_thr", "mask_logit_scale", "u_a", "u_s",
-// "n_t", "distance_gate", "min_iou", "box_iou_weight"; an optional "postops." prefix is accepted).
+// "n_t", "distance_gate", "min_iou", "box_iou_weight", and for LiDAR "knn_k", "knn_window",
+// "knn_sigma", "knn_cutoff"; an optional "postops." prefix is accepted).
 // Throws mopt::Error for an unknown key or an out-of-range value.
 void set_postops_param(PostopsParams& params, const std::string& key, double value);
 // Applies every key of `values` (e.g. the graph's metadata params) that set_postops_param knows;

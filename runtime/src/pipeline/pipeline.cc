@@ -1,8 +1,13 @@
 #include "mopt/pipeline.h"
 
 #include <chrono>
+#include <cmath>
+#include <omp.h>
+
 #include <opencv2/imgproc.hpp>
 
+#include "kernels/cpu/knn_labels.h"
+#include "kernels/cpu/range_projection.h"
 #include "mopt/error.h"
 #include "mopt/session.h"
 #include "pipeline/preprocess.h"
@@ -71,6 +76,23 @@ Pipeline::Pipeline(std::shared_ptr<const Model> model, const PipelineOptions& op
   params_.fusion.num_stuff = info.num_stuff();
   params_.fusion.num_thing = info.num_thing();
   for (const auto& o : options_.overrides) apply_postops_override(params_, o);
+
+  if (info.modality == Modality::Lidar) {
+    const RangeProjectionInfo& p = input_->projection;
+    if (input_->channel_order != ChannelOrder::Lidar5 || input_->shape[3] != 5)
+      throw Error(where + ": a LiDAR graph's input 'image' must have the 5 channels range, x, y, z, "
+                  "remission (it has " + shape_to_string(input_->shape) + ")");
+    if (p.height != height_ || p.width != width_)
+      throw Error(where + ": range projection " + size_str(p.width, p.height) +
+                  " differs from the input size " + size_str(width_, height_));
+    if (input_->mean.size() != 5 || input_->std.size() != 5)
+      throw Error(where + ": a LiDAR graph needs 5 channel means and stds");
+    for (float v : input_->std)
+      if (!(v > 0)) throw Error(where + ": a channel std is not > 0");
+    if (params_.knn.k > params_.knn.window * params_.knn.window || params_.knn.window > width_)
+      throw Error(where + ": knn_k " + std::to_string(params_.knn.k) +
+                  " does not fit a window of " + std::to_string(params_.knn.window));
+  }
 
   SessionOptions so;
   so.num_threads = options_.num_threads;
@@ -186,6 +208,91 @@ PanopticFrame Pipeline::step(const uint8_t* data, int height, int width, Channel
   preprocess_image(data, height, width, stride, order, *input_, session_->input_data("image"));
   timings_.preprocess_ms = ms_since(t0);
   return run_network_and_postops();
+}
+
+PointCloud::PointCloud(const cv::Mat& points) {
+  if (points.empty()) throw Error("PointCloud: empty Mat");
+  if (points.type() != CV_32FC1 || points.cols < 4)
+    throw Error("PointCloud: expected an N x 4 (or wider) CV_32FC1 Mat, got " +
+                std::to_string(points.rows) + " x " + std::to_string(points.cols) + " of type " +
+                std::to_string(points.type()));
+  if (points.rows > 1 && points.step[0] % sizeof(float) != 0)
+    throw Error("PointCloud: the Mat's row step is not a whole number of floats");
+  data = points.ptr<float>(0);
+  count = static_cast<size_t>(points.rows);
+  stride = points.step[0] / sizeof(float);
+}
+
+LidarFrame Pipeline::step(const PointCloud& cloud) {
+  const auto t0 = Clock::now();
+  const ModelInfo& info = model_->info();
+  if (info.modality != Modality::Lidar)
+    throw Error(info.path + ": a camera graph cannot take a LiDAR scan");
+  if (!cloud.data || cloud.count == 0) throw Error("Pipeline::step: the scan has no points");
+  if (cloud.stride < 4) throw Error("Pipeline::step: point stride " +
+                                    std::to_string(cloud.stride) + " < 4 floats");
+  if (cloud.count > (size_t{1} << 27)) throw Error("Pipeline::step: more than 2^27 points");
+  const int64_t n = static_cast<int64_t>(cloud.count);
+  const int64_t stride = static_cast<int64_t>(cloud.stride);
+  for (int64_t i = 0; i < n; ++i) {
+    const float* q = cloud.data + i * stride;
+    if (!std::isfinite(q[0]) || !std::isfinite(q[1]) || !std::isfinite(q[2]) ||
+        !std::isfinite(q[3]))
+      throw Error("Pipeline::step: point " + std::to_string(i) + " has a non-finite coordinate");
+  }
+  const RangeProjectionInfo& rp = input_->projection;
+  kernels::RangeProjectionParams p;
+  p.height = rp.height;
+  p.width = rp.width;
+  p.fov_up_rad = rp.fov_up_deg * M_PI / 180.0;
+  p.fov_down_rad = rp.fov_down_deg * M_PI / 180.0;
+  p.mean = input_->mean.data();
+  p.std = input_->std.data();
+  pixel_of_point_.resize(n);
+  point_range_.resize(n);
+  point_of_pixel_.resize(static_cast<size_t>(rp.height) * rp.width);
+  LidarFrame out;
+  out.range.create(rp.height, rp.width, CV_32FC1);
+  kernels::RangeProjectionOutput o;
+  o.pixel_of_point = pixel_of_point_.data();
+  o.point_range = point_range_.data();
+  o.point_of_pixel = point_of_pixel_.data();
+  o.range_image = out.range.ptr<float>(0);
+  o.image = session_->input_data("image");
+  o.image_rows = static_cast<int>(input_->shape[1]);
+  o.image_row_floats = input_->shape[2] * 5;
+  const int threads = options_.num_threads > 0 ? options_.num_threads : omp_get_max_threads();
+  kernels::cpu::range_projection(cloud.data, n, stride, p, o, threads);
+  timings_.preprocess_ms = ms_since(t0);
+
+  out.range_frame = run_network_and_postops();
+
+  const auto t1 = Clock::now();
+  kernels::KnnParams kp;
+  kp.k = params_.knn.k;
+  kp.window = params_.knn.window;
+  kp.sigma = params_.knn.sigma;
+  kp.cutoff = params_.knn.cutoff;
+  point_segment_.resize(n);
+  kernels::cpu::knn_labels(o.range_image, result_.segment_map.ptr<int32_t>(0), rp.height,
+                           rp.width, pixel_of_point_.data(), point_range_.data(), n, kp,
+                           point_segment_.data(), threads);
+  out.point_class.resize(n);
+  out.point_track.resize(n);
+  const auto& segments = out.range_frame.segments;
+  const int num_segments = static_cast<int>(segments.size());
+  for (int64_t i = 0; i < n; ++i) {
+    const int k = point_segment_[i];
+    if (k < 0 || k >= num_segments) {
+      out.point_class[i] = kVoidClass;
+      out.point_track[i] = 0;
+      continue;
+    }
+    out.point_class[i] = static_cast<uint8_t>(segments[k].class_id);
+    out.point_track[i] = segments[k].is_thing ? segments[k].track_id : 0;
+  }
+  timings_.backproject_ms = ms_since(t1);
+  return out;
 }
 
 PanopticFrame Pipeline::run_network_and_postops() {

@@ -16,7 +16,8 @@ std::string strip_prefix(const std::string& key) {
 
 bool known_key(const std::string& k) {
   return k == "u_p" || k == "overlap_thr" || k == "mask_logit_scale" || k == "u_a" || k == "u_s" ||
-         k == "n_t" || k == "distance_gate" || k == "min_iou" || k == "box_iou_weight";
+         k == "n_t" || k == "distance_gate" || k == "min_iou" || k == "box_iou_weight" ||
+         k == "knn_k" || k == "knn_window" || k == "knn_sigma" || k == "knn_cutoff";
 }
 
 void require(bool ok, const std::string& key, double value, const char* what) {
@@ -58,11 +59,24 @@ void set_postops_param(PostopsParams& params, const std::string& raw_key, double
   } else if (key == "box_iou_weight") {
     require(value >= 0, raw_key, value, "must be >= 0");
     params.tracker.box_iou_weight = static_cast<float>(value);
+  } else if (key == "knn_k") {
+    params.knn.k = as_int(raw_key, value, 1);
+    require(params.knn.k <= 225, raw_key, value, "must be <= 225 (a 15 x 15 window)");
+  } else if (key == "knn_window") {
+    params.knn.window = as_int(raw_key, value, 1);
+    require(params.knn.window % 2 == 1 && params.knn.window <= 15, raw_key, value,
+            "must be odd and <= 15");
+  } else if (key == "knn_sigma") {
+    require(value > 0, raw_key, value, "must be > 0");
+    params.knn.sigma = static_cast<float>(value);
+  } else if (key == "knn_cutoff") {
+    require(value >= 0, raw_key, value, "must be >= 0");
+    params.knn.cutoff = static_cast<float>(value);
   } else {
     throw Error(
         "unknown post-op parameter '" + raw_key +
         "' (known: u_p, overlap_thr, mask_logit_scale, u_a, u_s, n_t, distance_gate, min_iou, "
-        "box_iou_weight)");
+        "box_iou_weight, knn_k, knn_window, knn_sigma, knn_cutoff)");
   }
 }
 

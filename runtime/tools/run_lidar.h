@@ -1,0 +1,26 @@
+// `mopt run` on LiDAR scans (a LiDAR graph): SemanticKITTI .label per scan, range-image overlay,
+// bird's-eye view, segments JSON and a video of the bird's-eye view (docs/lidar.md).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "mopt/model.h"
+
+namespace mopt::tools {
+
+struct RunArgs {
+  std::string model, input, output, video, format = "mopt", tracker = "embedding";
+  std::string on_error = "stop", size_mismatch = "resize", progress = "auto";
+  std::vector<std::string> params;
+  int threads = 0, camera = 0;
+  int64_t max_frames = -1;
+  bool no_overlay = false, no_segments = false, reference = false;
+};
+
+// Runs the already loaded LiDAR `model` over the scans of a.input. Returns the exit code.
+int run_lidar(const RunArgs& a, std::shared_ptr<const Model> model);
+
+}  // namespace mopt::tools
