@@ -2,11 +2,13 @@
 #include <sys/wait.h>
 
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <vector>
 
 #include "eval/rle.h"
 
@@ -174,4 +176,88 @@ TEST_CASE("mopt eval: KITTI-MOTS txt where a prediction file has no line for a f
   CHECK(j["classes"][1]["FN"] == 1);
   CHECK(j["classes"][1]["MOTSA"].get<double>() == Approx(0.5));
   CHECK(j["info"]["missing_predictions"] == "0");
+}
+
+namespace {
+
+void write_label(const fs::path& file, const std::vector<uint32_t>& v) {
+  fs::create_directories(file.parent_path());
+  std::ofstream out(file, std::ios::binary);
+  out.write(reinterpret_cast<const char*>(v.data()), static_cast<std::streamsize>(v.size() * 4));
+}
+
+// 40 points: road (raw 40) 0..9, car (raw 10) 10..19, truck (raw 18) 20..29, car 30..39. Instance
+// ids a, b, c go into the upper 16 bits of the three thing groups.
+std::vector<uint32_t> scan(uint32_t a, uint32_t b, uint32_t c) {
+  std::vector<uint32_t> v;
+  for (int i = 0; i < 10; ++i) v.push_back(40u);
+  for (int i = 0; i < 10; ++i) v.push_back((a << 16) | 10u);
+  for (int i = 0; i < 10; ++i) v.push_back((b << 16) | 18u);
+  for (int i = 0; i < 10; ++i) v.push_back((c << 16) | 10u);
+  return v;
+}
+
+}  // namespace
+
+TEST_CASE("mopt eval: SemanticKITTI sequences of .label files, format detected") {
+  const fs::path d = fs::path(MOPT_BINARY_DIR) / "test_eval_cli_semkitti";
+  fs::remove_all(d);
+  const fs::path gt = d / "data/sequences", out = d / "out/sequences";
+  char name[32];
+  for (int t = 0; t < 3; ++t) {
+    std::snprintf(name, sizeof(name), "%06d.label", t);
+    // GT: car 1 and truck 1 share an instance id (ids are per class in SemanticKITTI), car 2.
+    write_label(gt / "08/labels" / name, scan(1, 1, 2));
+    // Predictions: car 1 -> 7 (10 in scan 2: one switch), truck 1 -> 8, car 2 -> 9.
+    write_label(out / "08/predictions" / name, scan(t == 2 ? 10 : 7, 8, 9));
+  }
+  const fs::path json = d / "out.json";
+  // LSTQ: car 1 splits 20 + 10 between ids 7 and 10: (1/30)(20·20/30 + 10·10/30) = 5/9; the
+  // truck and car 2 tubes are 1. S_assoc = (5/9 + 1 + 1) / 3 = 23/27; S_cls = 1.
+  auto check = [&](const std::string& g, const std::string& p) {
+    const auto r =
+        run("--gt " + g + " --pred " + p + " --lstq-min-points 5 --json " + json.string());
+    INFO(r.output);
+    REQUIRE(r.code == 0);
+    CHECK(r.output.find("--gt-format semantickitti") != std::string::npos);
+    CHECK(r.output.find("LSTQ") != std::string::npos);
+    const auto j = load(json);
+    CHECK(j["info"]["gt_format"] == "semantickitti");
+    CHECK(j["info"]["classes"] == "semantickitti");
+    CHECK(j["frames"] == 3);
+    CHECK(j["sequences"] == 1);
+    CHECK(j["classes"][11]["name"] == "car");
+    CHECK(j["classes"][11]["TP"] == 6);
+    CHECK(j["classes"][11]["IDS"] == 1);
+    CHECK(j["classes"][14]["TP"] == 3);
+    CHECK(j["classes"][14]["IDS"] == 0);
+    CHECK(j["classes"][0]["PQ"].get<double>() == Approx(1.0));
+    CHECK(j["LSTQ"]["gt_tubes"] == 3);
+    CHECK(j["LSTQ"]["S_assoc"].get<double>() == Approx(23.0 / 27));
+    CHECK(j["LSTQ"]["S_cls"].get<double>() == Approx(1.0));
+    CHECK(j["LSTQ"]["LSTQ"].get<double>() == Approx(std::sqrt(23.0 / 27)));
+    CHECK(j["classes"][11]["LSTQ_S_assoc"].get<double>() == Approx((5.0 / 9 + 1) / 2));
+  };
+  check(gt.string(), out.string());                    // sequences/NN
+  check((gt / "08").string(), (out / "08").string());  // one sequence
+  check((gt / "08").string(), out.string());           // paired as the only ones
+  // The default min_points (30) leaves out instances of 10 points per scan.
+  auto r = run("--gt " + gt.string() + " --pred " + out.string() + " --json " + json.string());
+  REQUIRE(r.code == 0);
+  CHECK(load(json)["LSTQ"]["gt_tubes"] == 0);
+
+  // A prediction with another point count: both files named.
+  write_label(out / "08/predictions/000001.label", std::vector<uint32_t>(39, 40u));
+  r = run("--gt " + gt.string() + " --pred " + out.string());
+  CHECK(r.code != 0);
+  INFO(r.output);
+  CHECK(r.output.find("predictions/000001.label: 39 points, but the ground truth ") !=
+        std::string::npos);
+  CHECK(r.output.find("labels/000001.label has 40") != std::string::npos);
+  // A missing prediction names the scan.
+  fs::remove(out / "08/predictions/000001.label");
+  r = run("--gt " + gt.string() + " --pred " + out.string());
+  CHECK(r.code != 0);
+  CHECK(r.output.find("no prediction for 1 GT frame(s): '08' frame 1 (") != std::string::npos);
+  CHECK(r.output.find("08/labels/000001.label)") != std::string::npos);
 }

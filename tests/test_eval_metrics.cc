@@ -3,6 +3,7 @@
 #include <omp.h>
 
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -313,4 +314,72 @@ TEST_CASE("eval: count_pairs gives the same counts with one thread and several")
   CHECK(counted == brute);
   for (const auto& p : p1)
     if (key_class(p.gt) == 0) CHECK(key_track(p.gt) == 0);  // stuff carries no track id
+}
+
+TEST_CASE("eval: LSTQ with class-agnostic predicted tubes and the per-scan min_points filter") {
+  // Classes 0 road, 1 car, 2 van. GT car 1 and van 1 share the instance id: two tubes A, B.
+  //        p0    p1    p2    p3    p4    p5    p6    p7
+  // GT 0:  car1  car1  car1  car1  van1  van1  road  void
+  // Pr 0:  c7    c7    c7    road  v8    v8    c7    c7
+  // GT 1:  car1  car1  van1  road  road  road
+  // Pr 1:  v7    v7    v8    road  road  c9
+  // min_points 1: van1 has 1 point in scan 1 (not > 1) and is left out there.
+  // GT void (scan 0 p7) is dropped. Predicted tubes by id alone over non-void GT:
+  //   |7| = 4 (scan 0: p0 p1 p2 p6) + 2 (scan 1, as van) = 6, |8| = 2 + 1 = 3, |9| = 1.
+  //   |A| = 4 + 2 = 6, |B| = 2.  A∩7 = 3 + 2 = 5, B∩8 = 2.
+  // S_assoc = [ (1/6)·5·5/(6+6-5) + (1/2)·2·2/(3+2-2) ] / 2 = (25/42 + 2/3) / 2 = 53/84.
+  // S_cls (point IoU, GT void left out): road TP 2, FN 2 (s0p6, s1p5), FP 1 (s0p3) -> 2/5;
+  //   car TP 3, FN 3 (s0p3, s1p0, s1p1), FP 2 (s0p6, s1p5) -> 3/8; van TP 3, FP 2 -> 3/5.
+  //   mIoU = (2/5 + 3/8 + 3/5) / 3 = 11/24.  LSTQ = sqrt(53/84 · 11/24) = 0.537761.
+  const std::vector<int> g0 = {1001, 1001, 1001, 1001, 2001, 2001, R, V};
+  const std::vector<int> p0 = {1007, 1007, 1007, R, 2008, 2008, 1007, 1007};
+  const std::vector<int> g1 = {1001, 1001, 2001, R, R, R};
+  const std::vector<int> p1 = {2007, 2007, 2008, R, R, 1009};
+  Options o = opts();
+  o.lstq_min_points = 1;
+  Evaluator ev(test_classes(), o);
+  ev.add_frame("s", 0, row(g0), row(p0));
+  ev.add_frame("s", 1, row(g1), row(p1));
+  Results r = ev.finish();
+  CHECK(r.lstq_tubes == 2);
+  CHECK(r.lstq_assoc == Approx(53.0 / 84));
+  CHECK(r.lstq_cls == Approx(11.0 / 24));
+  CHECK(r.lstq == Approx(std::sqrt(53.0 / 84 * 11.0 / 24)));
+  CHECK(r.lstq == Approx(0.537761).epsilon(1e-5));
+  CHECK(r.classes[1].lstq_assoc == Approx(25.0 / 42));
+  CHECK(r.classes[2].lstq_assoc == Approx(2.0 / 3));
+  CHECK(r.lstq_cls == Approx(r.stq_sq));
+  // min_points 0 keeps van1's scan-1 point: |B| = 3, B∩8 = 3 -> (1/3)·3·3/3 = 1;
+  // S_assoc = (25/42 + 1) / 2 = 67/84.
+  o.lstq_min_points = 0;
+  Evaluator ev0(test_classes(), o);
+  ev0.add_frame("s", 0, row(g0), row(p0));
+  ev0.add_frame("s", 1, row(g1), row(p1));
+  r = ev0.finish();
+  CHECK(r.lstq_assoc == Approx(67.0 / 84));
+  // The default (30) drops every instance here: no tubes, S_assoc 0.
+  Evaluator ev30(test_classes(), opts());
+  ev30.add_frame("s", 0, row(g0), row(p0));
+  r = ev30.finish();
+  CHECK(r.lstq_tubes == 0);
+  CHECK(r.lstq == 0.0);
+}
+
+TEST_CASE("eval: LSTQ sums tubes over sequences and crowd points count in predicted tubes") {
+  Options o = opts();
+  o.lstq_min_points = 0;
+  Evaluator ev(test_classes(), o);
+  // Sequence a: one perfect tube -> 1. Sequence b: GT car 1 on p0 p1, crowd (car, track 0) on
+  // p2 p3, predicted car 3 on all four: |p| = 4 (crowd counts, as in 4D-PLS), TPA = 2 ->
+  // (1/2)·2·2/(4+2-2) = 1/2. The same predicted id in a and b is two tubes.
+  // S_assoc = (1 + 1/2) / 2 = 3/4; S_cls = car IoU 1; LSTQ = sqrt(3/4) = 0.866025.
+  // STQ leaves crowd out of the predicted tube: its AQ is (1 + 1) / 2 = 1.
+  ev.add_frame("a", 0, row({1001, 1001}), row({1003, 1003}));
+  ev.add_frame("b", 0, row({1001, 1001, 1000, 1000}), row({1003, 1003, 1003, 1003}));
+  const Results r = ev.finish();
+  CHECK(r.lstq_tubes == 2);
+  CHECK(r.lstq_assoc == Approx(0.75));
+  CHECK(r.lstq_cls == Approx(1.0));
+  CHECK(r.lstq == Approx(0.866025).epsilon(1e-5));
+  CHECK(r.aq == Approx(1.0));
 }

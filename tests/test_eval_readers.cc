@@ -266,6 +266,50 @@ TEST_CASE("readers: SemanticKITTI .label and class maps") {
         }).find("odd.label: size is not a multiple of 4") != std::string::npos);
 }
 
+TEST_CASE("readers: SemanticKITTI GT tracks are (class, instance) and huge files are refused") {
+  const fs::path d = scratch("semkitti_gt");
+  // car inst 5, truck (raw 18 -> 14) inst 5, road (stuff) inst 3, car inst 0, moving car inst 5,
+  // unlabeled (void) inst 7.
+  const std::vector<uint32_t> labels = {(5u << 16) | 10u,  (5u << 16) | 18u, (3u << 16) | 40u, 10u,
+                                        (5u << 16) | 252u, (7u << 16) | 0u};
+  {
+    std::ofstream out(d / "000000.label", std::ios::binary);
+    out.write(reinterpret_cast<const char*>(labels.data()), labels.size() * 4);
+  }
+  const std::string path = (d / "000000.label").string();
+  const ClassSet sk = ClassSet::builtin("semantickitti");
+  const auto f = read_semantickitti_label(path, builtin_semantickitti_map(), &sk);
+  REQUIRE(f.class_map.cols == 6);
+  CHECK(f.track_map.at<int32_t>(0, 0) == ((11 << 16) | 5));
+  CHECK(f.class_map.at<uint8_t>(0, 1) == 14);
+  CHECK(f.track_map.at<int32_t>(0, 1) == ((14 << 16) | 5));  // not the car's track
+  CHECK(f.track_map.at<int32_t>(0, 2) == 0);                 // stuff
+  CHECK(f.track_map.at<int32_t>(0, 3) == 0);                 // thing without instance (crowd)
+  CHECK(f.track_map.at<int32_t>(0, 4) == ((11 << 16) | 5));  // moving car = the same car
+  CHECK(f.class_map.at<uint8_t>(0, 5) == 255);
+  CHECK(f.track_map.at<int32_t>(0, 5) == 0);
+  // Predictions keep the written track id.
+  const auto p = read_semantickitti_label(path, builtin_semantickitti_map());
+  CHECK(p.track_map.at<int32_t>(0, 1) == 5);
+  // An empty file is one void point; a file over 2^27 points is refused before reading (sparse).
+  { std::ofstream(d / "empty.label", std::ios::binary); }
+  const auto e =
+      read_semantickitti_label((d / "empty.label").string(), builtin_semantickitti_map());
+  CHECK(e.class_map.cols == 1);
+  CHECK(e.class_map.at<uint8_t>(0, 0) == 255);
+  { std::ofstream(d / "huge.label", std::ios::binary); }
+  fs::resize_file(d / "huge.label", static_cast<uintmax_t>(kMaxLabelPoints + 1) * 4);
+  CHECK(error_of([&] {
+          read_semantickitti_label((d / "huge.label").string(), builtin_semantickitti_map());
+        }).find("huge.label: 134217729 points is more than the 2^27") != std::string::npos);
+  fs::remove(d / "huge.label");
+  // Format detection: .label files anywhere below the root.
+  CHECK(detect_format(d.string(), Format::kVkitti2) == Format::kSemanticKitti);
+  const fs::path none = scratch("semkitti_none");
+  write_text(none / "a" / "x.png", "");
+  CHECK(detect_format(none.string(), Format::kVkitti2) == Format::kVkitti2);
+}
+
 TEST_CASE("readers: class definition files and built-ins") {
   const ClassSet v = ClassSet::builtin("vkitti2");
   CHECK(v.size() == 14);

@@ -20,9 +20,9 @@ using namespace mopt::eval;
 namespace {
 
 struct EvalArgs {
-  std::string gt, pred, gt_format = "vkitti2", pred_format, classes, label_map, json;
+  std::string gt, pred, gt_format, pred_format, classes, label_map, json;
   std::string missing = "error", ids = "last-matched";
-  int camera = 0, threads = 0, vpq_stride = 5;
+  int camera = 0, threads = 0, vpq_stride = 5, lstq_min_points = 30;
   double iou = 0.5;
   bool iou_inclusive = false, absent_as_zero = false, no_vpq = false, no_per_class = false;
   bool quiet = false;
@@ -43,8 +43,13 @@ std::string default_classes(Format f) {
 // Reads one side of a frame pair.
 class Side {
  public:
-  Side(Format f, std::string root, const ClassSet& classes, const LabelMap* label_map)
-      : f_(f), root_(std::move(root)), classes_(classes), label_map_(label_map) {}
+  Side(Format f, std::string root, const ClassSet& classes, const LabelMap* label_map,
+       bool ground_truth)
+      : f_(f),
+        root_(std::move(root)),
+        classes_(classes),
+        label_map_(label_map),
+        ground_truth_(ground_truth) {}
 
   // Loads what a sequence needs once (colors.txt, txt files) before frames are read in parallel.
   void prepare(const FrameRef& r) {
@@ -68,7 +73,8 @@ class Side {
       case Format::kKittiMotsTxt:
         return txt_.at(r.path)->frame(r.frame, rows, cols);
       case Format::kSemanticKitti:
-        return read_semantickitti_label(r.path, *label_map_);
+        // GT tracks become (class, instance): SemanticKITTI instance ids repeat across classes.
+        return read_semantickitti_label(r.path, *label_map_, ground_truth_ ? &classes_ : nullptr);
     }
     throw mopt::Error("unreachable");
   }
@@ -78,19 +84,26 @@ class Side {
   std::string root_;
   const ClassSet& classes_;
   const LabelMap* label_map_;
+  bool ground_truth_;
   std::map<std::string, ColorMap> colors_;
   std::map<std::string, std::unique_ptr<KittiMotsTxt>> txt_;
 };
 
 int run_eval(const EvalArgs& a) {
-  // Every frame decodes a few MB of images: keep freed blocks in the heap instead of returning them to the kernel,
-  // so each frame does not pay for fresh page faults (about a third of the run time otherwise).
+  // Every frame decodes a few MB of images: keep freed blocks in the heap instead of returning them
+  // to the kernel, so each frame does not pay for fresh page faults (about a third of the run time
+  // otherwise).
   mallopt(M_MMAP_THRESHOLD, 64 << 20);
   mallopt(M_TRIM_THRESHOLD, 512 << 20);
-  const Format gf = parse_format(a.gt_format);
+  // Without --gt-format: SemanticKITTI when the GT folder holds .label files, else Virtual KITTI 2.
+  const Format gf =
+      a.gt_format.empty() ? detect_format(a.gt, Format::kVkitti2) : parse_format(a.gt_format);
+  if (a.gt_format.empty() && gf == Format::kSemanticKitti && !a.quiet)
+    std::fprintf(stderr, "mopt eval: note: .label files in %s: --gt-format semantickitti\n",
+                 a.gt.c_str());
   const Format pf = parse_format(a.pred_format.empty()
                                      ? (gf == Format::kSemanticKitti || gf == Format::kKittiMotsTxt
-                                            ? a.gt_format
+                                            ? format_name(gf)
                                             : std::string("mopt"))
                                      : a.pred_format);
   if (gf == Format::kMopt && a.classes.empty() && !a.quiet)
@@ -105,6 +118,7 @@ int run_eval(const EvalArgs& a) {
   opt.compute_vpq = !a.no_vpq;
   opt.vpq_stride = a.vpq_stride;
   opt.vpq_k = {0, a.vpq_stride, 2 * a.vpq_stride, 3 * a.vpq_stride};
+  opt.lstq_min_points = a.lstq_min_points;
   if (a.ids == "last-matched")
     opt.ids_mode = IdsMode::kLastMatched;
   else if (a.ids == "consecutive")
@@ -143,7 +157,7 @@ int run_eval(const EvalArgs& a) {
                    static_cast<long long>(pairing.unpaired_predictions));
   }
 
-  Side gside(gf, a.gt, classes, &label_map), pside(pf, a.pred, classes, &label_map);
+  Side gside(gf, a.gt, classes, &label_map, true), pside(pf, a.pred, classes, &label_map, false);
   Evaluator ev(classes, opt);
   const size_t n = pairing.pairs.size();
   const size_t batch = 32;
@@ -167,6 +181,16 @@ int run_eval(const EvalArgs& a) {
         const mopt::PanopticFrame p = fp.pred
                                           ? pside.read(*fp.pred, g.class_map.rows, g.class_map.cols)
                                           : void_frame(g.class_map.rows, g.class_map.cols);
+        // Point clouds: say "points" and name both files, rather than an image size. Counted from
+        // the file sizes, since an empty scan is read as one void point.
+        if (fp.pred && gf == Format::kSemanticKitti && pf == Format::kSemanticKitti) {
+          const auto gn = fs::file_size(fp.gt->path) / 4, pn = fs::file_size(fp.pred->path) / 4;
+          if (gn != pn)
+            throw mopt::Error(fp.pred->path + ": " + std::to_string(pn) +
+                              " points, but the ground truth " + fp.gt->path + " has " +
+                              std::to_string(gn) + " (sequence '" + fp.gt->sequence + "' frame " +
+                              std::to_string(fp.gt->frame) + ")");
+        }
         const std::string where = "sequence '" + fp.gt->sequence + "' frame " +
                                   std::to_string(fp.gt->frame) + " (gt " + fp.gt->path +
                                   (fp.pred ? ", prediction " + fp.pred->path : "") + ")";
@@ -206,14 +230,16 @@ std::function<int()> setup_eval(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "eval",
       "Evaluate panoptic-tracking predictions against ground truth: sPTQ, PTQ, PQ/SQ/RQ, IDS, "
-      "MOTSA/sMOTSA/MOTSP, mIoU, STQ and VPQ (formulas and conventions: docs/eval.md). Frames are "
+      "MOTSA/sMOTSA/MOTSP, mIoU, STQ, LSTQ and VPQ (formulas and conventions: docs/eval.md). "
+      "Frames are "
       "paired by (sequence, frame number), never by position.");
   cmd->add_option("--gt", a->gt, "ground-truth folder")->required();
   cmd->add_option("--pred", a->pred, "prediction folder")->required();
   cmd->add_option("--gt-format", a->gt_format,
-                  "vkitti2 (default: <scene>/<variation>/frames/classSegmentation/Camera_N/"
+                  "vkitti2 (<scene>/<variation>/frames/classSegmentation/Camera_N/"
                   "classgt_*.png + instanceSegmentation, colors.txt), mopt, kitti-mots-png, "
-                  "kitti-mots-txt, semantickitti");
+                  "kitti-mots-txt, semantickitti (default: semantickitti if the GT folder holds "
+                  ".label files, else vkitti2)");
   cmd->add_option("--pred-format", a->pred_format,
                   "mopt (16-bit PNG, class*1000+track, 65535 void; the default), kitti-mots-png, "
                   "kitti-mots-txt, semantickitti (default for semantickitti/kitti-mots-txt GT)");
@@ -239,6 +265,9 @@ std::function<int()> setup_eval(CLI::App& app) {
   cmd->add_option("--vpq-stride", a->vpq_stride,
                   "VPQ windows hold frames this many frame numbers apart; k = 0, s, 2s, 3s "
                   "(default 5: k = 0, 5, 10, 15 as in Cityscapes-VPS)");
+  cmd->add_option("--lstq-min-points", a->lstq_min_points,
+                  "LSTQ: a GT instance counts in a scan only with more than this many points "
+                  "there (default 30, 4D-PLS Panoptic4DEval; its evaluate_4dpanoptic.py uses 50)");
   cmd->add_flag("--no-vpq", a->no_vpq, "skip VPQ (it keeps per-frame pair counts in memory)");
   cmd->add_option("--json", a->json, "write every number (fractions, not percent) to this file");
   cmd->add_flag("--no-per-class", a->no_per_class, "print only the summary table");

@@ -45,7 +45,8 @@ std::vector<PairCount> count_pairs(const PanopticFrame& gt, const PanopticFrame&
   const int rows = gt.class_map.rows, cols = gt.class_map.cols;
   std::unordered_map<uint64_t, int64_t> total;
   uint32_t bad_class = 0, track_bits = 0;
-#pragma omp parallel
+  // Parallel over rows: a 1 x N point cloud runs on the calling thread (a team would only wait).
+#pragma omp parallel if (rows > 1)
   {
     std::unordered_map<uint64_t, int64_t> local;
     uint32_t bad = 0, tor = 0;
@@ -169,6 +170,7 @@ Evaluator::Evaluator(ClassSet classes, Options options)
   if (!(opt_.iou_threshold >= 0.0 && opt_.iou_threshold < 1.0))
     throw Error("eval: the IoU threshold must be in [0, 1)");
   if (opt_.vpq_stride < 1) throw Error("eval: the VPQ stride must be >= 1");
+  if (opt_.lstq_min_points < 0) throw Error("eval: the LSTQ min points must be >= 0");
   for (int k : opt_.vpq_k)
     if (k < 0 || k % opt_.vpq_stride != 0)
       throw Error("eval: VPQ k=" + std::to_string(k) +
@@ -195,6 +197,13 @@ void Evaluator::add_pairs(const std::string& sequence, int64_t frame,
   const int n = classes_.size();
   const int64_t pos = seq.count;
   auto index = [n](uint32_t c) { return c == kVoidClass ? n : static_cast<int>(c); };
+  // LSTQ's per-scan size filter needs each GT thing segment's size in this frame first.
+  std::unordered_map<SegKey, int64_t> gt_size;
+  for (const auto& pc : pairs) {
+    const uint32_t gc = key_class(pc.gt);
+    if (gc < static_cast<uint32_t>(n) && classes_.is_thing(gc) && key_track(pc.gt) != 0)
+      gt_size[pc.gt] += pc.pixels;
+  }
   std::vector<PairCount> norm;
   norm.reserve(pairs.size());
   for (const auto& pc : pairs) {
@@ -211,6 +220,17 @@ void Evaluator::add_pairs(const std::string& sequence, int64_t frame,
     if (gthing && !crowd) seq.gt_tube[pc.gt] += pc.pixels;
     if (pthing && !crowd) seq.pred_tube[pc.pred] += pc.pixels;
     if (gthing && !crowd && pthing) seq.tube_inter[pair_key(pc.gt, pc.pred)] += pc.pixels;
+    // LSTQ (4D-PLS): GT void points are dropped; crowd and stuff GT points still count in the
+    // predicted tubes, which are class-agnostic (track id only); GT instances with too few points
+    // in this scan are left out of that scan.
+    if (gc != kVoidClass) {
+      const uint32_t ptrack = pthing ? key_track(pc.pred) : 0;
+      if (ptrack) seq.lpred_tube[ptrack] += pc.pixels;
+      if (gthing && !crowd && gt_size[pc.gt] > opt_.lstq_min_points) {
+        seq.lgt_tube[pc.gt] += pc.pixels;
+        if (ptrack) seq.linter[(static_cast<uint64_t>(pc.gt) << 32) | ptrack] += pc.pixels;
+      }
+    }
     // Segment metrics: a thing pixel without a GT track id (crowd) is void.
     norm.push_back({crowd ? kVoidKey : pc.gt, pc.pred, pc.pixels});
   }
@@ -341,6 +361,33 @@ Results Evaluator::finish() const {
     r.stq_sq = safe_div(sum, cnt);
   }
   r.stq = std::sqrt(r.aq * r.stq_sq);
+
+  // LSTQ: S_assoc = sum over sequences and GT tubes t of (1/|t|) sum_p TPA * IoU(p, t), divided by
+  // the number of GT tubes of all sequences; IoU = TPA / (|p| + |t| - TPA).
+  {
+    std::vector<double> cls_sum(n, 0.0);
+    double sum = 0;
+    for (const auto& [name, seq] : seqs_) {
+      for (const auto& [g, size] : seq.lgt_tube) {
+        r.classes[key_class(g)].lstq_tubes += 1;
+        r.lstq_tubes += 1;
+      }
+      for (const auto& [k, tpa] : seq.linter) {
+        const SegKey g = static_cast<SegKey>(k >> 32);
+        const double gs = static_cast<double>(seq.lgt_tube.at(g));
+        const double ps = static_cast<double>(seq.lpred_tube.at(static_cast<uint32_t>(k)));
+        const double t = static_cast<double>(tpa);
+        const double v = t * (t / (ps + gs - t)) / gs;
+        sum += v;
+        cls_sum[key_class(g)] += v;
+      }
+    }
+    for (int c = 0; c < n; ++c)
+      r.classes[c].lstq_assoc = safe_div(cls_sum[c], static_cast<double>(r.classes[c].lstq_tubes));
+    r.lstq_assoc = safe_div(sum, static_cast<double>(r.lstq_tubes));
+    r.lstq_cls = r.stq_sq;
+    r.lstq = std::sqrt(r.lstq_assoc * r.lstq_cls);
+  }
 
   if (opt_.compute_vpq) {
     double vsum = 0;

@@ -30,6 +30,9 @@ struct Options {
   bool compute_vpq = true;
   std::vector<int> vpq_k = {0, 5, 10, 15};  // VPQ window spans, in frame numbers
   int vpq_stride = 5;  // frames inside a window are this many frame numbers apart
+  // LSTQ: a GT instance counts in a scan only with more than this many points there (4D-PLS
+  // Panoptic4DEval's default; its evaluate_4dpanoptic.py passes 50).
+  int lstq_min_points = 30;
 };
 
 // Per-frame pixel statistics: one entry per distinct (GT segment, predicted segment) pair.
@@ -68,6 +71,8 @@ struct ClassResult {
   double pq = 0, sq = 0, rq = 0, ptq = 0, sptq = 0;
   double motsa = 0, smotsa = 0, motsp = 0;  // things only
   double iou = 0;
+  double lstq_assoc = 0;   // things: LSTQ's S_assoc over this class's GT tubes
+  int64_t lstq_tubes = 0;  // things: GT tubes in LSTQ
 };
 
 struct Summary {
@@ -91,6 +96,9 @@ struct Results {
   std::vector<ClassResult> classes;
   Summary all, things, stuff;
   double stq = 0, aq = 0, stq_sq = 0;
+  // LSTQ (Aygun et al. 2021) = sqrt(S_assoc * S_cls); S_cls is the same mIoU as stq_sq.
+  double lstq = 0, lstq_assoc = 0, lstq_cls = 0;
+  int64_t lstq_tubes = 0;
   std::vector<VpqResult> vpq;
   double vpq_mean = 0;  // over the k values that had at least one window
   int64_t frames = 0;
@@ -125,6 +133,11 @@ class Evaluator {
     // STQ tubes over the whole sequence (things only).
     std::unordered_map<SegKey, int64_t> gt_tube, pred_tube;
     std::unordered_map<uint64_t, int64_t> tube_inter;
+    // LSTQ: GT tubes (class, track) over the scans where they pass min_points; predicted tubes
+    // by track id alone (class-agnostic); intersections keyed (GT key << 32) | predicted track.
+    std::unordered_map<SegKey, int64_t> lgt_tube;
+    std::unordered_map<uint32_t, int64_t> lpred_tube;
+    std::unordered_map<uint64_t, int64_t> linter;
     // VPQ: the pairs of every frame (crowd already mapped to void), by frame number.
     std::map<int64_t, std::vector<PairCount>> frames;
   };

@@ -161,6 +161,18 @@ std::string format_name(Format f) {
   return "?";
 }
 
+Format detect_format(const std::string& root, Format fallback) {
+  std::error_code ec;
+  if (!fs::is_directory(root, ec)) return fallback;
+  // Stops at the first .label file: a Virtual KITTI 2 tree is walked once more at most.
+  for (auto it = fs::recursive_directory_iterator(
+           root, fs::directory_options::follow_directory_symlink, ec);
+       !ec && it != fs::recursive_directory_iterator(); it.increment(ec))
+    if (it->is_regular_file(ec) && lower(it->path().extension().string()) == ".label")
+      return Format::kSemanticKitti;
+  return fallback;
+}
+
 int64_t frame_number(const std::string& path) {
   const std::string stem = fs::path(path).stem().string();
   int end = static_cast<int>(stem.size()) - 1;
@@ -565,11 +577,18 @@ LabelMap load_label_map(const std::string& path) {
   return m;
 }
 
-PanopticFrame read_semantickitti_label(const std::string& path, const LabelMap& map) {
+PanopticFrame read_semantickitti_label(const std::string& path, const LabelMap& map,
+                                       const ClassSet* gt_classes) {
   std::ifstream in(path, std::ios::binary | std::ios::ate);
   if (!in) throw Error(path + ": cannot open");
   const std::streamoff bytes = in.tellg();
+  if (bytes < 0) throw Error(path + ": cannot determine the file size");
   if (bytes % 4 != 0) throw Error(path + ": size is not a multiple of 4 bytes (uint32 per point)");
+  // Checked before allocating: a wrong file (or a broken link to a huge one) must not take all
+  // memory, and the count must fit the int columns of a cv::Mat.
+  if (bytes / 4 > kMaxLabelPoints)
+    throw Error(path + ": " + std::to_string(bytes / 4) + " points is more than the 2^27 (" +
+                std::to_string(kMaxLabelPoints) + ") a .label file may hold; not a scan's labels?");
   const int n = static_cast<int>(bytes / 4);
   std::vector<uint32_t> labels(n);
   in.seekg(0);
@@ -584,9 +603,23 @@ PanopticFrame read_semantickitti_label(const std::string& path, const LabelMap& 
   }
   uint8_t* c = f.class_map.ptr<uint8_t>(0);
   int32_t* t = f.track_map.ptr<int32_t>(0);
+  if (!gt_classes) {
+    for (int i = 0; i < n; ++i) {
+      c[i] = map[labels[i] & 0xFFFFu];
+      t[i] = static_cast<int32_t>(labels[i] >> 16);
+    }
+    return f;
+  }
+  // Ground truth: instance ids are unique only within a class, so a track is (class, instance),
+  // packed as (class << 16) | instance (< 2^24 for any class id < 256). Stuff, void and instance 0
+  // get no track.
+  bool thing[256];
+  for (int k = 0; k < 256; ++k) thing[k] = k < gt_classes->size() && gt_classes->is_thing(k);
   for (int i = 0; i < n; ++i) {
-    c[i] = map[labels[i] & 0xFFFFu];
-    t[i] = static_cast<int32_t>(labels[i] >> 16);
+    const uint8_t cls = map[labels[i] & 0xFFFFu];
+    const uint32_t inst = labels[i] >> 16;
+    c[i] = cls;
+    t[i] = (thing[cls] && inst) ? static_cast<int32_t>((uint32_t{cls} << 16) | inst) : 0;
   }
   return f;
 }

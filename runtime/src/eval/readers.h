@@ -20,6 +20,10 @@ Format parse_format(
     const std::string& name);  // mopt, vkitti2, kitti-mots-png, kitti-mots-txt, semantickitti
 std::string format_name(Format f);
 
+// The format of `root` when none is given: semantickitti if it holds a .label file, else
+// `fallback`.
+Format detect_format(const std::string& root, Format fallback);
+
 // One frame on disk. `path2` is the instance PNG of Virtual KITTI 2.
 struct FrameRef {
   std::string sequence;
@@ -98,7 +102,13 @@ using LabelMap = std::vector<uint8_t>;  // 65536 entries, raw semantic -> class 
 LabelMap builtin_semantickitti_map();   // raw ids -> MOPT ordering
 // JSON {"raw": class, ...} or {"learning_map": {...}}; unlisted raw ids are void.
 LabelMap load_label_map(const std::string& path);
-PanopticFrame read_semantickitti_label(const std::string& path, const LabelMap& map);
+// At most 2^27 points per file (a scan has ~120k); larger files are refused before reading.
+constexpr int64_t kMaxLabelPoints = int64_t{1} << 27;
+// `gt_classes` given (ground truth): SemanticKITTI instance ids are unique only within a class, so
+// a thing point's track is (class << 16) | instance; instance 0 on a thing (crowd) and stuff/void
+// points get track 0. Without it (predictions): track = label >> 16 as written.
+PanopticFrame read_semantickitti_label(const std::string& path, const LabelMap& map,
+                                       const ClassSet* gt_classes = nullptr);
 
 // An all-void frame of the given size (an empty prediction).
 PanopticFrame void_frame(int rows, int cols);

@@ -43,6 +43,8 @@ std::string results_table(const Results& r, bool per_class) {
          pct(r.stuff.pq) + pct(r.stuff.sq) + pct(r.stuff.rq) + "              " +
          pct(r.stuff.miou) + "\n";
   out += "\nSTQ " + pct(r.stq) + "   AQ " + pct(r.aq) + "   SQ " + pct(r.stq_sq) + "\n";
+  out += "LSTQ" + pct(r.lstq) + "   S_assoc " + pct(r.lstq_assoc) + "   S_cls " + pct(r.lstq_cls) +
+         "   (GT tubes " + std::to_string(r.lstq_tubes) + ")\n";
   if (!r.vpq.empty()) {
     out += "VPQ";
     for (const auto& v : r.vpq)
@@ -84,6 +86,10 @@ std::string results_json(const Results& r, const std::map<std::string, std::stri
   j["PQ_Th"] = r.things.pq;
   j["PQ_St"] = r.stuff.pq;
   j["STQ"] = {{"STQ", r.stq}, {"AQ", r.aq}, {"SQ", r.stq_sq}};
+  j["LSTQ"] = {{"LSTQ", r.lstq},
+               {"S_assoc", r.lstq_assoc},
+               {"S_cls", r.lstq_cls},
+               {"gt_tubes", r.lstq_tubes}};
   nlohmann::json vpq = nlohmann::json::array();
   for (const auto& v : r.vpq)
     vpq.push_back({{"k", v.k},
@@ -119,6 +125,8 @@ std::string results_json(const Results& r, const std::map<std::string, std::stri
       e["MOTSA"] = c.motsa;
       e["sMOTSA"] = c.smotsa;
       e["MOTSP"] = c.motsp;
+      e["LSTQ_S_assoc"] = c.lstq_assoc;
+      e["LSTQ_gt_tubes"] = c.lstq_tubes;
     }
     classes.push_back(e);
   }
@@ -131,7 +139,8 @@ std::string results_json(const Results& r, const std::map<std::string, std::stri
                   {"ids", o.ids_mode == IdsMode::kLastMatched ? "last-matched" : "consecutive"},
                   {"absent_as_zero", o.absent_as_zero},
                   {"vpq_k", o.vpq_k},
-                  {"vpq_stride", o.vpq_stride}};
+                  {"vpq_stride", o.vpq_stride},
+                  {"lstq_min_points", o.lstq_min_points}};
   nlohmann::json inf = nlohmann::json::object();
   for (const auto& [k, v] : info) inf[k] = v;
   j["info"] = inf;
