@@ -4,7 +4,7 @@ import os
 import sys
 import time
 
-from .config import BACKBONE_VARIANTS, CLASS_SETS, ExportError, ModelConfig, parse_size
+from .config import BACKBONE_VARIANTS, CLASS_SETS, ExportError, ModelConfig, parse_floats, parse_size
 
 
 def add_model_args(p):
@@ -25,6 +25,10 @@ def add_model_args(p):
                    help="post-op default written to the metadata: " + ", ".join(POSTOP_KEYS))
     p.add_argument("--random-seed", type=int, default=0, help="seed of the random weights (0)")
     p.add_argument("--weights", help="a state dict / EfficientPS checkpoint to load (.pt)")
+    p.add_argument("--anchor-sizes", help="RPN anchor sizes P4,P8,P16,P32 (default: the modality's: camera "
+                                          "32,64,128,256; LiDAR 16,32,64,128); as the model was trained with")
+    p.add_argument("--anchor-ratios", help="RPN anchor h/w ratios (default: camera 0.5,1,2; LiDAR "
+                                           "0.125,0.25,0.5,1,2); as the model was trained with")
 
 
 POSTOP_KEYS = {"u_s": float, "u_p": float, "u_a": int, "n_t": int, "distance_gate": float,
@@ -49,9 +53,11 @@ def config_from_args(a):
     extra = postop_overrides(getattr(a, "param", []))
     extra.setdefault("u_a", a.u_a)
     extra.setdefault("distance_gate", a.distance_gate)
+    sizes = parse_floats(getattr(a, "anchor_sizes", None), "--anchor-sizes")
+    ratios = parse_floats(getattr(a, "anchor_ratios", None), "--anchor-ratios")
     return ModelConfig(arch=a.arch, classes=a.classes, in_channels=a.in_channels, num_stuff=a.num_stuff,
                        num_thing=a.num_thing, input_h=h, input_w=w, max_det=a.max_det, fpn_conv=a.fpn_conv,
-                       box_score_thresh=a.score_thresh, **extra)
+                       box_score_thresh=a.score_thresh, anchor_sizes=sizes, anchor_ratios=ratios, **extra)
 
 
 def main(argv=None):

@@ -109,6 +109,16 @@ LIDAR_STD = [12.32, 11.47, 6.91, 0.86, 0.16]
 LIDAR_FOV_UP_DEG = 3.0  # HDL-64 (SemanticKITTI)
 LIDAR_FOV_DOWN_DEG = -25.0
 
+# RPN anchors per modality: one size (sqrt(area), px) per FPN level P4..P32 and the h/w ratios at every level
+# (torchvision AnchorGenerator). Camera: the paper's. LiDAR range images (64x2048, 0.44 deg a row against 0.18
+# deg a column) squash objects vertically by 2.5x: cars are 0.14 (side) .. 0.35 (rear) h/w at any distance,
+# pedestrians ~1..2, cyclists ~0.5..1; sqrt(area) ~10 (far pedestrian) .. ~110 (a car at 5 m); see
+# docs/training.md ("LiDAR anchors").
+ANCHOR_DEFAULTS = {
+    "camera": ((32, 64, 128, 256), (0.5, 1.0, 2.0)),
+    "lidar": ((16, 32, 64, 128), (0.125, 0.25, 0.5, 1.0, 2.0)),
+}
+
 # Per class set: classes, modality, channels, mean, std, u_a at the native size, native (H, W).
 # u_a: MOPT paper, 375 for VKITTI2 and 32 for SemanticKITTI; 2048 for Cityscapes (EfficientPS).
 CLASS_SETS = {
@@ -130,6 +140,16 @@ def parse_size(text: str) -> Tuple[int, int]:
     if h < 32 or w < 32:
         raise ExportError(f"input size '{text}': both sides must be at least 32")
     return h, w
+
+
+def parse_floats(text: Optional[str], what: str):
+    """'16,32,64,128' -> (16.0, 32.0, 64.0, 128.0); None stays None."""
+    if text is None:
+        return None
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ExportError(f"{what} '{text}': expected comma-separated numbers") from None
 
 
 def pad32(v: int) -> int:
@@ -168,6 +188,9 @@ class ModelConfig:
     box_iou_weight: float = 0.0
     overlap_thr: float = 0.5
     mask_logit_scale: float = 4.0
+    # RPN anchors (None: ANCHOR_DEFAULTS of the class set's modality); one size per FPN level, ratio = h/w.
+    anchor_sizes: Optional[Tuple[float, ...]] = None
+    anchor_ratios: Optional[Tuple[float, ...]] = None
 
     def __post_init__(self):
         if self.arch not in BACKBONE_VARIANTS:
@@ -202,6 +225,17 @@ class ModelConfig:
             self.box_fc = 64 if tiny else 1024
         if self.track_hidden is None:
             self.track_hidden = 32 if tiny else 128
+        modality = "lidar" if self.in_channels == 5 else "camera"
+        if self.anchor_sizes is None:
+            self.anchor_sizes = ANCHOR_DEFAULTS[modality][0]
+        if self.anchor_ratios is None:
+            self.anchor_ratios = ANCHOR_DEFAULTS[modality][1]
+        self.anchor_sizes = tuple(float(v) if float(v) != int(v) else int(v) for v in self.anchor_sizes)
+        self.anchor_ratios = tuple(float(v) for v in self.anchor_ratios)
+        if len(self.anchor_sizes) != 4 or any(v <= 0 for v in self.anchor_sizes):
+            raise ExportError(f"anchor sizes {self.anchor_sizes}: expected 4 positive sizes (P4, P8, P16, P32)")
+        if not self.anchor_ratios or any(not (v > 0 and math.isfinite(v)) for v in self.anchor_ratios):
+            raise ExportError(f"anchor ratios {self.anchor_ratios}: expected one or more positive h/w ratios")
         if self.u_a is None:
             nh, nw = cs["native"]
             scale = min(1.0, (self.input_h * self.input_w) / float(nh * nw))

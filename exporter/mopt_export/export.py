@@ -342,7 +342,7 @@ def _rpn(e, m, path, p):
     boxes = g.act("rpn.proposals", [mp, 4], variable_dim=0)
     scores = g.act("rpn.scores", [mp], variable_dim=0)
     g.node("AnchorProposals", "rpn.proposals", objs + dels, [boxes, scores], strides=list(M.STRIDES),
-           anchor_sizes=[float(a) for a in M.ANCHOR_SIZES], ratios=list(M.ANCHOR_RATIOS),
+           anchor_sizes=[float(a) for a in cfg.anchor_sizes], ratios=[float(r) for r in cfg.anchor_ratios],
            pre_nms_top_k=cfg.rpn_pre_nms_top_n, post_nms_top_k=cfg.rpn_post_nms_top_n, max_proposals=mp,
            nms_iou=cfg.rpn_nms, nms_strict=True, delta_clamp=DELTA_CLAMP, convention="Aligned",
            image_h=cfg.input_h, image_w=cfg.input_w)

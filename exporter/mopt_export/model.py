@@ -26,6 +26,7 @@ LEAKY = 0.01
 BACKBONE_EPS = 1e-3
 HEAD_EPS = 1e-5
 STRIDES = (4, 8, 16, 32)
+# The camera defaults (config.ANCHOR_DEFAULTS); a model uses cfg.anchor_sizes / cfg.anchor_ratios.
 ANCHOR_SIZES = (32, 64, 128, 256)
 ANCHOR_RATIOS = (0.5, 1.0, 2.0)
 BOX_WEIGHTS = (10.0, 10.0, 5.0, 5.0)
@@ -403,7 +404,7 @@ class PanopticTrackNet(nn.Module):
         self.backbone = EfficientNetBackbone(cfg.arch, cfg.in_channels)
         self.neck = TwoWayFPN(self.backbone.out_channels, ch, cfg.fpn_conv)
         self.semantic_head = SemanticHead(ch, cfg.semantic_channels, cfg.num_classes)
-        self.rpn_head = RPNHead(ch, len(ANCHOR_RATIOS))
+        self.rpn_head = RPNHead(ch, len(cfg.anchor_ratios))
         self.bbox_roi = MultiLevelRoIAlign(7)
         self.mask_roi = MultiLevelRoIAlign(14)
         self.bbox_head = BoxHead(ch, cfg.box_fc, nt + 1)
@@ -411,7 +412,8 @@ class PanopticTrackNet(nn.Module):
         self.track_head = TrackHead(ch, cfg.track_hidden, cfg.embed_dim, nt)
         # torchvision's proposal and detection procedures, used as the definition the runtime matches.
         # Held outside the module tree so they add no state-dict entries.
-        anchors = AnchorGenerator(tuple((s,) for s in ANCHOR_SIZES), (ANCHOR_RATIOS,) * len(ANCHOR_SIZES))
+        anchors = AnchorGenerator(tuple((s,) for s in cfg.anchor_sizes),
+                                  (tuple(cfg.anchor_ratios),) * len(cfg.anchor_sizes))
         self._tv = SimpleNamespace(
             rpn=RegionProposalNetwork(anchors, self.rpn_head, 0.7, 0.3, 256, 0.5,
                                       dict(training=cfg.rpn_pre_nms_top_n, testing=cfg.rpn_pre_nms_top_n),

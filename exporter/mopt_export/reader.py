@@ -88,8 +88,12 @@ def read_graph(path_or_bytes):
     inputs = []
     for i in range(g.InputsLength()):
         gi = g.Inputs(i)
+        pr = gi.Projection()
+        projection = None if pr is None else dict(height=pr.Height(), width=pr.Width(),
+                                                  fov_up_deg=pr.FovUpDeg(), fov_down_deg=pr.FovDownDeg())
         inputs.append(dict(tensor=gi.Tensor(), channel_order=gi.ChannelOrder(), mean=gi.MeanAsNumpy().tolist(),
-                           std=gi.StdAsNumpy().tolist(), image_h=gi.ImageH(), image_w=gi.ImageW()))
+                           std=gi.StdAsNumpy().tolist(), image_h=gi.ImageH(), image_w=gi.ImageW(),
+                           projection=projection))
     classes = []
     for i in range(g.ClassesLength()):
         c = g.Classes(i)

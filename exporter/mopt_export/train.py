@@ -1,8 +1,11 @@
-"""Train PanopticTrackNet on Virtual KITTI 2-layout sequences (e.g. `mopt synth` output), on the CPU.
+"""Train PanopticTrackNet on Virtual KITTI 2-layout sequences (e.g. `mopt synth` output), or on SemanticKITTI-
+layout LiDAR sequences (`--classes semantickitti`: 5-channel range images, lidar_data.py), on the CPU.
 
     cd exporter
     /usr/bin/python3 -m mopt_export.train --data /tmp/synth/train --arch tiny --input 188x624 \
         --steps 900 --seed 0 --out /tmp/ptn_train
+    /usr/bin/python3 -m mopt_export.train --data /tmp/lidar/train --classes semantickitti --input 64x2048 \
+        --crop-w 512 --arch tiny --steps 900 --seed 0 --out /tmp/ptn_lidar
 
 Losses (MOPT paper, section III; L = L_semantic + L_instance + L_track):
 * semantic: weighted per-pixel log loss, as loss max-pooling over the worst 25 % of the pixels of each image;
@@ -40,8 +43,9 @@ import torch.nn as nn
 from torchvision.models.detection.image_list import ImageList
 from torchvision.models.detection.roi_heads import RoIHeads, project_masks_on_boxes
 
-from .config import ExportError, ModelConfig, parse_size
+from .config import ExportError, ModelConfig, parse_floats, parse_size
 from .data import MiniSequenceSampler, load_scenes, make_batch
+from .lidar_data import LidarScene, LidarSampler, load_lidar_scenes, make_lidar_batch
 from .losses import balanced_class_weights, batch_hard_triplet_loss, semantic_loss
 from .model import BOX_WEIGHTS, STRIDES, InPlaceABN, build_model
 
@@ -88,10 +92,11 @@ class TrainingGraph:
         self.roi_heads.train(mode)
 
     def losses(self, images, semantic, targets):
-        """images [T, 3, H_pad, W_pad]; semantic [T, H, W]; targets: per frame dict(boxes, labels, masks,
-        track_ids). Returns a dict of scalar losses."""
-        model, cfg = self.model, self.model.cfg
-        size = (cfg.input_h, cfg.input_w)
+        """images [T, C, H_pad, W_pad]; semantic [T, H, W]; targets: per frame dict(boxes, labels, masks,
+        track_ids). Returns a dict of scalar losses. The unpadded size is the targets' (H, W): the model's input
+        size, or a crop of it (the network is fully convolutional)."""
+        model = self.model
+        size = tuple(int(v) for v in semantic.shape[-2:])
         out = model.dense(images, size)
         feats = OrderedDict((f"p{s}", out[f"fpn.p{s}"]) for s in STRIDES)
         losses = {"sem": semantic_loss(out["semantic_logits"], semantic, class_weights=self.class_weights)}
@@ -201,10 +206,18 @@ def save_atomic(obj, path):
     os.replace(tmp, path)
 
 
+def batch_for(scene, start, cfg, aug=False, photo=None, crop_w=0):
+    """A training mini-sequence of t_w frames: camera scenes (aug = horizontal flip, photo) or LiDAR scenes
+    (aug = the crop's column offset, crop_w its width, 0 = the full width)."""
+    if isinstance(scene, LidarScene):
+        return make_lidar_batch(scene, start, T_W, int(aug), crop_w or None)
+    return make_batch(scene, start, T_W, cfg, bool(aug), photo)
+
+
 @torch.no_grad()
 def calibrate_bn(graph, scenes, cfg, batches):
     """Exact averages of the batch statistics over `batches` deterministic mini-sequences (first, middle and
-    last t_w frames of every scene, no flip), with the final weights."""
+    last t_w frames of every scene, no flip, LiDAR at the full width), with the final weights."""
     bns = [m for m in graph.model.modules() if isinstance(m, InPlaceABN)]
     old = [m.momentum for m in bns]
     for m in bns:
@@ -219,7 +232,7 @@ def calibrate_bn(graph, scenes, cfg, batches):
     for k, (s, st) in enumerate(starts):
         for m in bns:
             m.momentum = 1.0 / (k + 1)  # cumulative average
-        images, sem, targets = make_batch(s, st, T_W, cfg, False)
+        images, sem, targets = batch_for(s, st, cfg)
         graph.losses(images, sem, targets)
     for m, mo in zip(bns, old):
         m.momentum = mo
@@ -229,11 +242,20 @@ def calibrate_bn(graph, scenes, cfg, batches):
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python3 -m mopt_export.train", description=__doc__.split("\n")[0])
-    p.add_argument("--data", required=True, help="training data: folder of <scene>/<variation> (VKITTI2 layout)")
+    p.add_argument("--data", required=True,
+                   help="training data: folder of <scene>/<variation> (VKITTI2 layout); with --classes "
+                        "semantickitti a SemanticKITTI root (sequences/NN/velodyne, labels) or one sequence")
     p.add_argument("--out", required=True, help="output folder: checkpoint.pt, weights.pt, train_log.jsonl")
     p.add_argument("--arch", default="tiny")
     p.add_argument("--classes", default="vkitti2")
-    p.add_argument("--input", default="188x624", help="unpadded input HxW = the frames' size (188x624)")
+    p.add_argument("--input", default="188x624",
+                   help="unpadded input HxW = the frames' size (188x624); LiDAR: the range image (64x2048)")
+    p.add_argument("--crop-w", type=int, default=0,
+                   help="LiDAR: train on random crops of this many columns, one offset per mini-sequence "
+                        "(0: the full width)")
+    p.add_argument("--anchor-sizes", help="RPN anchor sizes P4,P8,P16,P32 (default: the modality's, "
+                                          "config.ANCHOR_DEFAULTS); pass the same to the export")
+    p.add_argument("--anchor-ratios", help="RPN anchor h/w ratios, comma-separated (default: the modality's)")
     p.add_argument("--steps", type=int, default=900, help="optimiser steps, one mini-sequence each (900)")
     p.add_argument("--lr", type=float, default=2e-3)
     p.add_argument("--weight-decay", type=float, default=1e-4)
@@ -280,18 +302,28 @@ def run(a):
     torch.set_num_threads(a.threads)
     keep_freed_memory()
     h, w = parse_size(a.input)
-    cfg = ModelConfig(arch=a.arch, classes=a.classes, input_h=h, input_w=w)
+    cfg = ModelConfig(arch=a.arch, classes=a.classes, input_h=h, input_w=w,
+                      anchor_sizes=parse_floats(a.anchor_sizes, "--anchor-sizes"),
+                      anchor_ratios=parse_floats(a.anchor_ratios, "--anchor-ratios"))
+    lidar = cfg.modality == "lidar"
     if a.steps < 1:
         raise ExportError("--steps must be >= 1")
+    if a.crop_w and not lidar:
+        raise ExportError("--crop-w is for LiDAR range images (--classes semantickitti)")
     os.makedirs(a.out, exist_ok=True)
     t0 = time.time()
-    scenes = load_scenes(a.data, cfg)
-    for s in scenes:
-        if tuple(s.images[0].shape[1:]) != (h, w):
-            raise ExportError(f"'{s.root}': frames are {s.images[0].shape[2]}x{s.images[0].shape[1]}, "
-                              f"--input {a.input} expects {w}x{h}")
+    if lidar:
+        scenes = load_lidar_scenes(a.data, cfg)
+    else:
+        scenes = load_scenes(a.data, cfg)
+        for s in scenes:
+            if tuple(s.images[0].shape[1:]) != (h, w):
+                raise ExportError(f"'{s.root}': frames are {s.images[0].shape[2]}x{s.images[0].shape[1]}, "
+                                  f"--input {a.input} expects {w}x{h}")
     print(f"train: {len(scenes)} scenes, {sum(len(s) for s in scenes)} frames loaded in "
-          f"{time.time() - t0:.1f} s", file=sys.stderr)
+          f"{time.time() - t0:.1f} s; anchors {cfg.anchor_sizes} x {cfg.anchor_ratios}", file=sys.stderr)
+    with open(os.path.join(a.out, "model_config.json"), "w") as f:
+        json.dump(cfg.to_dict(), f, indent=1)
 
     torch.manual_seed(a.seed)
     model = build_model(cfg, a.seed)
@@ -311,7 +343,12 @@ def run(a):
         (no_decay if prm.dim() == 1 else decay).append(prm)
     opt = torch.optim.AdamW([dict(params=decay, weight_decay=a.weight_decay),
                              dict(params=no_decay, weight_decay=0.0)], lr=a.lr)
-    sampler = MiniSequenceSampler(scenes, T_W, a.seed, photo=a.photometric)
+    if lidar:
+        if a.photometric:
+            raise ExportError("--photometric is for camera images")
+        sampler = LidarSampler(scenes, T_W, a.seed, a.crop_w)
+    else:
+        sampler = MiniSequenceSampler(scenes, T_W, a.seed, photo=a.photometric)
     start = 0
     ckpt_path = os.path.join(a.out, "checkpoint.pt")
     if a.resume:
@@ -333,8 +370,13 @@ def run(a):
         lr = lr_at(step, a.steps, a.lr, a.warmup)
         for g in opt.param_groups:
             g["lr"] = lr
-        scene, st, flip, photo = sampler.next()
-        images, sem, targets = make_batch(scene, st, T_W, cfg, flip, photo)
+        if lidar:
+            scene, st, aug = sampler.next()
+            photo, batch_info = None, dict(crop_x=aug)
+        else:
+            scene, st, aug, photo = sampler.next()
+            batch_info = dict(flip=aug)
+        images, sem, targets = batch_for(scene, st, cfg, aug, photo, a.crop_w)
         losses = graph.losses(images, sem, targets)
         total = sum(losses.values())
         if not torch.isfinite(total):
@@ -348,8 +390,8 @@ def run(a):
         for k, v in vals.items():  # running mean for the bar
             avg[k] = v if k not in avg else 0.9 * avg[k] + 0.1 * v
         bar.update(step, avg, lr)
-        log.write(json.dumps(dict(step=step, lr=lr, scene=os.path.basename(os.path.dirname(scene.root)),
-                                  start=st, flip=flip, **vals)) + "\n")
+        scene_name = os.path.basename(scene.root if lidar else os.path.dirname(scene.root))
+        log.write(json.dumps(dict(step=step, lr=lr, scene=scene_name, start=st, **batch_info, **vals)) + "\n")
         done = step + 1
         if done % a.ckpt_every == 0 or done == a.steps:
             log.flush()

@@ -5,6 +5,10 @@ them and on each scene alone (for the ID switches per sequence).
     /usr/bin/python3 -m mopt_export.train_eval --mopt ../build/mopt --model ../graphs/models/ptn_tiny_vkitti2.mopt \
         --data /tmp/synth/heldout --out /tmp/ptn_eval [--param distance_gate=4 ...]
 
+LiDAR (SemanticKITTI layout: DATA/sequences/NN or NN/ with velodyne/ and labels/) is detected from the data and
+runs the same commands with a sequence folder as --input/--gt (the C++ `mopt run`/`mopt eval` on LiDAR
+sequences is still being written; the command lines here may need its final flags).
+
 Prints one JSON summary (sPTQ, PTQ, PQ, PQ_Th, PQ_St, mIoU, IDS per sequence, ...) and writes it to
 OUT/summary.json.
 """
@@ -16,6 +20,7 @@ import sys
 
 from .config import ExportError
 from .data import find_scenes
+from .lidar_data import find_sequences
 
 
 def _run(cmd):
@@ -32,23 +37,42 @@ def _pick(j):
                 TP_Th=th["TP"], FP_Th=th["FP"], FN_Th=th["FN"], frames=j["frames"], sequences=j["sequences"])
 
 
+def find_eval_sequences(root):
+    """(modality, sequence folders): Virtual KITTI 2 <scene>/<variation> folders, else SemanticKITTI sequences."""
+    try:
+        return "camera", find_scenes(root)
+    except ExportError as cam_err:
+        try:
+            return "lidar", find_sequences(root)
+        except ExportError:
+            raise ExportError(f"{cam_err}; nor SemanticKITTI sequences (sequences/NN/velodyne)") from None
+
+
 def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding"):
     root = os.path.abspath(data)
     pred_root = os.path.join(out, "pred")
-    scenes = find_scenes(root)
-    for scene in scenes:
+    modality, scenes = find_eval_sequences(root)
+
+    def rel_of(scene):  # DATA may itself be one LiDAR sequence
         rel = os.path.relpath(scene, root)
-        cmd = [mopt, "run", model, "--input", scene, "--output", os.path.join(pred_root, rel), "--threads",
-               str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay", "--no-segments"]
+        return os.path.basename(scene) if rel == "." else rel
+
+    for scene in scenes:
+        cmd = [mopt, "run", model, "--input", scene, "--output", os.path.join(pred_root, rel_of(scene)),
+               "--threads", str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay"]
+        if modality == "camera":
+            cmd.append("--no-segments")
         for p in params:
             cmd += ["--param", p]
         _run(cmd)
     js = os.path.join(out, "eval_all.json")
-    _run([mopt, "eval", "--gt", root, "--pred", pred_root, "--json", js, "--threads", str(threads), "--quiet"])
+    single = len(scenes) == 1 and os.path.relpath(scenes[0], root) == "."
+    all_pred = os.path.join(pred_root, rel_of(root)) if single else pred_root
+    _run([mopt, "eval", "--gt", root, "--pred", all_pred, "--json", js, "--threads", str(threads), "--quiet"])
     summary = _pick(json.load(open(js)))
     per_seq = {}
     for scene in scenes:
-        rel = os.path.relpath(scene, root)
+        rel = rel_of(scene)
         jsn = os.path.join(out, "eval_" + rel.replace(os.sep, "_") + ".json")
         _run([mopt, "eval", "--gt", scene, "--pred", os.path.join(pred_root, rel), "--json", jsn, "--threads",
               str(threads), "--quiet"])
@@ -58,6 +82,7 @@ def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding"):
     summary["per_sequence"] = per_seq
     summary["params"] = list(params)
     summary["tracker"] = tracker
+    summary["modality"] = modality
     return summary
 
 
@@ -65,7 +90,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(prog="python3 -m mopt_export.train_eval", description=__doc__.split("\n")[0])
     p.add_argument("--mopt", required=True, help="the built mopt program")
     p.add_argument("--model", required=True, help="graph (.mopt)")
-    p.add_argument("--data", required=True, help="held-out scenes (Virtual KITTI 2 layout)")
+    p.add_argument("--data", required=True, help="held-out scenes (Virtual KITTI 2 layout) or LiDAR sequences "
+                                                "(SemanticKITTI layout)")
     p.add_argument("--out", required=True, help="work folder (predictions, eval JSON)")
     p.add_argument("--param", action="append", default=[], help="post-op override key=value for mopt run")
     p.add_argument("--threads", type=int, default=1)

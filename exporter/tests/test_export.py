@@ -213,6 +213,28 @@ def test_lidar_class_set():
     assert g["params"]["u_a"] == 32 * 64 * 256 // (64 * 2048)
 
 
+def test_lidar_projection_knn_and_anchors_read_back(tiny_graph):
+    """A 64x2048 LiDAR graph carries the range projection (format 2), the kNN parameters and the LiDAR anchors;
+    a camera graph has no projection and the camera anchors."""
+    cfg = ModelConfig(arch="tiny", classes="semantickitti", input_h=64, input_w=2048)
+    path = _tmp("l2048.mopt")
+    export_graph(M.build_model(cfg), path)
+    g = read_graph(path)
+    assert g["format_version"] == 2
+    assert g["inputs"][0]["projection"] == dict(height=64, width=2048, fov_up_deg=3.0, fov_down_deg=-25.0)
+    p = g["params"]
+    assert (p["knn_k"], p["knn_window"], p["knn_sigma"], p["knn_cutoff"]) == (5, 5, 1.0, 1.0)
+    assert g["param_keys"] == sorted(g["param_keys"])
+    ap = [n for n in g["nodes"] if n["op"] == "AnchorProposals"][0]["attrs"]
+    assert ap["anchor_sizes"] == [16.0, 32.0, 64.0, 128.0] and ap["ratios"] == [0.125, 0.25, 0.5, 1.0, 2.0]
+    t = {x["name"]: x for x in g["tensors"]}
+    assert t["rpn.objectness_p4"]["shape"] == [1, 16, 512, 5] and t["rpn.deltas_p32"]["shape"] == [1, 2, 64, 20]
+    _, _, cam = tiny_graph
+    assert cam["inputs"][0]["projection"] is None and "knn_k" not in cam["params"]
+    ap = [n for n in cam["nodes"] if n["op"] == "AnchorProposals"][0]["attrs"]
+    assert ap["anchor_sizes"] == [32.0, 64.0, 128.0, 256.0] and ap["ratios"] == [0.5, 1.0, 2.0]
+
+
 def test_onnx_dense_part():
     onnx = pytest.importorskip("onnx")
     from mopt_export.onnx_export import export_onnx, output_names
