@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -31,13 +32,37 @@ void knn_labels(const float* range_image, const int32_t* labels, int height, int
     }
     const int row = px / width, col = px % width;
     const float ri = point_range[i];
-    // The k smallest (distance, window index) so far, ascending; a later equal distance goes
-    // after the earlier ones, which is the reference's (distance, index) order.
-    float best_d[kMaxWindow * kMaxWindow];
-    int32_t best_label[kMaxWindow * kMaxWindow];
-    int kept = 0;
-    float nearest_d = inf;  // nearest non-void neighbour, for the no-vote fallback
-    int32_t nearest_label = -1;
+    // Inside a segment every neighbour with a return has the same label: whichever of them vote,
+    // or the nearest if none does, it is that label. Most points end here, on a branch-free
+    // min/max of the labels, without the ranking (whose data-dependent branches cost the most).
+    int cols[kMaxWindow];
+    for (int dx = -h; dx <= h; ++dx) {
+      const int c = col + dx;
+      cols[dx + h] = c < 0 ? c + width : (c >= width ? c - width : c);
+    }
+    const int r0 = std::max(0, row - h), r1 = std::min(height - 1, row + h);
+    uint32_t lo = 0xFFFFFFFFu;  // void (-1) as unsigned never lowers it
+    int32_t hi = -1;
+    for (int r = r0; r <= r1; ++r) {
+      const float* rr = range_image + static_cast<int64_t>(r) * width;
+      const int32_t* ll = labels + static_cast<int64_t>(r) * width;
+      for (int x = 0; x < p.window; ++x) {
+        const int32_t label = rr[cols[x]] > 0 ? ll[cols[x]] : -1;
+        lo = std::min(lo, static_cast<uint32_t>(label));
+        hi = std::max(hi, label);
+      }
+    }
+    if (hi < 0 || static_cast<int32_t>(lo) == hi) {
+      point_label[i] = hi;
+      continue;
+    }
+    // Keys (distance bits << 8 | window index): distances are >= 0, so their bits order as the
+    // floats do, and equal distances fall back to the window index, the reference's order. The
+    // k smallest are taken by k branch-free minimum passes.
+    const int size = p.window * p.window;
+    uint64_t key[kMaxWindow * kMaxWindow];
+    int32_t lab[kMaxWindow * kMaxWindow];
+    uint64_t nearest = ~uint64_t{0};  // nearest neighbour with a label, for the no-vote fallback
     for (int dy = -h; dy <= h; ++dy) {
       const int r = row + dy;
       const bool inside = r >= 0 && r < height;
@@ -46,24 +71,32 @@ void knn_labels(const float* range_image, const int32_t* labels, int height, int
         float d = inf;
         int32_t label = -1;
         if (inside) {
-          int c = col + dx;
-          c = c < 0 ? c + width : (c >= width ? c - width : c);
-          const float rn = range_image[r * width + c];
-          label = labels[r * width + c];
-          if (rn > 0) d = std::fabs(rn - ri) * w[j];
+          const float rn = range_image[r * width + cols[dx + h]];
+          if (rn > 0) {
+            d = std::fabs(rn - ri) * w[j];
+            label = labels[r * width + cols[dx + h]];
+          }
         }
-        if (label >= 0 && d < nearest_d) nearest_d = d, nearest_label = label;
-        if (kept == k && !(d < best_d[k - 1])) continue;
-        int pos = kept < k ? kept++ : k - 1;
-        while (pos > 0 && d < best_d[pos - 1]) {
-          best_d[pos] = best_d[pos - 1];
-          best_label[pos] = best_label[pos - 1];
-          --pos;
-        }
-        best_d[pos] = d;
-        best_label[pos] = label;
+        uint32_t bits;
+        std::memcpy(&bits, &d, 4);
+        key[j] = (uint64_t{bits} << 8) | static_cast<uint64_t>(j);
+        lab[j] = label;
+        if (label >= 0) nearest = std::min(nearest, key[j]);
       }
     }
+    float best_d[kMaxWindow * kMaxWindow];
+    int32_t best_label[kMaxWindow * kMaxWindow];
+    for (int a = 0; a < k; ++a) {
+      uint64_t m = key[0];
+      for (int j = 1; j < size; ++j) m = std::min(m, key[j]);
+      const int j = static_cast<int>(m & 0xFF);
+      const uint32_t bits = static_cast<uint32_t>(m >> 8);
+      std::memcpy(&best_d[a], &bits, 4);
+      best_label[a] = lab[j];
+      key[j] = ~uint64_t{0};
+    }
+    const int kept = k;
+    const int32_t nearest_label = nearest == ~uint64_t{0} ? -1 : lab[nearest & 0xFF];
     int32_t best = -1;
     int best_count = 0;
     for (int a = 0; a < kept; ++a) {
