@@ -249,3 +249,23 @@ TEST_CASE("synth lidar: mopt synth --lidar writes a dataset and rejects camera o
   CHECK(r.code != 0);
   CHECK(r.out.find("--png") != std::string::npos);
 }
+
+TEST_CASE("synth lidar: traffic has every thing class, moving and parked, and turning vehicles",
+          "[synth]") {
+  std::set<int> moving, still;
+  int turning = 0;
+  for (int s = 0; s < 4; ++s) {
+    LidarSequence seq(options(0, 50), s);
+    std::set<int> ids;
+    for (const LidarThing& t : seq.things()) {
+      CHECK(ids.insert(t.instance_id).second);  // unique in the sequence
+      CHECK(t.instance_id >= 1);
+      (t.speed > 0 ? moving : still).insert(t.class_id);
+      turning += t.turning;
+    }
+  }
+  for (int c : {kLidarCar, kLidarTruck, kLidarPerson, kLidarBicyclist}) CHECK(moving.count(c) == 1);
+  CHECK(still.count(kLidarCar) == 1);     // parked
+  CHECK(still.count(kLidarPerson) == 1);  // waiting at a corner
+  CHECK(turning >= 1);
+}
