@@ -383,3 +383,40 @@ TEST_CASE("eval: LSTQ sums tubes over sequences and crowd points count in predic
   CHECK(r.lstq == Approx(0.866025).epsilon(1e-5));
   CHECK(r.aq == Approx(1.0));
 }
+
+TEST_CASE("point clouds: thing segments under min_points become void on both sides") {
+  // 1 x 10 scan, classes 0 road (stuff), 1 car, 2 van (things). GT: road 0..3, car track 1 on
+  // 4..8 (5 points), van track 2 on 9 (1 point). Prediction: road 0..3, car track 5 on 4..7 (4
+  // points), van track 6 on 8..9 (2 points).
+  const ClassSet three("three", {{0, "road", false, {}}, {1, "car", true, {}}, {2, "van", true, {}}});
+  auto frame = [](std::vector<int> cls, std::vector<int> trk) {
+    PanopticFrame f;
+    f.class_map.create(1, static_cast<int>(cls.size()), CV_8UC1);
+    f.track_map.create(1, static_cast<int>(cls.size()), CV_32SC1);
+    for (size_t i = 0; i < cls.size(); ++i) {
+      f.class_map.at<uint8_t>(0, static_cast<int>(i)) = static_cast<uint8_t>(cls[i]);
+      f.track_map.at<int32_t>(0, static_cast<int>(i)) = trk[i];
+    }
+    return f;
+  };
+  PanopticFrame gt = frame({0, 0, 0, 0, 1, 1, 1, 1, 1, 2}, {0, 0, 0, 0, 1, 1, 1, 1, 1, 2});
+  PanopticFrame pred = frame({0, 0, 0, 0, 1, 1, 1, 1, 2, 2}, {0, 0, 0, 0, 5, 5, 5, 5, 6, 6});
+  drop_small_things(gt, three, 2);
+  drop_small_things(pred, three, 2);
+  // The 1-point GT van is void now; the 2-point predicted van stays.
+  CHECK(gt.class_map.at<uint8_t>(0, 9) == mopt::kVoidClass);
+  CHECK(gt.track_map.at<int32_t>(0, 9) == 0);
+  CHECK(pred.class_map.at<uint8_t>(0, 9) == 2);
+  // Matching: car IoU 4/5 (TP); the predicted van lies half on the GT car (point 8) and half on
+  // GT void (point 9): not mostly on void, so it is an FP; road TP.
+  std::vector<ClassStats> stats(3);
+  match_segments(count_pairs(gt, pred, three, "f"), Options{}, stats, nullptr);
+  CHECK(stats[1].tp == 1);
+  CHECK(stats[1].iou_sum == Approx(0.8));
+  CHECK(stats[2].fp == 1);
+  CHECK(stats[2].fn == 0);
+  drop_small_things(pred, three, 3);  // now the 2-point van goes too: no FP at all
+  std::vector<ClassStats> stats3(3);
+  match_segments(count_pairs(gt, pred, three, "f"), Options{}, stats3, nullptr);
+  CHECK(stats3[2].fp == 0);
+}

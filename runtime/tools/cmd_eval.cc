@@ -22,7 +22,7 @@ namespace {
 struct EvalArgs {
   std::string gt, pred, gt_format, pred_format, classes, label_map, json;
   std::string missing = "error", ids = "last-matched";
-  int camera = 0, threads = 0, vpq_stride = 5, lstq_min_points = 30;
+  int camera = 0, threads = 0, vpq_stride = 5, lstq_min_points = 30, min_points = -1;
   double iou = 0.5;
   bool iou_inclusive = false, absent_as_zero = false, no_vpq = false, no_per_class = false;
   bool quiet = false;
@@ -44,12 +44,13 @@ std::string default_classes(Format f) {
 class Side {
  public:
   Side(Format f, std::string root, const ClassSet& classes, const LabelMap* label_map,
-       bool ground_truth)
+       bool ground_truth, int min_points)
       : f_(f),
         root_(std::move(root)),
         classes_(classes),
         label_map_(label_map),
-        ground_truth_(ground_truth) {}
+        ground_truth_(ground_truth),
+        min_points_(min_points) {}
 
   // Loads what a sequence needs once (colors.txt, txt files) before frames are read in parallel.
   void prepare(const FrameRef& r) {
@@ -73,8 +74,13 @@ class Side {
       case Format::kKittiMotsTxt:
         return txt_.at(r.path)->frame(r.frame, rows, cols);
       case Format::kSemanticKitti:
+      {
         // GT tracks become (class, instance): SemanticKITTI instance ids repeat across classes.
-        return read_semantickitti_label(r.path, *label_map_, ground_truth_ ? &classes_ : nullptr);
+        mopt::PanopticFrame f =
+            read_semantickitti_label(r.path, *label_map_, ground_truth_ ? &classes_ : nullptr);
+        if (min_points_ > 0) drop_small_things(f, classes_, min_points_);
+        return f;
+      }
     }
     throw mopt::Error("unreachable");
   }
@@ -85,6 +91,7 @@ class Side {
   const ClassSet& classes_;
   const LabelMap* label_map_;
   bool ground_truth_;
+  int min_points_;
   std::map<std::string, ColorMap> colors_;
   std::map<std::string, std::unique_ptr<KittiMotsTxt>> txt_;
 };
@@ -157,7 +164,12 @@ int run_eval(const EvalArgs& a) {
                    static_cast<long long>(pairing.unpaired_predictions));
   }
 
-  Side gside(gf, a.gt, classes, &label_map, true), pside(pf, a.pred, classes, &label_map, false);
+  // MOPT's SemanticKITTI evaluation leaves out thing segments of fewer than 50 points.
+  const int min_points = a.min_points >= 0 ? a.min_points : (gf == Format::kSemanticKitti ? 50 : 0);
+  if (min_points > 0 && gf != Format::kSemanticKitti)
+    throw mopt::Error("--min-points applies to SemanticKITTI point clouds only");
+  Side gside(gf, a.gt, classes, &label_map, true, min_points),
+      pside(pf, a.pred, classes, &label_map, false, min_points);
   Evaluator ev(classes, opt);
   const size_t n = pairing.pairs.size();
   const size_t batch = 32;
@@ -268,6 +280,10 @@ std::function<int()> setup_eval(CLI::App& app) {
   cmd->add_option("--lstq-min-points", a->lstq_min_points,
                   "LSTQ: a GT instance counts in a scan only with more than this many points "
                   "there (default 30, 4D-PLS Panoptic4DEval; its evaluate_4dpanoptic.py uses 50)");
+  cmd->add_option("--min-points", a->min_points,
+                  "point clouds: thing segments (GT and predicted) of fewer points in a scan "
+                  "become void before matching (default 50, MOPT's SemanticKITTI evaluation; 0: "
+                  "keep all)");
   cmd->add_flag("--no-vpq", a->no_vpq, "skip VPQ (it keeps per-frame pair counts in memory)");
   cmd->add_option("--json", a->json, "write every number (fractions, not percent) to this file");
   cmd->add_flag("--no-per-class", a->no_per_class, "print only the summary table");

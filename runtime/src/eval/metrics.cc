@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <unordered_set>
 
 #include "mopt/error.h"
@@ -105,6 +106,25 @@ std::vector<PairCount> count_pairs(const PanopticFrame& gt, const PanopticFrame&
     return pair_key(l.gt, l.pred) < pair_key(r.gt, r.pred);
   });
   return out;
+}
+
+void drop_small_things(PanopticFrame& f, const ClassSet& classes, int min_points) {
+  std::map<std::pair<int, int32_t>, int64_t> count;
+  for (int y = 0; y < f.class_map.rows; ++y) {
+    const uint8_t* c = f.class_map.ptr<uint8_t>(y);
+    const int32_t* t = f.track_map.ptr<int32_t>(y);
+    for (int x = 0; x < f.class_map.cols; ++x)
+      if (c[x] != kVoidClass && c[x] < classes.size() && classes.is_thing(c[x]))
+        ++count[{c[x], t[x]}];
+  }
+  for (int y = 0; y < f.class_map.rows; ++y) {
+    uint8_t* c = f.class_map.ptr<uint8_t>(y);
+    int32_t* t = f.track_map.ptr<int32_t>(y);
+    for (int x = 0; x < f.class_map.cols; ++x) {
+      if (c[x] == kVoidClass || c[x] >= classes.size() || !classes.is_thing(c[x])) continue;
+      if (count[{c[x], t[x]}] < min_points) c[x] = kVoidClass, t[x] = 0;
+    }
+  }
 }
 
 void match_segments(const std::vector<PairCount>& pairs, const Options& opt,

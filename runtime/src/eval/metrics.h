@@ -35,6 +35,10 @@ struct Options {
   int lstq_min_points = 30;
 };
 
+// Point clouds (MOPT's SemanticKITTI evaluation): thing segments (class, track) of fewer than
+// `min_points` points become void, so they are neither matched nor counted as FN or FP.
+void drop_small_things(PanopticFrame& frame, const ClassSet& classes, int min_points);
+
 // Per-frame pixel statistics: one entry per distinct (GT segment, predicted segment) pair.
 // A segment key packs (class << 24) | track; void is class 255.
 using SegKey = uint32_t;
