@@ -15,3 +15,6 @@ endif()
 
 add_executable(mopt_embed embed.cc)
 target_link_libraries(mopt_embed PRIVATE ${MOPT_LIB})
+
+add_executable(mopt_lidar lidar.cc)
+target_link_libraries(mopt_lidar PRIVATE ${MOPT_LIB})

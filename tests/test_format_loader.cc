@@ -96,6 +96,33 @@ TEST_CASE("a wrong format version is rejected") {
   CHECK_THAT(load_error(bytes), Catch::Contains("unsupported format version 99"));
 }
 
+TEST_CASE("a LiDAR graph keeps its range projection; version 1 files load with the defaults") {
+  GraphBuilder b;
+  const int x = b.input("image", {1, 32, 256, 5});
+  b.output(b.node("relu", ReluAttrs{}, {x}));
+  b.graph.info.modality = Modality::Lidar;
+  b.graph.info.inputs[0].channel_order = ChannelOrder::Lidar5;
+  b.graph.info.inputs[0].projection = {32, 256, 2.0f, -24.0f};
+  auto bytes = b.bytes();
+  auto model = Model::load_from_memory(bytes.data(), bytes.size(), "lidar.mopt");
+  const RangeProjectionInfo& p = model->info().inputs[0].projection;
+  CHECK(p.height == 32);
+  CHECK(p.width == 256);
+  CHECK(p.fov_up_deg == 2.0f);
+  CHECK(p.fov_down_deg == -24.0f);
+  // Format version 1 had no projection: the HDL-64 defaults.
+  bytes = b.bytes(1);
+  model = Model::load_from_memory(bytes.data(), bytes.size(), "v1.mopt");
+  const RangeProjectionInfo& d = model->info().inputs[0].projection;
+  CHECK(d.height == 64);
+  CHECK(d.width == 2048);
+  CHECK(d.fov_up_deg == 3.0f);
+  CHECK(d.fov_down_deg == -25.0f);
+  // A field of view upside down is refused.
+  b.graph.info.inputs[0].projection = {32, 256, -24.0f, 2.0f};
+  CHECK_THAT(load_error(b.bytes()), Catch::Contains("invalid range projection"));
+}
+
 TEST_CASE("an out-of-range tensor index names the node") {
   auto b = small_net();
   b.graph.nodes[1].inputs[0] = 999;

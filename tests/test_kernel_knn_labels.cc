@@ -79,7 +79,7 @@ TEST_CASE("kNN labels: hidden points, the cutoff, void pixels and the azimuth wr
   for (bool fast : {false, true}) CHECK(run(v, {2 * 8 + 3}, {10.0f}, p, fast)[0] == -1);
 }
 
-TEST_CASE("kNN labels: most votes win; a tie goes to the label whose nearest vote ranks first") {
+TEST_CASE("kNN labels: most votes win, a tie goes to the label whose nearest vote ranks first") {
   // 1 x 5 image, window 5 (rows above/below are outside), k 4: ranges chosen so the 4 nearest are
   // two of label 7 and two of label 3, label 3's best being the nearest.
   Image im(1, 5, 0.0f, -1);

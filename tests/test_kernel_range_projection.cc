@@ -104,7 +104,7 @@ TEST_CASE("range projection: hand-computed pixels, fov edges and the azimuth sea
   }
 }
 
-TEST_CASE("range projection: the closest point wins a pixel; at equal range the later index") {
+TEST_CASE("range projection: the closest point wins a pixel, at equal range the later index") {
   const std::vector<float> pts = {
       20, 0, 0, 0.1f,  // 0
       5,  0, 0, 0.2f,  // 1: closest of the pixel at row 6, col 1024

@@ -49,6 +49,11 @@ std::function<int()> setup(CLI::App& app) {
       std::printf("input: %s %s order=%s mean=%s std=%s image=%dx%d\n", in.name.c_str(),
                   mopt::shape_to_string(in.shape).c_str(), order_name(in.channel_order), floats(in.mean).c_str(),
                   floats(in.std).c_str(), in.image_h, in.image_w);
+    for (const auto& in : info.inputs)
+      if (in.channel_order == mopt::ChannelOrder::Lidar5)
+        std::printf("projection: %s range image %dx%d (HxW), fov %+g..%+g deg\n", in.name.c_str(),
+                    in.projection.height, in.projection.width, in.projection.fov_down_deg,
+                    in.projection.fov_up_deg);
     for (const auto& out : info.outputs)
       std::printf("output: %s %s%s%s\n", out.name.c_str(), mopt::dtype_name(out.dtype),
                   mopt::shape_to_string(out.shape).c_str(),
