@@ -52,6 +52,8 @@ set(MOPT_AVX512_FLAGS -mavx512f -mavx512bw -mavx512dq -mavx512vl -mavx2 -mfma -m
 set(MOPT_AVX2_FLAGS -mavx2 -mfma -mf16c)
 
 # Module libraries. Each links only what it needs, so a test of one module builds without the others.
+#   mopt_util:    atomic file writes, CRC-32 (runtime/src/util): below every other module, so that
+#                 mopt_core and mopt_io share one implementation without depending on each other
 #   mopt_core:    format, graph, exec, ops (runtime/src/{format,graph,exec,ops}) and kernels/
 #   mopt_io:      images, video, scans, datasets, synthetic data (runtime/src/io)
 #   mopt_postops: fusion and tracking (runtime/src/postops)
@@ -108,8 +110,10 @@ foreach(f ${MOPT_OP_FILES})
 endforeach()
 file(CONFIGURE OUTPUT ${MOPT_GEN_DIR}/ops_list.inc CONTENT "${MOPT_OPS_LIST}")
 
-mopt_module(mopt_core DIRS runtime/src/format runtime/src/graph runtime/src/exec runtime/src/ops kernels)
-mopt_module(mopt_io DIRS runtime/src/io)
+mopt_module(mopt_util DIRS runtime/src/util)
+mopt_module(mopt_core DIRS runtime/src/format runtime/src/graph runtime/src/exec runtime/src/ops kernels
+  DEPS mopt_util)
+mopt_module(mopt_io DIRS runtime/src/io DEPS mopt_util)
 mopt_module(mopt_postops DIRS runtime/src/postops)
 mopt_module(mopt_eval DIRS runtime/src/eval DEPS mopt_io)
 mopt_module(mopt_pipeline DIRS runtime/src/pipeline DEPS mopt_core mopt_io mopt_postops)
@@ -140,7 +144,7 @@ if(MOPT_BUILD_BENCHMARKS)
 endif()
 
 include(GNUInstallDirs)
-install(TARGETS mopt mopt_core mopt_io mopt_postops mopt_eval mopt_pipeline mopt_cli EXPORT moptTargets
+install(TARGETS mopt mopt_util mopt_core mopt_io mopt_postops mopt_eval mopt_pipeline mopt_cli EXPORT moptTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY runtime/include/mopt DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "graph_builder.h"
+#include "mopt_generated.h"
 
 using namespace mopt;
 using mopt::test::GraphBuilder;
@@ -71,6 +72,31 @@ TEST_CASE("inspect prints metadata, nodes, totals and the verification result") 
   CHECK_THAT(r.out, Catch::Contains("verification: OK"));
   auto raw = run("inspect --no-optimize " + path);
   CHECK_THAT(raw.out, Catch::Contains("BatchNorm"));
+  // The weight checksums: every buffer verified, with the time it took; or skipped on request.
+  CHECK_THAT(r.out, Catch::Contains("weights: 8 of 8 constant buffers CRC-32 verified") &&
+                        Catch::Contains(" ms"));
+  auto skip = run("inspect --no-verify-weights " + path);
+  CHECK(skip.code == 0);
+  CHECK_THAT(skip.out, Catch::Contains("checksums not verified (--no-verify-weights)"));
+}
+
+TEST_CASE("inspect and bench refuse a graph with a corrupted weight, naming the tensor") {
+  auto path = make_graph();
+  std::string bytes = slurp(path);
+  const auto* buf = fb::GetGraph(bytes.data())->buffers()->Get(0);
+  const size_t at =
+      static_cast<size_t>(buf->data()->data() - reinterpret_cast<const uint8_t*>(bytes.data()));
+  bytes[at + 3] = static_cast<char>(bytes[at + 3] ^ 0x10);
+  const std::string bad = dir() + "/flipped.mopt";
+  std::ofstream(bad, std::ios::binary) << bytes;
+  for (const std::string cmd : {"inspect ", "bench --runs 1 --min-secs 0 "}) {
+    auto r = run(cmd + bad);
+    INFO(cmd);
+    CHECK(r.code != 0);
+    CHECK_THAT(r.out, Catch::Contains("flipped.mopt") && Catch::Contains("checksum mismatch"));
+    auto ok = run(cmd + "--no-verify-weights " + bad);
+    CHECK(ok.code == 0);
+  }
 }
 
 TEST_CASE("inspect on a corrupt file exits non-zero with a message naming it") {

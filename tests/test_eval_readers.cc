@@ -231,6 +231,29 @@ TEST_CASE("readers: KITTI-MOTS PNG and txt") {
         }).find("bad3.txt:1: expected") != std::string::npos);
 }
 
+TEST_CASE("readers: hostile KITTI-MOTS sizes and image headers are refused before allocating") {
+  const fs::path d = scratch("hostile");
+  // 25 bytes that asked for a 10 GB class map and a 40 GB track map.
+  write_text(d / "huge.txt", "5 1001 1 100000 100000 0\n");
+  const std::string e = error_of([&] { read_kitti_mots_txt((d / "huge.txt").string()); });
+  CHECK_THAT(e, Catch::Contains("huge.txt:1") && Catch::Contains("100000x100000") &&
+                    Catch::Contains("limit"));
+  write_text(d / "zero.txt", "5 1001 1 0 7 0\n");
+  CHECK_THAT(error_of([&] { read_kitti_mots_txt((d / "zero.txt").string()); }),
+             Catch::Contains("zero.txt:1"));
+  // A label PNG whose header claims 100000 x 100000 (16-bit grey): refused by its header.
+  std::vector<unsigned char> v{137, 80,  78,  71,  13,  10,   26,   10,   0,   0, 0,    13,
+                               'I', 'H', 'D', 'R', 0,   1,    0x86, 0xA0, 0,   1, 0x86, 0xA0,
+                               16,  0,   0,   0,   0,   0,    0,    0,    0,   0, 0,    0,
+                               0,   'I', 'E', 'N', 'D', 0xAE, 0x42, 0x60, 0x82};
+  std::ofstream(d / "000001.png", std::ios::binary)
+      .write(reinterpret_cast<const char*>(v.data()), static_cast<std::streamsize>(v.size()));
+  CHECK_THAT(error_of([&] { read_mopt_png((d / "000001.png").string()); }),
+             Catch::Contains("000001.png") && Catch::Contains("limit"));
+  CHECK_THAT(error_of([&] { read_kitti_mots_png((d / "000001.png").string()); }),
+             Catch::Contains("000001.png") && Catch::Contains("limit"));
+}
+
 TEST_CASE("readers: SemanticKITTI .label and class maps") {
   const fs::path d = scratch("semkitti");
   const std::vector<uint32_t> labels = {(5u << 16) | 10u, 40u, 0u, (2u << 16) | 252u, 99u, 81u};

@@ -1,16 +1,20 @@
 // Loading: verification and semantic validation reject every kind of broken file with a message that names
 // the file, node or tensor.
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
 #include <cstring>
 #include <fstream>
+#include <iterator>
 #include <random>
 
+#include "exec/model_state.h"
 #include "graph_builder.h"
 #include "mopt/error.h"
 #include "mopt/model.h"
 #include "mopt_generated.h"
+#include "util/crc32.h"
 
 using namespace mopt;
 using mopt::test::GraphBuilder;
@@ -175,8 +179,10 @@ TEST_CASE("a constant whose buffer is too small is rejected") {
   auto b = small_net();
   auto bytes = b.bytes();
   // Re-declare conv1.bias as 9 values while its buffer holds 8: build a graph by hand.
-  b.graph.tensors[b.graph.nodes[0].inputs[2]].shape = {9};
-  b.graph.tensors[b.graph.nodes[0].inputs[2]].owned->resize(9);
+  auto& bias = b.graph.tensors[b.graph.nodes[0].inputs[2]];
+  bias.shape = {9};
+  bias.owned->resize(9);
+  bias.data = bias.owned->data();  // resize() may reallocate: the old pointer dangles
   auto good_bytes = b.bytes();
   CHECK(load_error(good_bytes).size() > 0);  // 9-element bias for 8 channels: a shape error
 }
@@ -208,4 +214,78 @@ TEST_CASE("a graph written to disk loads from the file, atomically written") {
   CHECK(model->info().path == path);
   std::ifstream tmp(path + ".tmp." + std::to_string(::getpid()));
   CHECK_FALSE(tmp.good());
+}
+
+namespace {
+
+// Offset of the first byte of `tensor`'s constant data in the serialised graph.
+size_t data_offset(const std::vector<uint8_t>& bytes, int tensor) {
+  const auto* fg = fb::GetGraph(bytes.data());
+  const auto* t = fg->tensors()->Get(tensor);
+  return static_cast<size_t>(fg->buffers()->Get(t->buffer())->data()->data() - bytes.data());
+}
+
+}  // namespace
+
+TEST_CASE("crc32 is zlib's CRC-32") {
+  CHECK(util::crc32("123456789", 9) == 0xCBF43926u);
+  CHECK(util::crc32("", 0) == 0u);
+  // Continuation over pieces (and every alignment of the 8-byte loop) gives the same value.
+  std::string s(1000, '\0');
+  for (size_t i = 0; i < s.size(); ++i) s[i] = static_cast<char>(i * 7 + 3);
+  const uint32_t whole = util::crc32(s.data(), s.size());
+  for (size_t cut : {1, 3, 8, 9, 500, 999})
+    CHECK(util::crc32(s.data() + cut, s.size() - cut, util::crc32(s.data(), cut)) == whole);
+}
+
+TEST_CASE(
+    "every constant carries a checksum; one overwritten weight byte is refused naming the tensor") {
+  auto b = small_net();
+  auto bytes = b.bytes();
+  const int w = b.graph.nodes[0].inputs[1];  // conv1.weight
+  const auto* fg = fb::GetGraph(bytes.data());
+  for (const auto* buf : *fg->buffers()) {
+    REQUIRE(buf->crc32().has_value());
+    CHECK(*buf->crc32() == util::crc32(buf->data()->data(), buf->data()->size()));
+  }
+  const size_t at = data_offset(bytes, w) + 4;
+  for (int k = 0; k < 4; ++k) bytes[at + k] ^= 0x5A;  // 4 bytes overwritten, as in the issue
+  CHECK_THAT(load_error(bytes, "corrupt.mopt"),
+             Catch::Contains("corrupt.mopt") && Catch::Contains("weight 'conv1.weight'") &&
+                 Catch::Contains("checksum mismatch (file corrupted?)"));
+  // The option skips the check: the same bytes load (the caller asked for it).
+  LoadOptions lo;
+  lo.verify_weights = false;
+  auto model = Model::load_from_memory(bytes.data(), bytes.size(), "corrupt.mopt", lo);
+  CHECK(model->state().weights.skipped);
+  CHECK(model->state().weights.verified == 0);
+}
+
+TEST_CASE("a graph without checksums (written before them) still loads, unverified") {
+  // The committed tiny fixture predates Buffer.crc32.
+  std::ifstream in(std::string(MOPT_SOURCE_DIR) + "/tests/fixtures/tiny/graph.mopt",
+                   std::ios::binary);
+  std::vector<uint8_t> bytes{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  REQUIRE(bytes.size() > 1000);
+  REQUIRE_FALSE(fb::GetGraph(bytes.data())->buffers()->Get(0)->crc32().has_value());
+  auto model = Model::load_from_memory(bytes.data(), bytes.size(), "old.mopt");
+  CHECK(model->state().weights.buffers > 100);
+  CHECK(model->state().weights.verified == 0);
+  CHECK_FALSE(model->state().weights.skipped);
+  // Re-written by this runtime it carries them, and all verify.
+  auto g = format::read_graph(bytes.data(), bytes.size(), "old.mopt");
+  auto rewritten = format::write_graph(g);
+  auto m2 = Model::load_from_memory(rewritten.data(), rewritten.size(), "new.mopt");
+  CHECK(m2->state().weights.verified == m2->state().weights.buffers);
+  CHECK(m2->state().weights.bytes > 100000);
+}
+
+TEST_CASE("a model path that is a FIFO or a directory is refused before it is opened") {
+  const std::string fifo = std::string(MOPT_BINARY_DIR) + "/test_format_loader_fifo.mopt";
+  ::unlink(fifo.c_str());
+  REQUIRE(::mkfifo(fifo.c_str(), 0600) == 0);
+  // open() of a FIFO for reading would block until a writer came: this returns at once.
+  CHECK_THROWS_WITH(Model::load(fifo), Catch::Contains(fifo) && Catch::Contains("FIFO"));
+  ::unlink(fifo.c_str());
+  CHECK_THROWS_WITH(Model::load(MOPT_BINARY_DIR), Catch::Contains("directory"));
 }

@@ -5,6 +5,8 @@ module path. Activations are NHWC; weights are OHWI (graphs/README.md).
 """
 import math
 import os
+import zlib
+
 import flatbuffers
 import numpy as np
 import torch
@@ -14,7 +16,8 @@ from . import model as M
 from .config import LIDAR_FOV_DOWN_DEG, LIDAR_FOV_UP_DEG, ExportError, ModelConfig
 from .fb import enum, fbmod
 
-FORMAT_VERSION = 2  # 2: GraphInput.projection (LiDAR range projection)
+# 2: GraphInput.projection (LiDAR range projection); later within 2: Buffer.crc32 (older readers ignore it).
+FORMAT_VERSION = 2
 DELTA_CLAMP = math.log(1000.0 / 16)
 
 
@@ -509,16 +512,18 @@ def serialize(ex: Exporter) -> bytes:
     ClassInfo, Param, Graph = fbmod("ClassInfo"), fbmod("Param"), fbmod("Graph")
     OpAttributes = fbmod("OpAttributes").OpAttributes
 
-    # Buffers: 64-byte aligned bulk copies (the runtime uses them in place from the mmap).
+    # Buffers: 64-byte aligned bulk copies (the runtime uses them in place from the mmap), each with the
+    # CRC-32 of its bytes (zlib's, the runtime's util::crc32), verified at load.
     buf_offs = []
     for arr in g.buffers:
-        raw = arr.reshape(-1).view(np.uint8)
+        raw = np.ascontiguousarray(arr).reshape(-1).view(np.uint8)
         b.StartVector(1, raw.size, 64)
         b.head = b.head - raw.size
         b.Bytes[b.head:b.head + raw.size] = raw.tobytes()
         vec = _end_vector(b, raw.size)
         Buffer.BufferStart(b)
         Buffer.BufferAddData(b, vec)
+        Buffer.BufferAddCrc32(b, zlib.crc32(raw))
         buf_offs.append(Buffer.BufferEnd(b))
 
     dtypes = {"F32": 0, "I32": 3}

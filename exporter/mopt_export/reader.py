@@ -2,6 +2,8 @@
 interpreter of the ops (graphs/README.md semantics). Used by the tests to check the exporter's wiring,
 weight layouts and padding against the model; it is not a runtime."""
 
+import zlib
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -55,11 +57,15 @@ def read_graph(path_or_bytes):
     act_names = _enum_names("Activation")
     mode_names = _enum_names("BatchNormMode")
     conv_names = _enum_names("BoxConvention")
-    buffers, buffer_offsets = [], []
+    buffers, buffer_offsets, buffer_crc32 = [], [], []
     for i in range(g.BuffersLength()):
         bt = g.Buffers(i)
         arr = bt.DataAsNumpy()
+        crc = bt.Crc32()
+        if crc is not None and zlib.crc32(arr) != crc:
+            raise ExportError(f"buffer {i}: checksum mismatch (file corrupted?)")
         buffers.append(arr)
+        buffer_crc32.append(crc)
         o = bt._tab.Offset(4)
         buffer_offsets.append(bt._tab.Vector(o))
     tensors = []
@@ -103,7 +109,8 @@ def read_graph(path_or_bytes):
         p = g.Params(i)
         params[p.Key().decode()] = p.FloatValue() if p.Type() == 0 else p.IntValue()
     return dict(format_version=g.FormatVersion(), name=(g.Name() or b"").decode(), modality=g.Modality(),
-                tensors=tensors, nodes=nodes, buffers=buffers, buffer_offsets=buffer_offsets, inputs=inputs,
+                tensors=tensors, nodes=nodes, buffers=buffers, buffer_offsets=buffer_offsets,
+                buffer_crc32=buffer_crc32, inputs=inputs,
                 outputs=g.OutputsAsNumpy().tolist(), classes=classes,
                 param_keys=[g.Params(i).Key().decode() for i in range(g.ParamsLength())], params=params)
 

@@ -79,6 +79,21 @@ def test_buffers_are_64_byte_aligned(tiny_graph):
     assert all(o % 64 == 0 for o in g["buffer_offsets"])
 
 
+def test_every_buffer_carries_its_crc32(tiny_graph, tmp_path):
+    import zlib
+    path, _, g = tiny_graph
+    assert len(g["buffer_crc32"]) == len(g["buffers"]) > 100
+    assert all(c == zlib.crc32(b) for c, b in zip(g["buffer_crc32"], g["buffers"]))
+    # One flipped weight byte: the reader (like the runtime) refuses the file.
+    with open(path, "rb") as f:
+        data = bytearray(f.read())
+    data[g["buffer_offsets"][0]] ^= 0x40
+    bad = tmp_path / "flipped.mopt"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(ExportError, match="checksum mismatch"):
+        read_graph(str(bad))
+
+
 def test_weights_are_ohwi_and_pads_tf_same(tiny, tiny_graph):
     _, _, g = tiny_graph
     nodes = {n["name"]: n for n in g["nodes"]}

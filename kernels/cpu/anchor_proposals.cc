@@ -77,13 +77,16 @@ int AnchorProposals::run(const float* const* objectness, const float* const* del
     for (int i = 0; i < lv.k; ++i) {
       const int idx = order[i];
       const int pos = idx / A, a = idx % A;
-      const float sx = static_cast<float>((pos % lv.w) * stride);
-      const float sy = static_cast<float>((pos / lv.w) * stride);
+      // int64: (x * stride) overflowed int for strides near 2^31 (now also bounded at load).
+      const float sx = static_cast<float>(static_cast<int64_t>(pos % lv.w) * stride);
+      const float sy = static_cast<float>(static_cast<int64_t>(pos / lv.w) * stride);
       const Box& base = base_[l][a];
       const Box anchor{base.x1 + sx, base.y1 + sy, base.x2 + sx, base.y2 + sy};
       Box b = reference::decode_box(conv, anchor, deltas[l] + static_cast<int64_t>(idx) * 4,
                                     weights, attrs_.delta_clamp);
       b = reference::clip_box(conv, b, attrs_.image_h, attrs_.image_w);
+      // Non-finite data (box_coding.h): a NaN box or a NaN logit is dropped.
+      if (reference::box_is_nan(b) || logit[idx] != logit[idx]) continue;
       if (!legacy && (b.x2 - b.x1 < 1e-3f || b.y2 - b.y1 < 1e-3f)) continue;
       x1[m] = b.x1;
       y1[m] = b.y1;

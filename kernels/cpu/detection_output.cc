@@ -67,6 +67,7 @@ int DetectionOutput::run(const float* proposals, const float* logits, const floa
         Box b = reference::decode_box(conv, ref, deltas + (r * K + k) * 4,
                                       attrs_.box_weights.data(), attrs_.delta_clamp);
         b = reference::clip_box(conv, b, attrs_.image_h, attrs_.image_w);
+        if (reference::box_is_nan(b)) continue;  // box_coding.h: NaN boxes are dropped
         if (!legacy && (b.x2 - b.x1 < 1e-2f || b.y2 - b.y1 < 1e-2f)) continue;
         dbox[slot * 4] = b.x1;
         dbox[slot * 4 + 1] = b.y1;

@@ -24,7 +24,8 @@ void multi_level_roi_align(Isa isa, const MultiLevelRoIAlignAttrs& attrs,
     const int ph = static_cast<int>(t % OH);
     const reference::Box box{boxes[r * 4], boxes[r * 4 + 1], boxes[r * 4 + 2], boxes[r * 4 + 3]};
     const int l = reference::roi_level(attrs, num_levels, box);
-    const reference::RoIGeometry g = reference::roi_geometry(attrs, attrs.strides[l], box);
+    const reference::RoIGeometry g =
+        reference::roi_geometry(attrs, attrs.strides[l], box, levels[l].height, levels[l].width);
     row(levels[l], channels, g, ph, OW, output + t * row_size);
   }
 }

@@ -38,11 +38,13 @@ int anchor_proposals(const AnchorProposalsAttrs& attrs, const std::vector<Propos
     for (int64_t idx : order) {
       const int64_t pos = idx / num_anchors;
       const int a = static_cast<int>(idx % num_anchors);
-      const float sx = static_cast<float>((pos % lv.width) * stride);
+      const float sx = static_cast<float>((pos % lv.width) * stride);  // int64: no overflow
       const float sy = static_cast<float>((pos / lv.width) * stride);
       const Box anchor{base[a].x1 + sx, base[a].y1 + sy, base[a].x2 + sx, base[a].y2 + sy};
       Box b = decode_box(attrs.convention, anchor, lv.deltas + idx * 4, weights, attrs.delta_clamp);
       b = clip_box(attrs.convention, b, attrs.image_h, attrs.image_w);
+      // Non-finite data (box_coding.h): a NaN box or a NaN logit is dropped.
+      if (box_is_nan(b) || lv.objectness[idx] != lv.objectness[idx]) continue;
       // torchvision removes boxes smaller than 1e-3 (min_size); mmdet v1 (min_bbox_size = 0) keeps
       // all.
       if (!is_legacy(attrs.convention) && (b.x2 - b.x1 < 1e-3f || b.y2 - b.y1 < 1e-3f)) continue;

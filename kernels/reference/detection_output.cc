@@ -35,6 +35,8 @@ int detection_output(const DetectionOutputAttrs& attrs, const float* proposals, 
       Box b = decode_box(attrs.convention, ref, deltas + (r * K + k) * 4, attrs.box_weights.data(),
                          attrs.delta_clamp);
       b = clip_box(attrs.convention, b, attrs.image_h, attrs.image_w);
+      // Non-finite data (box_coding.h): a NaN box is dropped (a NaN score failed the threshold).
+      if (box_is_nan(b)) continue;
       // torchvision drops boxes smaller than 1e-2; mmdet v1 keeps them.
       if (!is_legacy(attrs.convention) && (b.x2 - b.x1 < 1e-2f || b.y2 - b.y1 < 1e-2f)) continue;
       per_class[k].push_back({b, score, k, r * (K - 1) + (k - 1)});

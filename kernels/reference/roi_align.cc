@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 
 namespace mopt::kernels::reference {
 
@@ -25,9 +26,28 @@ int roi_level(const MultiLevelRoIAlignAttrs& attrs, int num_levels, const Box& b
   return static_cast<int>(level);
 }
 
-RoIGeometry roi_geometry(const MultiLevelRoIAlignAttrs& attrs, int stride, const Box& box) {
-  const float scale = 1.f / static_cast<float>(stride);
+namespace {
+
+// The adaptive grid ceil(size / out), at most `cap`; 0 for a NaN size. In float before the cast: a
+// huge or infinite size must not reach static_cast<int> (undefined behaviour).
+int adaptive_grid(float size, int out, int cap) {
+  const float g = std::ceil(size / static_cast<float>(out));
+  if (!(g > 0.f)) return 0;
+  return g >= static_cast<float>(cap) ? cap : static_cast<int>(g);
+}
+
+}  // namespace
+
+RoIGeometry roi_geometry(const MultiLevelRoIAlignAttrs& attrs, int stride, const Box& box,
+                         int height, int width) {
   RoIGeometry g;
+  // A box with a NaN or infinite coordinate (a diverged network) is not sampled: its output is 0.
+  if (!(std::isfinite(box.x1) && std::isfinite(box.y1) && std::isfinite(box.x2) &&
+        std::isfinite(box.y2))) {
+    g.grid_h = g.grid_w = 0;
+    return g;
+  }
+  const float scale = 1.f / static_cast<float>(stride);
   float w, h;
   if (is_legacy(attrs.convention)) {
     g.start_x = box.x1 * scale;
@@ -47,19 +67,24 @@ RoIGeometry roi_geometry(const MultiLevelRoIAlignAttrs& attrs, int stride, const
   }
   g.bin_h = h / static_cast<float>(attrs.output_h);
   g.bin_w = w / static_cast<float>(attrs.output_w);
-  g.grid_h = attrs.sampling_ratio > 0
-                 ? attrs.sampling_ratio
-                 : static_cast<int>(std::ceil(h / static_cast<float>(attrs.output_h)));
-  g.grid_w = attrs.sampling_ratio > 0
-                 ? attrs.sampling_ratio
-                 : static_cast<int>(std::ceil(w / static_cast<float>(attrs.output_w)));
-  g.count = static_cast<float>(std::max(g.grid_h * g.grid_w, 1));
+  // The adaptive grid never samples finer than one sample per feature pixel of the bin's extent
+  // inside [-1, size]: unchanged for every box within the feature map, and it bounds the work of a
+  // huge box (a finite 1e30 would otherwise ask for 1e29 samples per bin).
+  const int cap_h = static_cast<int>((int64_t{height} + 1 + attrs.output_h) / attrs.output_h);
+  const int cap_w = static_cast<int>((int64_t{width} + 1 + attrs.output_w) / attrs.output_w);
+  g.grid_h =
+      attrs.sampling_ratio > 0 ? attrs.sampling_ratio : adaptive_grid(h, attrs.output_h, cap_h);
+  g.grid_w =
+      attrs.sampling_ratio > 0 ? attrs.sampling_ratio : adaptive_grid(w, attrs.output_w, cap_w);
+  g.count = static_cast<float>(std::max<int64_t>(int64_t{g.grid_h} * g.grid_w, 1));
   return g;
 }
 
 AxisSample axis_sample(float v, int size) {
   AxisSample s;
-  if (v < -1.f || v > static_cast<float>(size)) return s;
+  // Written so that NaN fails it: `v < -1 || v > size` let NaN through to static_cast<int>(NaN),
+  // which indexed far outside the feature map. +-inf fail the range test.
+  if (!(v >= -1.f && v <= static_cast<float>(size))) return s;
   s.valid = true;
   if (v <= 0.f) v = 0.f;
   s.low = static_cast<int>(v);
@@ -82,7 +107,7 @@ void multi_level_roi_align(const MultiLevelRoIAlignAttrs& attrs,
     const Box box{boxes[r * 4], boxes[r * 4 + 1], boxes[r * 4 + 2], boxes[r * 4 + 3]};
     const int l = roi_level(attrs, static_cast<int>(levels.size()), box);
     const RoIFeatureLevel& f = levels[l];
-    const RoIGeometry g = roi_geometry(attrs, attrs.strides[l], box);
+    const RoIGeometry g = roi_geometry(attrs, attrs.strides[l], box, f.height, f.width);
     for (int ph = 0; ph < OH; ++ph) {
       for (int pw = 0; pw < OW; ++pw) {
         float* out = output + ((r * OH + ph) * OW + pw) * C;

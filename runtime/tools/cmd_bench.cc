@@ -21,6 +21,7 @@
 #include "mopt/error.h"
 #include "mopt/model.h"
 #include "mopt/session.h"
+#include "util/atomic_file.h"
 
 namespace {
 
@@ -37,7 +38,7 @@ struct BenchOptions {
   bool per_op = false;
   int per_op_runs = 5;
   std::string csv, json, trace, isa;
-  bool no_optimize = false, reference = false;
+  bool no_optimize = false, reference = false, no_verify_weights = false;
 };
 
 struct Stats {
@@ -69,14 +70,7 @@ Stats stats_of(std::vector<double> v) {
 }
 
 void write_atomic(const std::string& path, const std::string& text) {
-  std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    if (!out) throw mopt::Error(path + ": cannot write");
-    out << text;
-    if (!out.flush()) throw mopt::Error(path + ": write failed");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw mopt::Error(path + ": rename failed");
+  mopt::util::write_file_atomic(path, text);
 }
 
 void fill_inputs(mopt::Session& session, const BenchOptions& o) {
@@ -128,6 +122,7 @@ int run_bench(const BenchOptions& o) {
   lo.optimize = !o.no_optimize;
   lo.reference_kernels = o.reference;
   lo.isa = o.isa;
+  lo.verify_weights = !o.no_verify_weights;
   auto t0 = clock::now();
   auto model = mopt::Model::load(o.model, lo);
   double load_ms = ms_since(t0);
@@ -282,6 +277,8 @@ std::function<int()> setup(CLI::App& app) {
   cmd->add_option("--isa", o->isa, "cap the kernel ISA: scalar, avx2 or avx512");
   cmd->add_flag("--no-optimize", o->no_optimize, "skip the load-time graph passes");
   cmd->add_flag("--reference", o->reference, "use the reference kernels");
+  cmd->add_flag("--no-verify-weights", o->no_verify_weights,
+                "skip the weight checksums at load (Buffer.crc32)");
   return [o]() {
     if (o->runs < 1) throw mopt::Error("--runs must be at least 1");
     if (o->threads < 0) throw mopt::Error("--threads must be >= 0");

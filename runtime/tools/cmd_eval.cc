@@ -13,6 +13,7 @@
 #include "eval/readers.h"
 #include "eval/report.h"
 #include "mopt/error.h"
+#include "util/atomic_file.h"
 
 namespace fs = std::filesystem;
 using namespace mopt::eval;
@@ -232,7 +233,7 @@ int run_eval(const EvalArgs& a) {
         {"unpaired_predictions", std::to_string(pairing.unpaired_predictions)}};
     for (size_t i = 0; i < pairing.notes.size(); ++i)
       info["note" + std::to_string(i)] = pairing.notes[i];
-    write_file_atomic(a.json, results_json(r, info));
+    mopt::util::write_file_atomic(a.json, results_json(r, info));
   }
   return 0;
 }

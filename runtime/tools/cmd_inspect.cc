@@ -33,11 +33,15 @@ std::function<int()> setup(CLI::App& app) {
   auto* cmd = app.add_subcommand("inspect", "Print a graph's metadata, nodes, totals and verification result");
   auto path = std::make_shared<std::string>();
   auto raw = std::make_shared<bool>(false);
+  auto no_verify = std::make_shared<bool>(false);
   cmd->add_option("model", *path, "the .mopt graph file")->required();
   cmd->add_flag("--no-optimize", *raw, "show the graph as stored, without the load-time passes");
-  return [path, raw]() {
+  cmd->add_flag("--no-verify-weights", *no_verify,
+                "skip the weight checksums at load (Buffer.crc32)");
+  return [path, raw, no_verify]() {
     mopt::LoadOptions options;
     options.optimize = !*raw;
+    options.verify_weights = !*no_verify;
     auto model = mopt::Model::load(*path, options);
     const auto& info = model->info();
     const auto& st = model->state();
@@ -64,9 +68,12 @@ std::function<int()> setup(CLI::App& app) {
                   k.b);
     }
     for (const auto& [key, value] : info.params) {
-      if (auto* d = std::get_if<double>(&value)) std::printf("param %s: %g\n", key.c_str(), *d);
-      else if (auto* i = std::get_if<int64_t>(&value)) std::printf("param %s: %lld\n", key.c_str(), static_cast<long long>(*i));
-      else std::printf("param %s: %s\n", key.c_str(), std::get<std::string>(value).c_str());
+      if (auto* d = std::get_if<double>(&value))
+        std::printf("param %s: %g\n", key.c_str(), *d);
+      else if (auto* i = std::get_if<int64_t>(&value))
+        std::printf("param %s: %lld\n", key.c_str(), static_cast<long long>(*i));
+      else
+        std::printf("param %s: %s\n", key.c_str(), std::get<std::string>(value).c_str());
     }
     std::printf("\n%-5s %-44s %-18s %-22s %12s %12s\n", "#", "node", "op", "output", "params", "MFLOPs");
     int64_t total_params = 0;
@@ -97,6 +104,18 @@ std::function<int()> setup(CLI::App& app) {
     std::printf("activation_bytes: %zu\n", model->activation_bytes());
     std::printf("in_place_outputs: %d\n", st.plan.in_place);
     std::printf("kernels: %s%s\n", mopt::kernels::isa_name(st.config.isa), st.config.reference ? " (reference)" : "");
+    const auto& w = st.weights;
+    if (w.skipped)
+      std::printf("weights: %lld constant buffers, checksums not verified (--no-verify-weights)\n",
+                  static_cast<long long>(w.buffers));
+    else if (w.verified == 0)
+      std::printf(
+          "weights: %lld constant buffers, no checksums in the file (written before CRC-32)\n",
+          static_cast<long long>(w.buffers));
+    else
+      std::printf("weights: %lld of %lld constant buffers CRC-32 verified, %.1f MB in %.1f ms\n",
+                  static_cast<long long>(w.verified), static_cast<long long>(w.buffers),
+                  w.bytes / 1e6, w.ms);
     std::printf("verification: OK\n");
     return 0;
   };

@@ -67,6 +67,9 @@ struct LoadOptions {
   bool optimize = true;        // run the graph passes (BN folding, activation and residual fusion)
   bool reference_kernels = false;  // use the plain reference kernels (the test oracle)
   std::string isa;             // "", "scalar", "avx2", "avx512": cap the kernel ISA ("" = best, or MOPT_ISA)
+  // Check every constant buffer's CRC-32 (Buffer.crc32) against its bytes; a mismatch is an error
+  // naming the tensor. Buffers without a checksum (older files) load unverified either way.
+  bool verify_weights = true;
 };
 
 class Graph;

@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "eval/rle.h"
+#include "io/image_file.h"
 #include "mopt/error.h"
 
 namespace fs = std::filesystem;
@@ -23,11 +24,11 @@ std::string lower(std::string s) {
   return s;
 }
 
+// The header's size is checked against io::kMaxImagePixels before decoding, truncated files and
+// OpenCV exceptions are errors naming the file (io/image_file.h).
 cv::Mat imread_checked(const std::string& path, int flags) {
   if (!fs::is_regular_file(path)) throw Error(path + ": file not found");
-  cv::Mat m = cv::imread(path, flags);
-  if (m.empty()) throw Error(path + ": cannot decode the image (not a PNG, or broken)");
-  return m;
+  return io::read_image(path, flags);
 }
 
 // Paths are named relative to the root as written, not through symlinks: fs::relative resolves
@@ -506,7 +507,8 @@ PanopticFrame KittiMotsTxt::frame(int64_t t, int height, int width) const {
     std::string rle;
     if (!(ls >> tt >> obj >> cls >> h >> w >> rle))
       throw Error(where + ": expected 'frame obj_id class_id height width rle'");
-    if (h <= 0 || w <= 0 || h > 100000 || w > 100000) throw Error(where + ": bad image size");
+    // Before anything is allocated: "5 1001 1 100000 100000 0" asked for 10 GB of class map.
+    io::check_image_size(w, h, where);
     if (f.class_map.empty()) f = empty_kitti_mots_frame(h, w);
     if (f.class_map.rows != h || f.class_map.cols != w)
       throw Error(where + ": image size differs from the earlier lines of frame " +

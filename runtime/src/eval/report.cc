@@ -147,19 +147,4 @@ std::string results_json(const Results& r, const std::map<std::string, std::stri
   return j.dump(2) + "\n";
 }
 
-void write_file_atomic(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error(path + ": cannot write (" + tmp + ")");
-    out << text;
-    out.flush();
-    if (!out) throw Error(path + ": write failed");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": cannot rename " + tmp + " into place");
-  }
-}
-
 }  // namespace mopt::eval

@@ -13,7 +13,5 @@ namespace mopt::eval {
 std::string results_table(const Results& r, bool per_class);
 // Every number as a fraction in [0, 1] (or a count), plus `info` (inputs, notes) under "info".
 std::string results_json(const Results& r, const std::map<std::string, std::string>& info);
-// Writes `text` to `path` atomically (path.tmp, then rename). Throws mopt::Error naming the path.
-void write_file_atomic(const std::string& path, const std::string& text);
 
 }  // namespace mopt::eval

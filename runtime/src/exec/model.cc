@@ -1,10 +1,12 @@
+#include "mopt/model.h"
+
 #include <chrono>
+#include <cstdio>
 
 #include "exec/model_state.h"
 #include "graph/passes/passes.h"
 #include "graph/validate.h"
 #include "mopt/error.h"
-#include "mopt/model.h"
 
 namespace mopt {
 
@@ -16,6 +18,10 @@ size_t Model::arena_bytes() const { return state_->plan.arena_bytes; }
 size_t Model::activation_bytes() const { return state_->plan.activation_bytes; }
 
 namespace {
+
+// 1e14 FLOPs is about 10^3 s of a fast CPU: a graph beyond that is not a model, it is a hang.
+// The largest shipped graph (B5 at 384x1248) needs about 3e11.
+constexpr double kMaxNodeFlops = 1e14;
 
 std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model, std::shared_ptr<format::MappedFile> file,
                                          const std::string& name, const LoadOptions& options,
@@ -44,7 +50,8 @@ std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model, std::shar
                                          std::chrono::steady_clock::time_point start) {
   auto& st = const_cast<ModelState&>(model->state());
   st.file = std::move(file);
-  st.graph = format::read_graph(st.file->data(), st.file->size(), name);
+  st.graph = format::read_graph(st.file->data(), st.file->size(), name, options.verify_weights,
+                                &st.weights);
   validate_graph(st.graph);
   if (options.optimize) optimize_graph(st.graph);
 
@@ -62,7 +69,16 @@ std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model, std::shar
     in_place[i] = def.inplace_input;
     try {
       st.kernels.push_back(def.create(n, st.graph, st.config));
-      st.node_flops.push_back(def.flops(n, st.graph));
+      const double f = def.flops(n, st.graph);
+      // Counted in double, so nothing wraps; a count that is not finite or beyond the limit means
+      // the attributes ask for more work than any run could finish.
+      if (!(f >= 0 && f <= kMaxNodeFlops)) {
+        char buf[96];
+        std::snprintf(buf, sizeof buf, "needs %.3g FLOPs per run, more than the limit of %.0e", f,
+                      kMaxNodeFlops);
+        throw Error(buf);
+      }
+      st.node_flops.push_back(f);
     } catch (const Error& e) {
       throw Error(name + ": " + st.graph.describe(n) + ": " + e.what());
     }

@@ -20,6 +20,7 @@ struct ModelState {
   std::vector<double> node_flops;
   size_t scratch_bytes = 0;
   double load_ms = 0;
+  format::WeightCheck weights;  // what the weight checksums found at load
 };
 
 }  // namespace mopt

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -14,13 +15,34 @@
 #include "format/fb_attributes.h"
 #include "mopt/error.h"
 #include "mopt_generated.h"
+#include "util/atomic_file.h"
+#include "util/crc32.h"
 
 namespace mopt::format {
 
+namespace {
+
+const char* file_kind(mode_t mode) {
+  if (S_ISDIR(mode)) return "a directory";
+  if (S_ISFIFO(mode)) return "a FIFO";
+  if (S_ISCHR(mode)) return "a character device";
+  if (S_ISBLK(mode)) return "a block device";
+  if (S_ISSOCK(mode)) return "a socket";
+  return "not a regular file";
+}
+
+}  // namespace
+
 std::shared_ptr<MappedFile> MappedFile::open(const std::string& path) {
-  int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw Error(path + ": cannot open: " + std::strerror(errno));
+  // Checked before open(): opening a FIFO for reading blocks until a writer appears.
   struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) throw Error(path + ": cannot open: " + std::strerror(errno));
+  if (!S_ISREG(st.st_mode))
+    throw Error(path + ": is " + file_kind(st.st_mode) + ", not a regular .mopt file");
+  // O_NONBLOCK: should the path be swapped for a FIFO after the stat, open() still returns and the
+  // fstat below refuses it. It does not affect reads or mmap of a regular file.
+  int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) throw Error(path + ": cannot open: " + std::strerror(errno));
   if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
     ::close(fd);
     throw Error(path + ": not a regular file");
@@ -74,7 +96,8 @@ DType convert_dtype(fb::DType d, const std::string& where) {
 
 }  // namespace
 
-Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name) {
+Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name, bool verify_weights,
+                 WeightCheck* check) {
   if (size < 8) throw Error(name + ": truncated file (" + std::to_string(size) + " bytes)");
   if (!flatbuffers::BufferHasIdentifier(bytes, fb::GraphIdentifier()))
     throw Error(name + ": not a .mopt graph (file identifier is not 'MOPT')");
@@ -99,6 +122,9 @@ Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name) {
   const size_t num_buffers = buffers ? buffers->size() : 0;
   const auto* tensors = g->tensors();
   std::unordered_set<std::string> names;
+  // (buffer, first tensor using it): each buffer is hashed once and named by that tensor.
+  std::vector<std::pair<int, size_t>> used_buffers;
+  std::vector<bool> buffer_seen(num_buffers, false);
   for (size_t i = 0; i < tensors->size(); ++i) {
     const fb::Tensor* t = tensors->Get(i);
     const std::string where = name + ": " + tensor_label(t, i);
@@ -136,11 +162,45 @@ Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name) {
       if (reinterpret_cast<uintptr_t>(data->data()) % 4 != 0)
         throw Error(where + ": buffer is not aligned");
       info.data = data->data();
+      if (!buffer_seen[t->buffer()]) {
+        buffer_seen[t->buffer()] = true;
+        used_buffers.emplace_back(t->buffer(), i);
+      }
     } else if (t->buffer() != -1) {
       throw Error(where + ": invalid buffer index " + std::to_string(t->buffer()));
     }
     graph.tensors.push_back(std::move(info));
   }
+
+  WeightCheck wc;
+  wc.buffers = static_cast<int64_t>(used_buffers.size());
+  wc.skipped = !verify_weights;
+  if (verify_weights) {
+    const auto start = std::chrono::steady_clock::now();
+    const auto n = static_cast<int64_t>(used_buffers.size());
+    std::vector<uint8_t> bad(used_buffers.size(), 0);
+    int64_t verified = 0;
+    uint64_t hashed = 0;
+    // Buffers in parallel (dynamic: their sizes differ by orders of magnitude).
+#pragma omp parallel for schedule(dynamic, 1) reduction(+ : verified, hashed)
+    for (int64_t k = 0; k < n; ++k) {
+      const fb::Buffer* b = buffers->Get(used_buffers[k].first);
+      const flatbuffers::Optional<uint32_t> want = b->crc32();
+      if (!want) continue;
+      ++verified;
+      hashed += b->data()->size();
+      if (util::crc32(b->data()->data(), b->data()->size()) != *want) bad[k] = 1;
+    }
+    for (size_t k = 0; k < bad.size(); ++k)
+      if (bad[k])
+        throw Error(name + ": weight '" + graph.tensors[used_buffers[k].second].name +
+                    "': checksum mismatch (file corrupted?)");
+    wc.verified = verified;
+    wc.bytes = hashed;
+    wc.ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  }
+  if (check) *check = wc;
 
   const auto num_tensors = static_cast<int64_t>(graph.tensors.size());
   auto check_index = [&](int64_t idx, const std::string& where, bool optional) {
@@ -246,7 +306,7 @@ std::vector<uint8_t> write_graph(const Graph& graph, uint32_t version) {
       fbb.PushBytes(static_cast<const uint8_t*>(t.data), t.num_bytes());
       auto data = flatbuffers::Offset<flatbuffers::Vector<uint8_t>>(fbb.EndVector(t.num_bytes()));
       buffer = static_cast<int>(buffers.size());
-      buffers.push_back(fb::CreateBuffer(fbb, data));
+      buffers.push_back(fb::CreateBuffer(fbb, data, util::crc32(t.data, t.num_bytes())));
     }
     tensors.push_back(fb::CreateTensorDirect(fbb, t.name.c_str(), static_cast<fb::DType>(t.dtype), &t.shape,
                                              t.variable_dim, buffer));
@@ -291,17 +351,8 @@ std::vector<uint8_t> write_graph(const Graph& graph, uint32_t version) {
 }
 
 void save_graph(const Graph& graph, const std::string& path) {
-  auto bytes = write_graph(graph);
-  // A per-process temp name: concurrent writers of the same path never share a temp file.
-  std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) throw Error(path + ": cannot write: " + std::strerror(errno));
-  bool ok = std::fwrite(bytes.data(), 1, bytes.size(), f) == bytes.size();
-  ok = (std::fclose(f) == 0) && ok;
-  if (!ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": write failed");
-  }
+  const auto bytes = write_graph(graph);
+  util::write_file_atomic(path, bytes.data(), bytes.size());
 }
 
 }  // namespace mopt::format

@@ -37,11 +37,24 @@ class MappedFile {
   std::vector<uint8_t> copy_storage_;
 };
 
-// Verifies and converts. `name` (the file path) prefixes every error message. The Graph's constants point into
-// `bytes`, which must outlive it.
-Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name);
+// What the weight checksums (Buffer.crc32) of a read found.
+struct WeightCheck {
+  int64_t buffers = 0;   // constant buffers used by tensors
+  int64_t verified = 0;  // of those, the ones with a checksum (all checked and matching)
+  uint64_t bytes = 0;    // bytes hashed
+  bool skipped = false;  // verification was turned off
+  double ms = 0;         // wall time of the hashing
+};
 
-// Serialises a Graph (constants included) to .mopt bytes. `version` is only changed by tests.
+// Verifies and converts. `name` (the file path) prefixes every error message. The Graph's constants
+// point into `bytes`, which must outlive it. With `verify_weights`, every buffer that carries a
+// CRC-32 is hashed (in parallel) and a mismatch is an error naming the tensor; buffers without one
+// are accepted.
+Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name,
+                 bool verify_weights = true, WeightCheck* check = nullptr);
+
+// Serialises a Graph (constants included, each with its CRC-32) to .mopt bytes. `version` is only
+// changed by tests.
 std::vector<uint8_t> write_graph(const Graph& graph, uint32_t version = kFormatVersion);
 // write_graph to `path`, atomically (temp file + rename).
 void save_graph(const Graph& graph, const std::string& path);

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "mopt/error.h"
+#include "util/atomic_file.h"
 
 namespace mopt::format {
 
@@ -102,21 +103,14 @@ void write_any(const std::string& path, const std::vector<int64_t>& shape, const
   size_t total = 10 + header.size() + 1;
   header.append((64 - total % 64) % 64, ' ');
   header += '\n';
-  std::string tmp = path + ".tmp";
-  FILE* f = std::fopen(tmp.c_str(), "wb");
-  if (!f) throw Error(path + ": cannot write");
-  uint16_t len = static_cast<uint16_t>(header.size());
+  const uint16_t len = static_cast<uint16_t>(header.size());
   const char magic[8] = {'\x93', 'N', 'U', 'M', 'P', 'Y', 1, 0};
-  bool ok = std::fwrite(magic, 1, 8, f) == 8;
-  uint8_t lb[2] = {static_cast<uint8_t>(len & 0xff), static_cast<uint8_t>(len >> 8)};
-  ok = ok && std::fwrite(lb, 1, 2, f) == 2;
-  ok = ok && std::fwrite(header.data(), 1, header.size(), f) == header.size();
-  ok = ok && std::fwrite(data, 4, static_cast<size_t>(n), f) == static_cast<size_t>(n);
-  ok = (std::fclose(f) == 0) && ok;
-  if (!ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": write failed");
-  }
+  std::string bytes(magic, 8);
+  bytes.push_back(static_cast<char>(len & 0xff));
+  bytes.push_back(static_cast<char>(len >> 8));
+  bytes += header;
+  bytes.append(static_cast<const char*>(data), static_cast<size_t>(n) * 4);
+  util::write_file_atomic(path, bytes);
 }
 }  // namespace
 

@@ -8,6 +8,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <set>
 
+#include "io/image_file.h"
 #include "mopt/error.h"
 
 namespace fs = std::filesystem;
@@ -84,9 +85,15 @@ class ImageListSource : public FrameSource {
     frame.number = numbers_[pos_];
     frame.name = files_[pos_];
     frame.error.clear();
-    frame.bgr = cv::imread(frame.name, cv::IMREAD_COLOR);
-    if (frame.bgr.empty())
-      frame.error = frame.name + ": cannot read the image (missing, unreadable or not an image)";
+    frame.bgr.release();
+    // Size limit, truncation and OpenCV exceptions (io/image_file.h) become this frame's error, so
+    // that --on-error decides; they never escape as exceptions.
+    try {
+      frame.bgr = read_image(frame.name, cv::IMREAD_COLOR);
+    } catch (const Error& e) {
+      frame.error = e.what();
+      frame.bgr.release();
+    }
     ++pos_;
     return true;
   }
@@ -102,10 +109,19 @@ class ImageListSource : public FrameSource {
 class VideoSource : public FrameSource {
  public:
   explicit VideoSource(const std::string& path) : path_(path) {
-    if (!cap_.open(path))
+    bool opened = false;
+    try {
+      opened = cap_.open(path);
+    } catch (const cv::Exception& e) {
+      throw Error(path + ": cannot open the video: OpenCV: " + e.what());
+    }
+    if (!opened)
       throw Error(path + ": not an image (by its extension) and not a video OpenCV can open");
     const double n = cap_.get(cv::CAP_PROP_FRAME_COUNT);
     size_ = n > 0 ? static_cast<int64_t>(n) : -1;
+    // The frame size the container announces, checked before the first frame is decoded.
+    const double w = cap_.get(cv::CAP_PROP_FRAME_WIDTH), h = cap_.get(cv::CAP_PROP_FRAME_HEIGHT);
+    if (w > 0 && h > 0) check_image_size(static_cast<int64_t>(w), static_cast<int64_t>(h), path);
   }
   SourceKind kind() const override { return SourceKind::Video; }
   int64_t size() const override { return size_; }
@@ -115,7 +131,18 @@ class VideoSource : public FrameSource {
     frame.index = frame.number = pos_;
     frame.name = path_ + "#" + std::to_string(pos_);
     frame.error.clear();
-    if (!cap_.read(frame.bgr) || frame.bgr.empty()) {
+    bool ok = false;
+    try {
+      ok = cap_.read(frame.bgr);
+    } catch (const cv::Exception& e) {
+      // A decoder exception is this frame's error; the stream is not trusted after it.
+      done_ = true;
+      frame.error = frame.name + ": cannot decode the video frame: OpenCV: " + e.what();
+      frame.bgr.release();
+      ++pos_;
+      return true;
+    }
+    if (!ok || frame.bgr.empty()) {
       done_ = true;
       // A read failure before the announced end is a broken frame; at the end it is just the end.
       if (size_ > 0 && pos_ < size_) {
@@ -129,6 +156,11 @@ class VideoSource : public FrameSource {
     }
     if (frame.bgr.type() != CV_8UC3) {
       frame.error = frame.name + ": video frame is not 8-bit 3-channel";
+      frame.bgr.release();
+    } else if (static_cast<int64_t>(frame.bgr.cols) * frame.bgr.rows > kMaxImagePixels ||
+               frame.bgr.cols > kMaxImageSide || frame.bgr.rows > kMaxImageSide) {
+      frame.error = frame.name + ": frame size " + std::to_string(frame.bgr.cols) + "x" +
+                    std::to_string(frame.bgr.rows) + " exceeds the image size limit";
       frame.bgr.release();
     }
     ++pos_;

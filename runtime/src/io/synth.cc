@@ -22,6 +22,7 @@
 #include <sstream>
 
 #include "mopt/error.h"
+#include "util/atomic_file.h"
 
 namespace mopt::synth {
 
@@ -1279,21 +1280,7 @@ std::string scene_name(int index) {
 namespace {
 
 void write_atomic(const fs::path& path, const char* data, size_t size) {
-  fs::path tmp = path;
-  tmp += ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error("synth: cannot write '" + tmp.string() + "'");
-    out.write(data, static_cast<std::streamsize>(size));
-    out.close();
-    if (!out) throw Error("synth: write failed for '" + tmp.string() + "'");
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    throw Error("synth: cannot rename '" + tmp.string() + "' to '" + path.string() + "'");
-  }
+  util::write_file_atomic(path.string(), data, size);
 }
 void write_atomic(const fs::path& path, const std::string& text) {
   write_atomic(path, text.data(), text.size());

@@ -137,7 +137,8 @@ struct SynthStats {
 //   or
 //        16-bit when the sequence has more than 255 tracks)
 //   DIR/SceneNN/clone/colors.txt, DIR/SceneNN/clone/textgt/info.txt
-// Each file is written to <path>.tmp and renamed. Throws mopt::Error on bad options or I/O failure.
+// Each file is written atomically (util::write_file_atomic). Throws mopt::Error on bad options or
+// I/O failure.
 SynthStats write_synthetic_dataset(const std::string& out_dir, const SynthOptions& options);
 
 }  // namespace mopt::synth

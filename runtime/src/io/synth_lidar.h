@@ -98,8 +98,8 @@ struct LidarSynthStats {
 };
 
 // Writes OUT/sequences/NN/{velodyne/SSSSSS.bin, labels/SSSSSS.label, poses.txt, calib.txt,
-// times.txt}. Each file is written to <path>.tmp and renamed. Throws mopt::Error on bad options or
-// I/O failure, naming the path.
+// times.txt}. Each file is written atomically (util::write_file_atomic). Throws mopt::Error on bad
+// options or I/O failure, naming the path.
 LidarSynthStats write_lidar_dataset(const std::string& out_dir, const LidarSynthOptions& options);
 
 }  // namespace mopt::synth

@@ -1,5 +1,7 @@
 #include "io/writers.h"
 
+#include <unistd.h>
+
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -10,30 +12,11 @@
 #include <opencv2/imgproc.hpp>
 
 #include "mopt/error.h"
+#include "util/atomic_file.h"
 
 namespace fs = std::filesystem;
 
 namespace mopt::io {
-
-void write_file_atomic(const std::string& path, const std::string& bytes) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error(path + ": cannot write (cannot create " + tmp + ")");
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    out.flush();
-    if (!out) {
-      std::remove(tmp.c_str());
-      throw Error(path + ": write failed (disk full?)");
-    }
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": cannot rename " + tmp + ": " + ec.message());
-  }
-}
 
 void write_image_atomic(const std::string& path, const cv::Mat& image,
                         const std::vector<int>& params) {
@@ -46,7 +29,7 @@ void write_image_atomic(const std::string& path, const cv::Mat& image,
     throw Error(path + ": cannot encode the image: " + e.what());
   }
   if (!ok) throw Error(path + ": cannot encode the image as " + ext);
-  write_file_atomic(path, std::string(buf.begin(), buf.end()));
+  util::write_file_atomic(path, buf.data(), buf.size());
 }
 
 void check_writable_dir(const std::string& dir) {
@@ -54,7 +37,9 @@ void check_writable_dir(const std::string& dir) {
   fs::create_directories(dir, ec);
   if (ec || !fs::is_directory(dir))
     throw Error(dir + ": cannot create the output folder" + (ec ? ": " + ec.message() : ""));
-  const std::string probe = (fs::path(dir) / ".mopt_write_test.tmp").string();
+  // Per process: concurrent runs into one folder must not remove each other's probe.
+  const std::string probe =
+      (fs::path(dir) / (".mopt_write_test." + std::to_string(::getpid()) + ".tmp")).string();
   {
     std::ofstream out(probe, std::ios::binary | std::ios::trunc);
     out << "x";

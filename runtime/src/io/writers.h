@@ -1,5 +1,5 @@
-// Output writers of `mopt run` (formats in docs/run.md). Every file is written to <path>.tmp and
-// renamed, so a reader never sees half a file.
+// Output writers of `mopt run` (formats in docs/run.md). Every file goes through
+// util::write_file_atomic (unique temporary, fsync, rename), so a reader never sees half a file.
 #pragma once
 
 #include <array>
@@ -9,11 +9,14 @@
 #include <vector>
 
 #include "mopt/panoptic.h"
+#include "util/atomic_file.h"
 
 namespace mopt::io {
 
-// Writes `bytes` to <path>.tmp, then renames it to `path`. Throws mopt::Error naming the file.
-void write_file_atomic(const std::string& path, const std::string& bytes);
+// util::write_file_atomic (the one implementation; its rules for symlinks and devices apply).
+inline void write_file_atomic(const std::string& path, const std::string& bytes) {
+  util::write_file_atomic(path, bytes);
+}
 // Encodes with cv::imencode (by the extension of `path`) and writes atomically.
 void write_image_atomic(const std::string& path, const cv::Mat& image,
                         const std::vector<int>& params = {});

@@ -14,6 +14,15 @@ namespace mopt {
 namespace {
 
 constexpr int kMaxLevels = 16;
+// Bounds of what the kernels compute exactly and in bounded time (graphs/README.md): anchor shifts
+// x * stride stay exact in float and inside int32, anchors and decoded boxes stay finite, and the
+// per-level NMS (quadratic in its candidates) stays under ~10^10 IoUs.
+constexpr int kMaxStride = 1 << 16;
+constexpr float kMaxAnchorSize = 1 << 16;
+constexpr float kMinRatio = 1.f / 1024, kMaxRatio = 1024;
+constexpr int kMaxTopK = 1 << 16;
+constexpr int kMaxImageSide = 1 << 16;
+constexpr float kMaxDeltaClamp = 80;  // exp(80) is finite in float; exp(89) is not
 
 std::vector<TensorDesc> infer_anchor_proposals(const Node& node, const Graph&,
                                                const std::vector<const TensorDesc*>& inputs) {
@@ -27,24 +36,27 @@ std::vector<TensorDesc> infer_anchor_proposals(const Node& node, const Graph&,
                 std::to_string(L) + " levels");
   if (a.ratios.empty()) throw Error("ratios is empty");
   for (float r : a.ratios)
-    if (!(std::isfinite(r) && r > 0))
-      throw Error("ratios must be finite and > 0, got " + std::to_string(r));
+    if (!(r >= kMinRatio && r <= kMaxRatio))  // also rejects NaN
+      throw Error("ratios must be in [1/1024, 1024], got " + std::to_string(r));
   for (int l = 0; l < L; ++l) {
-    if (a.strides[l] < 1) throw Error("strides must be >= 1, got " + std::to_string(a.strides[l]));
-    if (!(std::isfinite(a.anchor_sizes[l]) && a.anchor_sizes[l] > 0))
-      throw Error("anchor_sizes must be finite and > 0, got " + std::to_string(a.anchor_sizes[l]));
+    if (a.strides[l] < 1 || a.strides[l] > kMaxStride)
+      throw Error("strides must be in [1, " + std::to_string(kMaxStride) + "], got " +
+                  std::to_string(a.strides[l]));
+    if (!(a.anchor_sizes[l] > 0 && a.anchor_sizes[l] <= kMaxAnchorSize))
+      throw Error("anchor_sizes must be in (0, 65536], got " + std::to_string(a.anchor_sizes[l]));
   }
-  if (a.pre_nms_top_k < 1 || a.post_nms_top_k < 1 || a.max_proposals < 1)
-    throw Error("pre_nms_top_k, post_nms_top_k and max_proposals must be >= 1, got " +
-                std::to_string(a.pre_nms_top_k) + ", " + std::to_string(a.post_nms_top_k) + ", " +
-                std::to_string(a.max_proposals));
+  if (a.pre_nms_top_k < 1 || a.post_nms_top_k < 1 || a.max_proposals < 1 ||
+      a.pre_nms_top_k > kMaxTopK || a.post_nms_top_k > kMaxTopK || a.max_proposals > kMaxTopK)
+    throw Error("pre_nms_top_k, post_nms_top_k and max_proposals must be in [1, " +
+                std::to_string(kMaxTopK) + "], got " + std::to_string(a.pre_nms_top_k) + ", " +
+                std::to_string(a.post_nms_top_k) + ", " + std::to_string(a.max_proposals));
   if (!(a.nms_iou >= 0 && a.nms_iou <= 1))
     throw Error("nms_iou must be in [0, 1], got " + std::to_string(a.nms_iou));
-  if (!(std::isfinite(a.delta_clamp) && a.delta_clamp >= 0))
-    throw Error("delta_clamp must be finite and >= 0, got " + std::to_string(a.delta_clamp));
-  if (a.image_h < 1 || a.image_w < 1)
-    throw Error("image_h and image_w must be >= 1, got " + std::to_string(a.image_h) + "x" +
-                std::to_string(a.image_w));
+  if (!(a.delta_clamp >= 0 && a.delta_clamp <= kMaxDeltaClamp))
+    throw Error("delta_clamp must be in [0, 80], got " + std::to_string(a.delta_clamp));
+  if (a.image_h < 1 || a.image_w < 1 || a.image_h > kMaxImageSide || a.image_w > kMaxImageSide)
+    throw Error("image_h and image_w must be in [1, " + std::to_string(kMaxImageSide) + "], got " +
+                std::to_string(a.image_h) + "x" + std::to_string(a.image_w));
   if (static_cast<int>(a.convention) > static_cast<int>(BoxConvention::TorchUnaligned))
     throw Error("unknown box convention " + std::to_string(static_cast<int>(a.convention)));
   if (static_cast<int>(inputs.size()) != 2 * L)
@@ -70,6 +82,11 @@ std::vector<TensorDesc> infer_anchor_proposals(const Node& node, const Graph&,
                   shape_to_string(obj.shape));
     if (t->shape[1] * t->shape[2] * A > std::numeric_limits<int32_t>::max() / 4)
       throw Error(what + " has too many anchors: " + shape_to_string(t->shape));
+    const int stride = a.strides[k % L];
+    if (t->shape[1] * stride > std::numeric_limits<int32_t>::max() / 2 ||
+        t->shape[2] * stride > std::numeric_limits<int32_t>::max() / 2)
+      throw Error(what + " " + shape_to_string(t->shape) + " at stride " + std::to_string(stride) +
+                  " spans more than 2^30 pixels");
   }
   return {{DType::F32, {a.max_proposals, 4}, 0}, {DType::F32, {a.max_proposals}, 0}};
 }

@@ -22,6 +22,7 @@ namespace {
 using kernels::reference::Conv2dParams;
 
 constexpr int64_t kMaxDim = int64_t(1) << 31;
+constexpr int kMaxGeometry = 1 << 16;
 
 std::string shape_str(const std::vector<int64_t>& s) { return shape_to_string(s); }
 
@@ -48,6 +49,12 @@ Conv2dParams conv_params(const Conv2dAttrs& a, const std::vector<int64_t>& xs,
                 std::to_string(a.dilation_w));
   if (a.pad.top < 0 || a.pad.left < 0 || a.pad.bottom < 0 || a.pad.right < 0)
     throw Error("pads must be >= 0");
+  // Far beyond any network, and small enough that index arithmetic (oy * stride + ky * dilation -
+  // pad) cannot leave int32 in any kernel.
+  if (a.stride_h > kMaxGeometry || a.stride_w > kMaxGeometry || a.dilation_h > kMaxGeometry ||
+      a.dilation_w > kMaxGeometry || a.pad.top > kMaxGeometry || a.pad.left > kMaxGeometry ||
+      a.pad.bottom > kMaxGeometry || a.pad.right > kMaxGeometry)
+    throw Error("strides, dilations and pads must be at most " + std::to_string(kMaxGeometry));
   check_activation(a.act);
   Conv2dParams p;
   p.n = xs[0];

@@ -19,6 +19,7 @@ namespace {
 using kernels::reference::ConvTranspose2dParams;
 
 constexpr int64_t kMaxDim = int64_t(1) << 31;
+constexpr int kMaxGeometry = 1 << 16;  // keeps iy * stride + ky - pad inside int32 in the kernels
 
 ConvTranspose2dParams params(const ConvTranspose2dAttrs& a, const std::vector<int64_t>& xs,
                              const std::vector<int64_t>& ws) {
@@ -36,6 +37,9 @@ ConvTranspose2dParams params(const ConvTranspose2dAttrs& a, const std::vector<in
   if (a.stride_h < 1 || a.stride_w < 1) throw Error("strides must be >= 1");
   if (a.pad.top < 0 || a.pad.left < 0 || a.pad.bottom < 0 || a.pad.right < 0)
     throw Error("pads must be >= 0");
+  if (a.stride_h > kMaxGeometry || a.stride_w > kMaxGeometry || a.pad.top > kMaxGeometry ||
+      a.pad.left > kMaxGeometry || a.pad.bottom > kMaxGeometry || a.pad.right > kMaxGeometry)
+    throw Error("strides and pads must be at most " + std::to_string(kMaxGeometry));
   if (static_cast<int>(a.act.kind) > static_cast<int>(Activation::Sigmoid))
     throw Error("unknown activation " + std::to_string(static_cast<int>(a.act.kind)));
   if (!std::isfinite(a.act.leaky_slope)) throw Error("leaky_slope is not finite");

@@ -14,27 +14,36 @@
 namespace mopt {
 namespace {
 
+// Bounds of what the kernel computes in bounded time and finite arithmetic (graphs/README.md).
+constexpr int kMaxClasses = 1024;
+constexpr int kMaxDetections = 1 << 16;
+constexpr int64_t kMaxRoIs = 1 << 16;  // per-class NMS is quadratic in the RoIs
+constexpr int kMaxImageSide = 1 << 16;
+constexpr float kMaxDeltaClamp = 80;  // exp(80) is finite in float
+
 std::vector<TensorDesc> infer_detection_output(const Node& node, const Graph&,
                                                const std::vector<const TensorDesc*>& inputs) {
   const auto& a = std::get<DetectionOutputAttrs>(node.attrs);
-  if (a.num_classes < 2)
-    throw Error("num_classes must be >= 2 (background + things), got " +
-                std::to_string(a.num_classes));
-  if (!std::isfinite(a.score_threshold)) throw Error("score_threshold must be finite");
+  if (a.num_classes < 2 || a.num_classes > kMaxClasses)
+    throw Error("num_classes must be in [2, " + std::to_string(kMaxClasses) +
+                "] (background + things), got " + std::to_string(a.num_classes));
+  if (!(a.score_threshold >= 0 && a.score_threshold <= 1))  // a probability; also rejects NaN
+    throw Error("score_threshold must be in [0, 1], got " + std::to_string(a.score_threshold));
   if (!(a.nms_iou >= 0 && a.nms_iou <= 1))
     throw Error("nms_iou must be in [0, 1], got " + std::to_string(a.nms_iou));
-  if (a.max_detections < 1)
-    throw Error("max_detections must be >= 1, got " + std::to_string(a.max_detections));
+  if (a.max_detections < 1 || a.max_detections > kMaxDetections)
+    throw Error("max_detections must be in [1, " + std::to_string(kMaxDetections) + "], got " +
+                std::to_string(a.max_detections));
   if (a.box_weights.size() != 4)
     throw Error("box_weights must have 4 values, got " + std::to_string(a.box_weights.size()));
   for (float w : a.box_weights)
-    if (!(std::isfinite(w) && w > 0))
-      throw Error("box_weights must be finite and > 0, got " + std::to_string(w));
-  if (!(std::isfinite(a.delta_clamp) && a.delta_clamp >= 0))
-    throw Error("delta_clamp must be finite and >= 0, got " + std::to_string(a.delta_clamp));
-  if (a.image_h < 1 || a.image_w < 1)
-    throw Error("image_h and image_w must be >= 1, got " + std::to_string(a.image_h) + "x" +
-                std::to_string(a.image_w));
+    if (!(w >= 1e-3f && w <= 1e3f))
+      throw Error("box_weights must be in [0.001, 1000], got " + std::to_string(w));
+  if (!(a.delta_clamp >= 0 && a.delta_clamp <= kMaxDeltaClamp))
+    throw Error("delta_clamp must be in [0, 80], got " + std::to_string(a.delta_clamp));
+  if (a.image_h < 1 || a.image_w < 1 || a.image_h > kMaxImageSide || a.image_w > kMaxImageSide)
+    throw Error("image_h and image_w must be in [1, " + std::to_string(kMaxImageSide) + "], got " +
+                std::to_string(a.image_h) + "x" + std::to_string(a.image_w));
   if (static_cast<int>(a.convention) > static_cast<int>(BoxConvention::TorchUnaligned))
     throw Error("unknown box convention " + std::to_string(static_cast<int>(a.convention)));
   if (inputs.size() != 3)
@@ -56,6 +65,9 @@ std::vector<TensorDesc> infer_detection_output(const Node& node, const Graph&,
                   shape_to_string(inputs[0]->shape));
     if (t->variable_dim > 0) throw Error(what + ": only dimension 0 may be variable");
   }
+  if (inputs[0]->shape[0] > kMaxRoIs)
+    throw Error("too many RoIs: " + std::to_string(inputs[0]->shape[0]) + " (at most " +
+                std::to_string(kMaxRoIs) + ")");
   if (inputs[0]->shape[0] * (a.num_classes - 1) > std::numeric_limits<int32_t>::max() / 4)
     throw Error("too many candidates: " + std::to_string(inputs[0]->shape[0]) + " RoIs x " +
                 std::to_string(a.num_classes - 1) + " classes");

@@ -24,6 +24,10 @@ std::vector<TensorDesc> infer_max_pool2d(const Node& node, const Graph&,
   if (x.variable_dim > 0) throw Error("only the batch dimension may be variable");
   if (a.kernel_h < 1 || a.kernel_w < 1) throw Error("kernel size must be >= 1");
   if (a.stride_h < 1 || a.stride_w < 1) throw Error("strides must be >= 1");
+  constexpr int kMaxGeometry = 1 << 16;  // keeps oy * stride + ky inside int32 in the kernels
+  if (a.kernel_h > kMaxGeometry || a.kernel_w > kMaxGeometry || a.stride_h > kMaxGeometry ||
+      a.stride_w > kMaxGeometry)
+    throw Error("kernel sizes and strides must be at most " + std::to_string(kMaxGeometry));
   if (a.pad.top < 0 || a.pad.left < 0 || a.pad.bottom < 0 || a.pad.right < 0)
     throw Error("pads must be >= 0");
   // A pad smaller than the kernel keeps a real pixel in every window, so -inf never comes out.

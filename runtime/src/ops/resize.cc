@@ -29,9 +29,12 @@ std::vector<TensorDesc> infer_resize(const Node& node, const Graph&,
   if (x.shape.size() != 4)
     throw Error("input must be NHWC (rank 4), got " + shape_to_string(x.shape));
   if (x.variable_dim > 0) throw Error("only the batch dimension may be variable");
-  if (a.out_h < 1 || a.out_w < 1)
-    throw Error("out_h and out_w must be >= 1, got " + std::to_string(a.out_h) + "x" +
-                std::to_string(a.out_w));
+  // The kernels build per-row and per-column tables at load: bounded so a hostile size cannot ask
+  // for gigabytes before a single run.
+  constexpr int kMaxOut = 1 << 16;
+  if (a.out_h < 1 || a.out_w < 1 || a.out_h > kMaxOut || a.out_w > kMaxOut)
+    throw Error("out_h and out_w must be in [1, " + std::to_string(kMaxOut) + "], got " +
+                std::to_string(a.out_h) + "x" + std::to_string(a.out_w));
   TensorDesc y = x;
   y.shape[1] = a.out_h;
   y.shape[2] = a.out_w;

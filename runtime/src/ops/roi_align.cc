@@ -13,6 +13,11 @@ namespace mopt {
 namespace {
 
 constexpr int kMaxLevels = 16;
+// Work per RoI grows with output_h * output_w * sampling_ratio^2: beyond these a single run of a
+// detector-sized graph takes minutes (graphs/README.md).
+constexpr int kMaxStride = 1 << 16;
+constexpr int kMaxOutputSize = 256;
+constexpr int kMaxSamplingRatio = 16;
 
 std::vector<TensorDesc> infer_roi_align(const Node& node, const Graph&,
                                         const std::vector<const TensorDesc*>& inputs) {
@@ -22,12 +27,18 @@ std::vector<TensorDesc> infer_roi_align(const Node& node, const Graph&,
     throw Error("needs 1 to " + std::to_string(kMaxLevels) + " levels (strides), got " +
                 std::to_string(L));
   for (int s : a.strides)
-    if (s < 1) throw Error("strides must be >= 1, got " + std::to_string(s));
-  if (a.output_h < 1 || a.output_w < 1)
-    throw Error("output size must be >= 1, got " + std::to_string(a.output_h) + "x" +
-                std::to_string(a.output_w));
-  if (!(std::isfinite(a.canonical_size) && a.canonical_size > 0))
-    throw Error("canonical_size must be finite and > 0, got " + std::to_string(a.canonical_size));
+    if (s < 1 || s > kMaxStride)
+      throw Error("strides must be in [1, " + std::to_string(kMaxStride) + "], got " +
+                  std::to_string(s));
+  if (a.output_h < 1 || a.output_w < 1 || a.output_h > kMaxOutputSize ||
+      a.output_w > kMaxOutputSize)
+    throw Error("output size must be in [1, " + std::to_string(kMaxOutputSize) + "], got " +
+                std::to_string(a.output_h) + "x" + std::to_string(a.output_w));
+  if (a.sampling_ratio < -1 || a.sampling_ratio > kMaxSamplingRatio)
+    throw Error("sampling_ratio must be in [-1, " + std::to_string(kMaxSamplingRatio) +
+                "] (0 or -1: adaptive), got " + std::to_string(a.sampling_ratio));
+  if (!(a.canonical_size > 0 && a.canonical_size <= 1e6f))
+    throw Error("canonical_size must be in (0, 1e6], got " + std::to_string(a.canonical_size));
   if (a.min_level < 0 || a.min_level > 30 || a.canonical_level < 0 || a.canonical_level > 30)
     throw Error("min_level and canonical_level must be in [0, 30], got " +
                 std::to_string(a.min_level) + " and " + std::to_string(a.canonical_level));
@@ -64,7 +75,9 @@ std::vector<TensorDesc> infer_roi_align(const Node& node, const Graph&,
 
 double flops_roi_align(const Node& node, const Graph& graph) {
   const auto& a = std::get<MultiLevelRoIAlignAttrs>(node.attrs);
-  const double samples = a.sampling_ratio > 0 ? a.sampling_ratio * a.sampling_ratio : 4;
+  // In double: sampling_ratio^2 in int overflowed for ratios >= 46341.
+  const double samples =
+      a.sampling_ratio > 0 ? static_cast<double>(a.sampling_ratio) * a.sampling_ratio : 4.0;
   return 8.0 * samples * static_cast<double>(graph.tensors[node.outputs[0]].num_elements());
 }
 

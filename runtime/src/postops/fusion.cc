@@ -22,6 +22,16 @@ int first_centre_at_or_after(float edge, int size) {
 
 double sigmoid(double x) { return 1.0 / (1.0 + std::exp(-x)); }
 
+// Grid cell clamp(floor + 1, 0, P - 2), clamped in float first: a box a few ulps wide gives a
+// floor of 1e30 or inf, and static_cast<int> of that is undefined (UBSan; on x86 INT_MIN). Same
+// result as the plain formula for every in-range value. NaN goes to cell 0 (its weight is NaN, and
+// a NaN logit is never "on" nor wins a pixel).
+int cell_of(float floor_value, int P) {
+  if (!(floor_value >= -1.f)) return 0;
+  if (floor_value >= static_cast<float>(P - 3)) return P - 2;
+  return static_cast<int>(floor_value) + 1;
+}
+
 std::string det_name(int d) { return "detection " + std::to_string(d); }
 
 void validate(const FusionParams& p, const SemanticLogits& sem, int height, int width,
@@ -153,14 +163,14 @@ void Fusion::run(const SemanticLogits& sem, int height, int width, const Detecti
     for (int j = c0; j < c1; ++j) {
       const float u = 28.0f * ((static_cast<float>(j) + 0.5f) - x1) / bw - 0.5f;
       const float lf = std::floor(u);
-      col_cell_[j - c0] = std::clamp(static_cast<int>(lf) + 1, 0, P - 2);  // u in [-0.5, 27.5)
+      col_cell_[j - c0] = cell_of(lf, P);  // u in [-0.5, 27.5)
       col_dx_[j - c0] = u - lf;
     }
     int64_t area = 0, inter = 0;
     for (int i = r0; i < r1; ++i) {
       const float v = 28.0f * ((static_cast<float>(i) + 0.5f) - y1) / bh - 0.5f;
       const float kf = std::floor(v);
-      const int k = std::clamp(static_cast<int>(kf) + 1, 0, P - 2);
+      const int k = cell_of(kf, P);
       const float dy = v - kf;
       const float* g0 = grid + k * P;
       const float* g1 = g0 + P;
