@@ -14,6 +14,7 @@
 #include "format/loader.h"
 #include "graph_builder.h"
 #include "kernels/isa.h"
+#include "kernels/reference/roi_align.h"
 #include "mopt/error.h"
 #include "mopt/model.h"
 #include "mopt/pipeline.h"
@@ -187,6 +188,12 @@ TEST_CASE(
       for (int64_t i = 0; i < in.num_elements(); ++i) x[i] = dist(rng);
       INFO((reference ? std::string("reference") : isa));
       REQUIRE_NOTHROW(s.run());
+      // The premise: the overflow did spread (the stem's output is no longer finite; how far NaN
+      // gets beyond it depends on the kernel's handling of padding and on the input).
+      const TensorView head = s.output("backbone.stem");
+      int64_t non_finite = 0;
+      for (int64_t i = 0; i < head.num_elements(); ++i) non_finite += !std::isfinite(head.f32()[i]);
+      CHECK(non_finite > 0);
       // The documented rule: NaN boxes are dropped, so whatever comes out is finite.
       CHECK(boxes_finite(s.output("rpn.proposals")));
       CHECK(boxes_finite(s.output("det_boxes")));
@@ -259,6 +266,41 @@ TEST_CASE("RoIAlign: NaN, infinite and huge boxes give zeros or finite values on
         CHECK(finite);
         if (r < 4) CHECK(zero);  // a non-finite coordinate: not sampled
       }
+    }
+  }
+}
+
+TEST_CASE("RoIAlign: a finite box whose size overflows to inf samples NaN positions safely") {
+  // Stride 1: x2 - x1 = 3.4e38 - (-3.4e38) = inf, so bin_w = inf and the first sample sits at
+  // start + 0 * inf = NaN. axis_sample() let NaN through (`v < -1 || v > size`) and
+  // static_cast<int>(NaN) indexed far outside the map: the segfault of issue 20.
+  using kernels::reference::axis_sample;
+  CHECK_FALSE(axis_sample(kNaN, 10).valid);
+  CHECK_FALSE(axis_sample(kInf, 10).valid);
+  CHECK_FALSE(axis_sample(-kInf, 10).valid);
+  CHECK(axis_sample(10.f, 10).valid);
+  CHECK_FALSE(axis_sample(10.5f, 10).valid);
+  MultiLevelRoIAlignAttrs a;
+  a.strides = {1};
+  a.output_h = a.output_w = 7;
+  for (int sr : {2, 0}) {
+    a.sampling_ratio = sr;
+    test::OpHarness h;
+    const int bx = h.input("boxes", {2, 4});
+    const int f0 = h.input("p1", {1, 12, 20, 16});
+    h.node("roi", a, {bx, f0});
+    const std::vector<float> boxes{-kHuge, 0, kHuge, 10, 0, -kHuge, 10, kHuge};
+    const auto feat = test::random_floats(12 * 20 * 16, 9);
+    std::vector<KernelConfig> configs(1);
+    configs[0].reference = true;
+    for (const auto& isa : isas()) {
+      KernelConfig c;
+      c.isa = kernels::parse_isa(isa);
+      configs.push_back(c);
+    }
+    for (const auto& cfg : configs) {
+      const auto out = h.run(cfg, {boxes, feat});
+      for (float v : out[0].f32) CHECK(std::isfinite(v));
     }
   }
 }

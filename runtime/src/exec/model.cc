@@ -20,7 +20,7 @@ size_t Model::activation_bytes() const { return state_->plan.activation_bytes; }
 namespace {
 
 // 1e14 FLOPs is about 10^3 s of a fast CPU: a graph beyond that is not a model, it is a hang.
-// The largest shipped graph (B5 at 384x1248) needs about 3e11.
+// The whole B5 graph at 384x1248 needs 1.6e11 (mopt inspect: 157.7 GFLOPs).
 constexpr double kMaxNodeFlops = 1e14;
 
 std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model, std::shared_ptr<format::MappedFile> file,

@@ -33,7 +33,7 @@ std::vector<TensorDesc> infer_resize(const Node& node, const Graph&,
   // for gigabytes before a single run.
   constexpr int kMaxOut = 1 << 16;
   if (a.out_h < 1 || a.out_w < 1 || a.out_h > kMaxOut || a.out_w > kMaxOut)
-    throw Error("out_h and out_w must be in [1, " + std::to_string(kMaxOut) + "], got " +
+    throw Error("out_h and out_w must be >= 1 and <= " + std::to_string(kMaxOut) + ", got " +
                 std::to_string(a.out_h) + "x" + std::to_string(a.out_w));
   TensorDesc y = x;
   y.shape[1] = a.out_h;
