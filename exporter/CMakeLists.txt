@@ -2,6 +2,7 @@
 # python3-torch and take a while. To be included from the top-level CMakeLists.txt with add_subdirectory(exporter).
 #   cmake --build build --target mopt_graph_b5     -> build/graphs/ptn_b5_384x1248.mopt (~165 MB, seed 0)
 #   cmake --build build --target mopt_graph_tiny   -> build/graphs/ptn_tiny_64x128.mopt (~1.3 MB, seed 0)
+#   cmake --build build --target mopt_graph_b5_lidar -> build/graphs/ptn_b5_lidar_64x2048.mopt (5 channels, seed 0)
 find_program(MOPT_EXPORT_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
 if(NOT MOPT_EXPORT_PYTHON)
   find_program(MOPT_EXPORT_PYTHON python3)
@@ -25,6 +26,8 @@ endfunction()
 if(MOPT_EXPORT_PYTHON)
   mopt_export_graph(mopt_graph_b5 ${MOPT_GRAPHS_DIR}/ptn_b5_384x1248.mopt
     --arch b5 --classes vkitti2 --input 384x1248 --random-seed 0)
+  mopt_export_graph(mopt_graph_b5_lidar ${MOPT_GRAPHS_DIR}/ptn_b5_lidar_64x2048.mopt
+    --arch b5 --classes semantickitti --input 64x2048 --random-seed 0)
   mopt_export_graph(mopt_graph_tiny ${MOPT_GRAPHS_DIR}/ptn_tiny_64x128.mopt
     --arch tiny --classes vkitti2 --input 64x128 --random-seed 0)
 endif()

@@ -5,8 +5,8 @@
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
-#include <filesystem>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <opencv2/imgcodecs.hpp>
@@ -85,7 +85,8 @@ TEST_CASE("mopt run on a SemanticKITTI sequence, then mopt eval on the points") 
     char stem[16];
     std::snprintf(stem, sizeof(stem), "%06d", i);
     const fs::path bin = data / "sequences" / "00" / "velodyne" / (std::string(stem) + ".bin");
-    const fs::path label = out / "sequences" / "00" / "predictions" / (std::string(stem) + ".label");
+    const fs::path label =
+        out / "sequences" / "00" / "predictions" / (std::string(stem) + ".label");
     REQUIRE(fs::exists(label));
     CHECK(fs::file_size(label) * 4 == fs::file_size(bin));  // 4 bytes a point, 16 a scan point
     CHECK(fs::exists(out / "sequences" / "00" / "segments" / (std::string(stem) + ".json")));

@@ -216,7 +216,7 @@ TEST_CASE("mopt eval: SemanticKITTI sequences of .label files, format detected")
   // truck and car 2 tubes are 1. S_assoc = (5/9 + 1 + 1) / 3 = 23/27; S_cls = 1.
   auto check = [&](const std::string& g, const std::string& p) {
     const auto r =
-        run("--gt " + g + " --pred " + p + " --lstq-min-points 5 --json " + json.string());
+        run("--gt " + g + " --pred " + p + " --lstq-min-points 5 --min-points 0 --json " + json.string());
     INFO(r.output);
     REQUIRE(r.code == 0);
     CHECK(r.output.find("--gt-format semantickitti") != std::string::npos);

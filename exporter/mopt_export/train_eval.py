@@ -5,9 +5,9 @@ them and on each scene alone (for the ID switches per sequence).
     /usr/bin/python3 -m mopt_export.train_eval --mopt ../build/mopt --model ../graphs/models/ptn_tiny_vkitti2.mopt \
         --data /tmp/synth/heldout --out /tmp/ptn_eval [--param distance_gate=4 ...]
 
-LiDAR (SemanticKITTI layout: DATA/sequences/NN or NN/ with velodyne/ and labels/) is detected from the data and
-runs the same commands with a sequence folder as --input/--gt (the C++ `mopt run`/`mopt eval` on LiDAR
-sequences is still being written; the command lines here may need its final flags).
+LiDAR (SemanticKITTI layout: DATA/sequences/NN or NN/ with velodyne/ and labels/) is detected from the data:
+`mopt run` on each sequence folder writes OUT/pred/sequences/NN/predictions/*.label, and `mopt eval` scores the
+points (docs/lidar.md).
 
 Prints one JSON summary (sPTQ, PTQ, PQ, PQ_Th, PQ_St, mIoU, IDS per sequence, ...) and writes it to
 OUT/summary.json.
@@ -57,24 +57,33 @@ def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding"):
         rel = os.path.relpath(scene, root)
         return os.path.basename(scene) if rel == "." else rel
 
+    def pred_of(scene):  # LiDAR runs write OUT/pred/sequences/<name>/predictions
+        if modality == "lidar":
+            return os.path.join(pred_root, "sequences", os.path.basename(scene))
+        return os.path.join(pred_root, rel_of(scene))
+
     for scene in scenes:
-        cmd = [mopt, "run", model, "--input", scene, "--output", os.path.join(pred_root, rel_of(scene)),
-               "--threads", str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay"]
-        if modality == "camera":
-            cmd.append("--no-segments")
+        cmd = [mopt, "run", model, "--input", scene,
+               "--output", pred_root if modality == "lidar" else pred_of(scene),
+               "--threads", str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay",
+               "--no-segments"]
         for p in params:
             cmd += ["--param", p]
         _run(cmd)
     js = os.path.join(out, "eval_all.json")
     single = len(scenes) == 1 and os.path.relpath(scenes[0], root) == "."
-    all_pred = os.path.join(pred_root, rel_of(root)) if single else pred_root
-    _run([mopt, "eval", "--gt", root, "--pred", all_pred, "--json", js, "--threads", str(threads), "--quiet"])
+    if modality == "lidar":
+        all_gt, all_pred = (scenes[0], pred_of(scenes[0])) if single else (
+            os.path.dirname(scenes[0]), os.path.join(pred_root, "sequences"))
+    else:
+        all_gt, all_pred = root, os.path.join(pred_root, rel_of(root)) if single else pred_root
+    _run([mopt, "eval", "--gt", all_gt, "--pred", all_pred, "--json", js, "--threads", str(threads), "--quiet"])
     summary = _pick(json.load(open(js)))
     per_seq = {}
     for scene in scenes:
         rel = rel_of(scene)
         jsn = os.path.join(out, "eval_" + rel.replace(os.sep, "_") + ".json")
-        _run([mopt, "eval", "--gt", scene, "--pred", os.path.join(pred_root, rel), "--json", jsn, "--threads",
+        _run([mopt, "eval", "--gt", scene, "--pred", pred_of(scene), "--json", jsn, "--threads",
               str(threads), "--quiet"])
         per_seq[rel] = _pick(json.load(open(jsn)))
     summary["IDS_per_sequence"] = {k: v["IDS"] for k, v in per_seq.items()}

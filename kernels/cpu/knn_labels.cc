@@ -18,11 +18,56 @@ constexpr int kMaxWindow = 15;  // validated by the caller (window <= 15, k <= w
 
 void knn_labels(const float* range_image, const int32_t* labels, int height, int width,
                 const int32_t* pixel_of_point, const float* point_range, int64_t n,
-                const KnnParams& p, int32_t* point_label, int num_threads) {
+                const KnnParams& p, int32_t* point_label, int num_threads, KnnScratch* scratch) {
   const std::vector<float> w = reference::knn_inverse_gaussian(p.window, p.sigma);
   const int h = p.window / 2;
   const int k = std::min(p.k, p.window * p.window);
   const float inf = std::numeric_limits<float>::infinity();
+  KnnScratch local;
+  KnnScratch& s = scratch ? *scratch : local;
+  const size_t pixels = static_cast<size_t>(height) * width;
+  s.lo.resize(pixels);
+  s.hi.resize(pixels);
+  s.row_lo.resize(pixels);
+  s.row_hi.resize(pixels);
+  // Per pixel, over its window: the smallest label (void, -1, as unsigned never lowers it) and the
+  // largest (-1 when all void). A pixel without a return counts as void: it is never a neighbour.
+  // Columns wrap at the azimuth seam; rows are clipped.
+#pragma omp parallel for num_threads(num_threads) schedule(static)
+  for (int r = 0; r < height; ++r) {
+    const float* rr = range_image + static_cast<int64_t>(r) * width;
+    const int32_t* ll = labels + static_cast<int64_t>(r) * width;
+    uint32_t* lo = s.row_lo.data() + static_cast<size_t>(r) * width;
+    int32_t* hi = s.row_hi.data() + static_cast<size_t>(r) * width;
+    for (int c = 0; c < width; ++c) {
+      uint32_t l = 0xFFFFFFFFu;
+      int32_t u = -1;
+      for (int dx = -h; dx <= h; ++dx) {
+        int x = c + dx;
+        x = x < 0 ? x + width : (x >= width ? x - width : x);
+        const int32_t label = rr[x] > 0 ? ll[x] : -1;
+        l = std::min(l, static_cast<uint32_t>(label));
+        u = std::max(u, label);
+      }
+      lo[c] = l;
+      hi[c] = u;
+    }
+  }
+#pragma omp parallel for num_threads(num_threads) schedule(static)
+  for (int r = 0; r < height; ++r) {
+    uint32_t* lo = s.lo.data() + static_cast<size_t>(r) * width;
+    int32_t* hi = s.hi.data() + static_cast<size_t>(r) * width;
+    std::fill(lo, lo + width, 0xFFFFFFFFu);
+    std::fill(hi, hi + width, -1);
+    for (int y = std::max(0, r - h); y <= std::min(height - 1, r + h); ++y) {
+      const uint32_t* rl = s.row_lo.data() + static_cast<size_t>(y) * width;
+      const int32_t* rh = s.row_hi.data() + static_cast<size_t>(y) * width;
+      for (int c = 0; c < width; ++c) {
+        lo[c] = std::min(lo[c], rl[c]);
+        hi[c] = std::max(hi[c], rh[c]);
+      }
+    }
+  }
 #pragma omp parallel for num_threads(num_threads) schedule(static)
   for (int64_t i = 0; i < n; ++i) {
     const int32_t px = pixel_of_point[i];
@@ -30,31 +75,19 @@ void knn_labels(const float* range_image, const int32_t* labels, int height, int
       point_label[i] = -1;
       continue;
     }
+    // Inside a segment every neighbour with a return has the same label: whichever of them vote,
+    // or the nearest if none does, it is that label.
+    const int32_t hi = s.hi[px];
+    if (hi < 0 || static_cast<int32_t>(s.lo[px]) == hi) {
+      point_label[i] = hi;
+      continue;
+    }
     const int row = px / width, col = px % width;
     const float ri = point_range[i];
-    // Inside a segment every neighbour with a return has the same label: whichever of them vote,
-    // or the nearest if none does, it is that label. Most points end here, on a branch-free
-    // min/max of the labels, without the ranking (whose data-dependent branches cost the most).
     int cols[kMaxWindow];
     for (int dx = -h; dx <= h; ++dx) {
       const int c = col + dx;
       cols[dx + h] = c < 0 ? c + width : (c >= width ? c - width : c);
-    }
-    const int r0 = std::max(0, row - h), r1 = std::min(height - 1, row + h);
-    uint32_t lo = 0xFFFFFFFFu;  // void (-1) as unsigned never lowers it
-    int32_t hi = -1;
-    for (int r = r0; r <= r1; ++r) {
-      const float* rr = range_image + static_cast<int64_t>(r) * width;
-      const int32_t* ll = labels + static_cast<int64_t>(r) * width;
-      for (int x = 0; x < p.window; ++x) {
-        const int32_t label = rr[cols[x]] > 0 ? ll[cols[x]] : -1;
-        lo = std::min(lo, static_cast<uint32_t>(label));
-        hi = std::max(hi, label);
-      }
-    }
-    if (hi < 0 || static_cast<int32_t>(lo) == hi) {
-      point_label[i] = hi;
-      continue;
     }
     // Keys (distance bits << 8 | window index): distances are >= 0, so their bits order as the
     // floats do, and equal distances fall back to the window index, the reference's order. The

@@ -46,11 +46,11 @@ struct PipelineOptions {
 
 // Wall-clock milliseconds of the last step().
 struct StepTimings {
-  double preprocess_ms = 0;  // colour conversion, normalisation, padding (and resize); LiDAR:
-                             // the range projection
-  double network_ms = 0;     // Session::run
-  double postops_ms = 0;     // fusion + tracking
-  double backproject_ms = 0; // LiDAR: kNN from the range image back to the points
+  double preprocess_ms = 0;   // colour conversion, normalisation, padding (and resize); LiDAR:
+                              // the range projection
+  double network_ms = 0;      // Session::run
+  double postops_ms = 0;      // fusion + tracking
+  double backproject_ms = 0;  // LiDAR: kNN from the range image back to the points
 };
 
 // A LiDAR scan: `count` points of `stride` floats, x, y, z (metres, sensor frame: x forward, y
@@ -119,8 +119,8 @@ class Pipeline {
   PipelineOptions options_;
   PostopsParams params_;
   std::unique_ptr<Session> session_;
-  std::vector<int32_t> pixel_of_point_, point_of_pixel_, point_segment_;
-  std::vector<float> point_range_;
+  struct LidarBuffers;  // reused from scan to scan
+  std::unique_ptr<LidarBuffers> lidar_;
   std::unique_ptr<Fusion> fusion_;
   std::unique_ptr<Tracker> tracker_;
   FusionResult result_;

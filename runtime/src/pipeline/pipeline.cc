@@ -1,9 +1,9 @@
 #include "mopt/pipeline.h"
 
-#include <chrono>
-#include <cmath>
 #include <omp.h>
 
+#include <chrono>
+#include <cmath>
 #include <opencv2/imgproc.hpp>
 
 #include "kernels/cpu/knn_labels.h"
@@ -29,6 +29,12 @@ void detach_if_shared(cv::Mat& m) {
 }
 
 }  // namespace
+
+struct Pipeline::LidarBuffers {
+  std::vector<int32_t> pixel_of_point, point_of_pixel, point_segment;
+  std::vector<float> point_range;
+  kernels::cpu::KnnScratch knn;
+};
 
 TrackerKind parse_tracker_kind(const std::string& name) {
   if (name == "embedding") return TrackerKind::Embedding;
@@ -80,8 +86,10 @@ Pipeline::Pipeline(std::shared_ptr<const Model> model, const PipelineOptions& op
   if (info.modality == Modality::Lidar) {
     const RangeProjectionInfo& p = input_->projection;
     if (input_->channel_order != ChannelOrder::Lidar5 || input_->shape[3] != 5)
-      throw Error(where + ": a LiDAR graph's input 'image' must have the 5 channels range, x, y, z, "
-                  "remission (it has " + shape_to_string(input_->shape) + ")");
+      throw Error(where +
+                  ": a LiDAR graph's input 'image' must have the 5 channels range, x, y, z, "
+                  "remission (it has " +
+                  shape_to_string(input_->shape) + ")");
     if (p.height != height_ || p.width != width_)
       throw Error(where + ": range projection " + size_str(p.width, p.height) +
                   " differs from the input size " + size_str(width_, height_));
@@ -229,8 +237,8 @@ LidarFrame Pipeline::step(const PointCloud& cloud) {
   if (info.modality != Modality::Lidar)
     throw Error(info.path + ": a camera graph cannot take a LiDAR scan");
   if (!cloud.data || cloud.count == 0) throw Error("Pipeline::step: the scan has no points");
-  if (cloud.stride < 4) throw Error("Pipeline::step: point stride " +
-                                    std::to_string(cloud.stride) + " < 4 floats");
+  if (cloud.stride < 4)
+    throw Error("Pipeline::step: point stride " + std::to_string(cloud.stride) + " < 4 floats");
   if (cloud.count > (size_t{1} << 27)) throw Error("Pipeline::step: more than 2^27 points");
   const int64_t n = static_cast<int64_t>(cloud.count);
   const int64_t stride = static_cast<int64_t>(cloud.stride);
@@ -248,15 +256,17 @@ LidarFrame Pipeline::step(const PointCloud& cloud) {
   p.fov_down_rad = rp.fov_down_deg * M_PI / 180.0;
   p.mean = input_->mean.data();
   p.std = input_->std.data();
-  pixel_of_point_.resize(n);
-  point_range_.resize(n);
-  point_of_pixel_.resize(static_cast<size_t>(rp.height) * rp.width);
+  if (!lidar_) lidar_ = std::make_unique<LidarBuffers>();
+  LidarBuffers& b = *lidar_;
+  b.pixel_of_point.resize(n);
+  b.point_range.resize(n);
+  b.point_of_pixel.resize(static_cast<size_t>(rp.height) * rp.width);
   LidarFrame out;
   out.range.create(rp.height, rp.width, CV_32FC1);
   kernels::RangeProjectionOutput o;
-  o.pixel_of_point = pixel_of_point_.data();
-  o.point_range = point_range_.data();
-  o.point_of_pixel = point_of_pixel_.data();
+  o.pixel_of_point = b.pixel_of_point.data();
+  o.point_range = b.point_range.data();
+  o.point_of_pixel = b.point_of_pixel.data();
   o.range_image = out.range.ptr<float>(0);
   o.image = session_->input_data("image");
   o.image_rows = static_cast<int>(input_->shape[1]);
@@ -273,16 +283,16 @@ LidarFrame Pipeline::step(const PointCloud& cloud) {
   kp.window = params_.knn.window;
   kp.sigma = params_.knn.sigma;
   kp.cutoff = params_.knn.cutoff;
-  point_segment_.resize(n);
-  kernels::cpu::knn_labels(o.range_image, result_.segment_map.ptr<int32_t>(0), rp.height,
-                           rp.width, pixel_of_point_.data(), point_range_.data(), n, kp,
-                           point_segment_.data(), threads);
+  b.point_segment.resize(n);
+  kernels::cpu::knn_labels(o.range_image, result_.segment_map.ptr<int32_t>(0), rp.height, rp.width,
+                           b.pixel_of_point.data(), b.point_range.data(), n, kp,
+                           b.point_segment.data(), threads, &b.knn);
   out.point_class.resize(n);
   out.point_track.resize(n);
   const auto& segments = out.range_frame.segments;
   const int num_segments = static_cast<int>(segments.size());
   for (int64_t i = 0; i < n; ++i) {
-    const int k = point_segment_[i];
+    const int k = b.point_segment[i];
     if (k < 0 || k >= num_segments) {
       out.point_class[i] = kVoidClass;
       out.point_track[i] = 0;
