@@ -116,6 +116,25 @@ mopt_module(mopt_pipeline DIRS runtime/src/pipeline DEPS mopt_core mopt_io mopt_
 add_library(mopt INTERFACE)
 target_link_libraries(mopt INTERFACE mopt_pipeline mopt_eval mopt_postops mopt_io mopt_core)
 
+# `mopt --version`: the project version, the git revision at configure time (with -dirty when
+# tracked files differed), the compiler and the build type.
+set(MOPT_GIT_REVISION unknown)
+find_package(Git QUIET)
+if(GIT_FOUND)
+  execute_process(COMMAND ${GIT_EXECUTABLE} rev-parse --short=12 HEAD
+    WORKING_DIRECTORY ${CMAKE_SOURCE_DIR} OUTPUT_VARIABLE rev RESULT_VARIABLE rc
+    OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+  if(rc EQUAL 0 AND rev)
+    set(MOPT_GIT_REVISION ${rev})
+    execute_process(COMMAND ${GIT_EXECUTABLE} status --porcelain --untracked-files=no
+      WORKING_DIRECTORY ${CMAKE_SOURCE_DIR} OUTPUT_VARIABLE dirty RESULT_VARIABLE rc ERROR_QUIET)
+    if(rc EQUAL 0 AND dirty)
+      string(APPEND MOPT_GIT_REVISION "-dirty")
+    endif()
+  endif()
+endif()
+configure_file(${CMAKE_SOURCE_DIR}/cmake/version.h.in ${MOPT_GEN_DIR}/mopt_version.h @ONLY)
+
 file(GLOB MOPT_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/runtime/tools/*.cc)
 add_executable(mopt_cli ${MOPT_TOOL_SOURCES})
 set_target_properties(mopt_cli PROPERTIES OUTPUT_NAME mopt)

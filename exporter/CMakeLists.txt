@@ -24,7 +24,7 @@ endfunction()
 
 if(MOPT_EXPORT_PYTHON)
   mopt_export_graph(mopt_graph_b5 ${MOPT_GRAPHS_DIR}/ptn_b5_384x1248.mopt
-    --arch b5 --classes vkitti2 --input 384x1248 --random-seed 0)
+    --arch b5 --classes vkitti2 --size 1248x384 --random-seed 0)
   mopt_export_graph(mopt_graph_tiny ${MOPT_GRAPHS_DIR}/ptn_tiny_64x128.mopt
-    --arch tiny --classes vkitti2 --input 64x128 --random-seed 0)
+    --arch tiny --classes vkitti2 --size 128x64 --random-seed 0)
 endif()

@@ -14,8 +14,8 @@ for m in "$MODEL" "$LIDAR_MODEL"; do
   [ -f "$m" ] || { echo "demo: the shipped model $m is missing" >&2; exit 1; }
 done
 
-# The model's unpadded input size, from its metadata ("image=HxW").
-size=$("$mopt" inspect "$MODEL" | sed -n 's/^input: .* image=\([0-9]*\)x\([0-9]*\)$/\2x\1/p' | head -n 1)
+# The model's unpadded input size, from its metadata ("image=WxH").
+size=$("$mopt" inspect "$MODEL" | sed -n 's/^input: .* image=\([0-9]*\)x\([0-9]*\)$/\1x\2/p' | head -n 1)
 rm -rf "$OUT"
 mkdir -p "$OUT"
 # Seed 1000 is never used for training data (graphs/models/README.md).

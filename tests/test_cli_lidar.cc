@@ -46,7 +46,7 @@ std::string lidar_graph() {
     const Result r = sh("cd " + q(fs::path(MOPT_SOURCE_DIR) / "exporter") + " && MOPT_FB_PYTHON=" +
                         q(fs::path(MOPT_BINARY_DIR) / "generated" / "python") +
                         " /usr/bin/python3 -m mopt_export --arch tiny --classes semantickitti "
-                        "--input 64x2048 --max-det 20 --random-seed 0 --out " +
+                        "--size 2048x64 --max-det 20 --random-seed 0 --out " +
                         q(part));
     INFO(r.out);
     REQUIRE(r.code == 0);

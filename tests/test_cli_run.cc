@@ -45,7 +45,7 @@ std::string tiny_graph() {
     const fs::path part = g.string() + "." + std::to_string(::getpid()) + ".part";
     const Result r = sh("cd " + q(fs::path(MOPT_SOURCE_DIR) / "exporter") + " && MOPT_FB_PYTHON=" +
                         q(fs::path(MOPT_BINARY_DIR) / "generated" / "python") +
-                        " /usr/bin/python3 -m mopt_export --arch tiny --input 64x128 "
+                        " /usr/bin/python3 -m mopt_export --arch tiny --size 128x64 "
                         "--max-det 20 --random-seed 0 --out " +
                         q(part));
     if (r.code != 0) {
@@ -128,7 +128,8 @@ TEST_CASE("mopt run on a synthetic scene: files agree with the Pipeline's frames
     }
     CHECK(cv::countNonZero(kpng.track_map != ktxt.track_map) == 0);
 
-    const cv::Mat overlay = cv::imread((out / "overlay" / (std::string(stem) + ".png")).string());
+    // Overlays are JPEG by default.
+    const cv::Mat overlay = cv::imread((out / "overlay" / (std::string(stem) + ".jpg")).string());
     CHECK(overlay.size() == img.size());
   }
   CHECK(things_seen > 0);
@@ -167,17 +168,20 @@ TEST_CASE("mopt run: an image folder, --on-error stop and skip, --max-frames") {
   CHECK(r.code == 1);
   CHECK_THAT(r.out, Catch::Contains("mopt: error:") && Catch::Contains("f5.png") &&
                         Catch::Contains("--on-error skip"));
-  // Natural order: f1, f2 were done before f5 stopped the run; f10 was not.
-  CHECK(fs::exists(out / "000001.png"));
-  CHECK(fs::exists(out / "000002.png"));
-  CHECK_FALSE(fs::exists(out / "000010.png"));
-  r = sh(base + " --on-error skip");
+  // Natural order: f1, f2 were done before f5 stopped the run; f10 was not. Outputs are named
+  // after their source.
+  CHECK(fs::exists(out / "f1.png"));
+  CHECK(fs::exists(out / "f2.png"));
+  CHECK_FALSE(fs::exists(out / "f10.png"));
+  r = sh(base + " --on-error skip --overwrite");
   INFO(r.out);
   CHECK(r.code == 0);
   CHECK_THAT(r.out, Catch::Contains("warning") && Catch::Contains("f5.png") &&
                         Catch::Contains("3 frames (1 skipped)"));
-  CHECK(fs::exists(out / "000010.png"));
-  r = sh(base + " --on-error skip --max-frames 2 --no-overlay --no-segments --tracker mask-iou");
+  CHECK(fs::exists(out / "f10.png"));
+  r = sh(
+      base +
+      " --on-error skip --max-frames 2 --no-overlay --no-segments --tracker mask-iou --overwrite");
   CHECK(r.code == 0);
   CHECK_THAT(r.out, Catch::Contains("2 frames (0 skipped)"));
 }
@@ -193,10 +197,12 @@ TEST_CASE("mopt run: errors before any work, and a LiDAR graph on camera images"
                 " --output " + q(kWork / "a_file" / "out"));
   CHECK(r.code == 1);
   CHECK_THAT(r.out, Catch::Contains("cannot create the output folder"));
+  fs::remove_all(kWork / "err_out");
   r = sh(std::string(MOPT_CLI) + " run " + q(tiny_graph()) + " --input " + q(kWork / "nothing") +
          " --output " + q(kWork / "err_out"));
   CHECK(r.code == 1);
   CHECK_THAT(r.out, Catch::Contains("nothing: no such file or folder"));
+  CHECK_FALSE(fs::exists(kWork / "err_out"));  // a failed run leaves no empty folder behind
   r = sh(std::string(MOPT_CLI) + " run " + q(tiny_graph()) + " --input " + q(in) + " --output " +
          q(kWork / "err_out") + " --size-mismatch error");
   if (tiny_graph().find("fixtures") == std::string::npos) {
@@ -205,7 +211,7 @@ TEST_CASE("mopt run: errors before any work, and a LiDAR graph on camera images"
     CHECK_THAT(r.out, Catch::Contains("not the model's input size"));
   }
   r = sh(std::string(MOPT_CLI) + " run " + q(tiny_graph()) + " --input " + q(in) + " --output " +
-         q(kWork / "err_out") + " --video " + q(kWork / "x.mkv"));
+         q(kWork / "err_out") + " --overwrite --video " + q(kWork / "x.mkv"));
   CHECK_THAT(r.out, Catch::Contains("x.mkv") && Catch::Contains(".avi"));
 
   // A 5-channel LiDAR graph.
@@ -220,7 +226,7 @@ TEST_CASE("mopt run: errors before any work, and a LiDAR graph on camera images"
       .write(reinterpret_cast<const char*>(bytes.data()),
              static_cast<std::streamsize>(bytes.size()));
   r = sh(std::string(MOPT_CLI) + " run " + q(lidar) + " --input " + q(in) + " --output " +
-         q(kWork / "err_out"));
+         q(kWork / "err_out") + " --overwrite");
   CHECK(r.code == 1);
   CHECK_THAT(r.out, Catch::Contains("LiDAR graph") && Catch::Contains("cannot take"));
 }

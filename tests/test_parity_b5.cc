@@ -27,7 +27,7 @@ std::string generate_b5() {
   const std::string cmd =
       "PYTHONPATH='" + std::string(MOPT_SOURCE_DIR) + "/exporter' MOPT_FB_PYTHON='" +
       std::string(MOPT_BINARY_DIR) + "/generated/python' " +
-      "/usr/bin/python3 -m mopt_export.fixtures --arch b5 --classes vkitti2 --input 384x1248 "
+      "/usr/bin/python3 -m mopt_export.fixtures --arch b5 --classes vkitti2 --size 1248x384 "
       "--random-seed 0 --input-seed 0 --out '" +
       dir + "'";
   INFO("command: " << cmd);

@@ -1,16 +1,19 @@
-"""python3 -m mopt_export --arch b5 --classes vkitti2 --input 384x1248 --random-seed 0 --out ptn_b5.mopt"""
+"""python3 -m mopt_export --arch b5 --classes vkitti2 --size 1248x384 --random-seed 0 --out ptn_b5.mopt"""
 import argparse
 import os
 import sys
 import time
 
-from .config import BACKBONE_VARIANTS, CLASS_SETS, ExportError, ModelConfig, parse_floats, parse_size
+from .config import (BACKBONE_VARIANTS, CLASS_SETS, ExportError, ModelConfig, parse_floats, parse_size,
+                     refuse_old_input)
 
 
 def add_model_args(p):
     p.add_argument("--arch", default="b5", choices=sorted(BACKBONE_VARIANTS), help="backbone variant (b5)")
     p.add_argument("--classes", default="vkitti2", choices=sorted(CLASS_SETS), help="class set (vkitti2)")
-    p.add_argument("--input", default="384x1248", help="unpadded input HxW; the graph pads to /32 (384x1248)")
+    p.add_argument("--size", default="1248x384",
+                   help="unpadded input WIDTHxHEIGHT; the graph pads each side to /32 (1248x384)")
+    p.add_argument("--input", help=argparse.SUPPRESS)  # the old HxW spelling: refused with the new one
     p.add_argument("--in-channels", type=int, choices=(3, 5), help="input channels (default: from the class set)")
     p.add_argument("--num-stuff", type=int, help="override the number of stuff classes")
     p.add_argument("--num-thing", type=int, help="override the number of thing classes")
@@ -49,7 +52,8 @@ def postop_overrides(items):
 
 
 def config_from_args(a):
-    h, w = parse_size(a.input)
+    refuse_old_input(a.input)
+    h, w = parse_size(a.size)
     extra = postop_overrides(getattr(a, "param", []))
     extra.setdefault("u_a", a.u_a)
     extra.setdefault("distance_gate", a.distance_gate)

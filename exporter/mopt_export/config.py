@@ -131,15 +131,26 @@ CLASS_SETS = {
 }
 
 
-def parse_size(text: str) -> Tuple[int, int]:
+def parse_size(text: str, option: str = "--size") -> Tuple[int, int]:
+    """'1248x384' (WxH, as everywhere in mopt: `mopt synth --size`, the runtime's messages) -> (h, w)."""
     try:
-        h, w = text.lower().split("x")
-        h, w = int(h), int(w)
+        w, h = text.lower().split("x")
+        w, h = int(w), int(h)
     except ValueError:
-        raise ExportError(f"input size '{text}': expected HxW, e.g. 384x1248") from None
+        raise ExportError(f"{option} '{text}': expected WIDTHxHEIGHT, e.g. 1248x384") from None
     if h < 32 or w < 32:
-        raise ExportError(f"input size '{text}': both sides must be at least 32")
+        raise ExportError(f"{option} '{text}': both sides must be at least 32")
     return h, w
+
+
+def refuse_old_input(text: Optional[str]):
+    """The old `--input HxW` spelling is refused with the new one (sizes are WxH everywhere)."""
+    if text is None:
+        return
+    parts = text.lower().split("x")
+    new = f"{parts[1]}x{parts[0]}" if len(parts) == 2 and all(p.isdigit() for p in parts) else "WIDTHxHEIGHT"
+    raise ExportError(f"--input {text} (HEIGHTxWIDTH) is the old spelling; sizes are WIDTHxHEIGHT everywhere "
+                      f"in mopt now: use --size {new}")
 
 
 def parse_floats(text: Optional[str], what: str):

@@ -1,6 +1,6 @@
 """Golden fixtures: the PyTorch values of the graph's named tensors for a seeded input.
 
-  python3 -m mopt_export.fixtures --arch tiny --input 64x128 --max-det 20 --random-seed 0 --input-seed 0 \
+  python3 -m mopt_export.fixtures --arch tiny --size 128x64 --max-det 20 --random-seed 0 --input-seed 0 \
       --out tests/fixtures/tiny
 
 writes into DIR: graph.mopt (exported with --debug-outputs, so the intermediates are graph outputs),

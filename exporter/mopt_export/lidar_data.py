@@ -386,11 +386,13 @@ def box_stats(scenes: List[LidarScene], class_names, anchors=()):
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python3 -m mopt_export.lidar_data", description=__doc__.split("\n")[0])
     p.add_argument("--stats", required=True, metavar="ROOT", help="SemanticKITTI-layout data")
-    p.add_argument("--input", default="64x2048")
+    p.add_argument("--size", default="2048x64", help="range image WIDTHxHEIGHT (2048x64)")
+    p.add_argument("--input", help=argparse.SUPPRESS)  # the old HxW spelling: refused with the new one
     a = p.parse_args(argv)
-    from .config import parse_size
+    from .config import parse_size, refuse_old_input
     try:
-        h, w = parse_size(a.input)
+        refuse_old_input(a.input)
+        h, w = parse_size(a.size)
         cfg = ModelConfig(arch="tiny", classes="semantickitti", input_h=h, input_w=w)
         scenes = load_lidar_scenes(a.stats, cfg)
         names = [c.name for c in cfg.class_defs() if c.is_thing]

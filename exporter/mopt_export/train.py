@@ -2,9 +2,9 @@
 layout LiDAR sequences (`--classes semantickitti`: 5-channel range images, lidar_data.py), on the CPU.
 
     cd exporter
-    /usr/bin/python3 -m mopt_export.train --data /tmp/synth/train --arch tiny --input 188x624 \
+    /usr/bin/python3 -m mopt_export.train --data /tmp/synth/train --arch tiny --size 624x188 \
         --steps 900 --seed 0 --out /tmp/ptn_train
-    /usr/bin/python3 -m mopt_export.train --data /tmp/lidar/train --classes semantickitti --input 64x2048 \
+    /usr/bin/python3 -m mopt_export.train --data /tmp/lidar/train --classes semantickitti --size 2048x64 \
         --crop-w 512 --arch tiny --steps 900 --seed 0 --out /tmp/ptn_lidar
 
 Losses (MOPT paper, section III; L = L_semantic + L_instance + L_track):
@@ -43,7 +43,7 @@ import torch.nn as nn
 from torchvision.models.detection.image_list import ImageList
 from torchvision.models.detection.roi_heads import RoIHeads, project_masks_on_boxes
 
-from .config import ExportError, ModelConfig, parse_floats, parse_size
+from .config import ExportError, ModelConfig, parse_floats, parse_size, refuse_old_input
 from .data import MiniSequenceSampler, load_scenes, make_batch
 from .lidar_data import LidarScene, LidarSampler, load_lidar_scenes, make_lidar_batch
 from .losses import balanced_class_weights, batch_hard_triplet_loss, semantic_loss
@@ -248,8 +248,10 @@ def main(argv=None):
     p.add_argument("--out", required=True, help="output folder: checkpoint.pt, weights.pt, train_log.jsonl")
     p.add_argument("--arch", default="tiny")
     p.add_argument("--classes", default="vkitti2")
-    p.add_argument("--input", default="188x624",
-                   help="unpadded input HxW = the frames' size (188x624); LiDAR: the range image (64x2048)")
+    p.add_argument("--size", default="624x188",
+                   help="unpadded input WIDTHxHEIGHT = the frames' size (624x188); LiDAR: the range image "
+                        "(2048x64)")
+    p.add_argument("--input", help=argparse.SUPPRESS)  # the old HxW spelling: refused with the new one
     p.add_argument("--crop-w", type=int, default=0,
                    help="LiDAR: train on random crops of this many columns, one offset per mini-sequence "
                         "(0: the full width)")
@@ -301,7 +303,8 @@ def keep_freed_memory():
 def run(a):
     torch.set_num_threads(a.threads)
     keep_freed_memory()
-    h, w = parse_size(a.input)
+    refuse_old_input(a.input)
+    h, w = parse_size(a.size)
     cfg = ModelConfig(arch=a.arch, classes=a.classes, input_h=h, input_w=w,
                       anchor_sizes=parse_floats(a.anchor_sizes, "--anchor-sizes"),
                       anchor_ratios=parse_floats(a.anchor_ratios, "--anchor-ratios"))
@@ -319,7 +322,7 @@ def run(a):
         for s in scenes:
             if tuple(s.images[0].shape[1:]) != (h, w):
                 raise ExportError(f"'{s.root}': frames are {s.images[0].shape[2]}x{s.images[0].shape[1]}, "
-                                  f"--input {a.input} expects {w}x{h}")
+                                  f"--size {a.size} expects {w}x{h}")
     print(f"train: {len(scenes)} scenes, {sum(len(s) for s in scenes)} frames loaded in "
           f"{time.time() - t0:.1f} s; anchors {cfg.anchor_sizes} x {cfg.anchor_ratios}", file=sys.stderr)
     with open(os.path.join(a.out, "model_config.json"), "w") as f:

@@ -59,7 +59,8 @@ def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding"):
 
     for scene in scenes:
         cmd = [mopt, "run", model, "--input", scene, "--output", os.path.join(pred_root, rel_of(scene)),
-               "--threads", str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay"]
+               "--threads", str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay",
+               "--overwrite"]  # a re-evaluation into OUT must not score a previous run's frames
         if modality == "camera":
             cmd.append("--no-segments")
         for p in params:

@@ -256,35 +256,38 @@ def _cli(*args):
 
 def test_cli_exports_and_reports_errors():
     out = _tmp("cli.mopt")
-    r = _cli("--arch", "tiny", "--classes", "cityscapes", "--input", "64x128", "--out", out, "--max-det", "7")
+    r = _cli("--arch", "tiny", "--classes", "cityscapes", "--size", "128x64", "--out", out, "--max-det", "7")
     assert r.returncode == 0, r.stderr
     g = read_graph(out)
     assert g["params"]["num_thing"] == 8 and len(g["classes"]) == 19
     assert g["tensors"][g["outputs"][1]]["shape"] == [7, 4]
-    r = _cli("--arch", "tiny", "--input", "64by128", "--out", _tmp("x.mopt"))
-    assert r.returncode == 1 and "input size '64by128'" in r.stderr
-    r = _cli("--arch", "tiny", "--input", "64x128", "--weights", "/nonexistent.pt", "--out", _tmp("x.mopt"))
+    r = _cli("--arch", "tiny", "--size", "128by64", "--out", _tmp("x.mopt"))
+    assert r.returncode == 1 and "--size '128by64'" in r.stderr and "WIDTHxHEIGHT" in r.stderr
+    # The old HxW spelling is refused with the new one.
+    r = _cli("--arch", "tiny", "--input", "64x128", "--out", _tmp("x.mopt"))
+    assert r.returncode == 1 and "--input 64x128" in r.stderr and "use --size 128x64" in r.stderr
+    r = _cli("--arch", "tiny", "--size", "128x64", "--weights", "/nonexistent.pt", "--out", _tmp("x.mopt"))
     assert r.returncode == 1 and "/nonexistent.pt" in r.stderr
 
 
 def test_cli_score_threshold_is_written_and_checked():
     out = _tmp("thresh.mopt")
-    r = _cli("--arch", "tiny", "--input", "64x128", "--out", out, "--score-thresh", "0.9")
+    r = _cli("--arch", "tiny", "--size", "128x64", "--out", out, "--score-thresh", "0.9")
     assert r.returncode == 0, r.stderr
     det = [n for n in read_graph(out)["nodes"] if n["op"] == "DetectionOutput"]
     assert len(det) == 1 and det[0]["attrs"]["score_threshold"] == pytest.approx(0.9)
-    r = _cli("--arch", "tiny", "--input", "64x128", "--out", _tmp("x.mopt"), "--score-thresh", "1.5")
+    r = _cli("--arch", "tiny", "--size", "128x64", "--out", _tmp("x.mopt"), "--score-thresh", "1.5")
     assert r.returncode == 1 and "score threshold 1.5" in r.stderr
 
 
 def test_cli_postop_params_are_written_and_checked():
     out = _tmp("params.mopt")
-    r = _cli("--arch", "tiny", "--input", "64x128", "--out", out, "--param", "box_iou_weight=2.5",
+    r = _cli("--arch", "tiny", "--size", "128x64", "--out", out, "--param", "box_iou_weight=2.5",
              "--param", "n_t=6", "--param", "u_a=20")
     assert r.returncode == 0, r.stderr
     p = read_graph(out)["params"]
     assert p["box_iou_weight"] == pytest.approx(2.5) and p["n_t"] == 6 and p["u_a"] == 20
-    r = _cli("--arch", "tiny", "--input", "64x128", "--out", _tmp("x.mopt"), "--param", "bogus=1")
+    r = _cli("--arch", "tiny", "--size", "128x64", "--out", _tmp("x.mopt"), "--param", "bogus=1")
     assert r.returncode == 1 and "--param 'bogus=1'" in r.stderr
-    r = _cli("--arch", "tiny", "--input", "64x128", "--out", _tmp("x.mopt"), "--param", "n_t=2.5")
+    r = _cli("--arch", "tiny", "--size", "128x64", "--out", _tmp("x.mopt"), "--param", "n_t=2.5")
     assert r.returncode == 1 and "not a valid int" in r.stderr

@@ -13,7 +13,7 @@ from mopt_export.reader import read_graph
 REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 COMMITTED = os.path.join(REPO, "tests", "fixtures", "tiny")
 # The command that wrote tests/fixtures/tiny (docs/exporter.md).
-TINY_ARGS = ["--arch", "tiny", "--classes", "vkitti2", "--input", "60x120", "--max-det", "20", "--random-seed", "0",
+TINY_ARGS = ["--arch", "tiny", "--classes", "vkitti2", "--size", "120x60", "--max-det", "20", "--random-seed", "0",
              "--input-seed", "0"]
 
 

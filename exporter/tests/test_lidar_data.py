@@ -227,7 +227,7 @@ def test_two_step_training_run_exports_a_graph(tmp_path):
     from mopt_export.__main__ import main as export_main
     data = L.write_toy_sequences(str(tmp_path / "data"), sequences=1, frames=4, w=512)
     out = str(tmp_path / "out")
-    assert train.main(["--data", data, "--out", out, "--classes", "semantickitti", "--input", "64x512",
+    assert train.main(["--data", data, "--out", out, "--classes", "semantickitti", "--size", "512x64",
                        "--crop-w", "256", "--steps", "2", "--calib-batches", "1", "--threads", "2",
                        "--track-jitter", "1", "--balance", "0.5"]) == 0
     sd = torch.load(os.path.join(out, "weights.pt"))
@@ -236,7 +236,7 @@ def test_two_step_training_run_exports_a_graph(tmp_path):
     log = [json.loads(x) for x in open(os.path.join(out, "train_log.jsonl"))]
     assert len(log) == 2 and all(0 <= r["crop_x"] <= 256 for r in log)
     graph = str(tmp_path / "lidar.mopt")
-    assert export_main(["--arch", "tiny", "--classes", "semantickitti", "--input", "64x512", "--weights",
+    assert export_main(["--arch", "tiny", "--classes", "semantickitti", "--size", "512x64", "--weights",
                         os.path.join(out, "weights.pt"), "--out", graph]) == 0
     g = read_graph(graph)
     assert g["inputs"][0]["projection"] == dict(height=64, width=512, fov_up_deg=3.0, fov_down_deg=-25.0)

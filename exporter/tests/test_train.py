@@ -115,7 +115,7 @@ def test_scene_targets(tmp_path):
 
 def test_short_run_resumes_exactly(tmp_path):
     root = _write_scene(str(tmp_path / "data"))
-    common = ["--data", root, "--input", "64x128", "--threads", "1", "--calib-batches", "2", "--warmup", "2",
+    common = ["--data", root, "--size", "128x64", "--threads", "1", "--calib-batches", "2", "--warmup", "2",
               "--ckpt-every", "1"]
     a, b = str(tmp_path / "a"), str(tmp_path / "b")
     assert train.main(common + ["--out", a, "--steps", "3"]) == 0

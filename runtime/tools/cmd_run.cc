@@ -6,14 +6,13 @@
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 #include <string>
 #include <vector>
 
 #include "command.h"
-#include "progress.h"
-#include "run_lidar.h"
 #include "eval/rle.h"
 #include "io/frame_source.h"
 #include "io/scan_source.h"
@@ -21,6 +20,9 @@
 #include "mopt/error.h"
 #include "mopt/pipeline.h"
 #include "mopt/session.h"
+#include "progress.h"
+#include "run_lidar.h"
+#include "run_outputs.h"
 
 namespace fs = std::filesystem;
 
@@ -28,18 +30,33 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 using mopt::tools::Progress;
-
 using mopt::tools::RunArgs;
 
-std::string frame_stem(int64_t number) {
-  char buf[32];
-  std::snprintf(buf, sizeof(buf), "%06lld", static_cast<long long>(number));
-  return buf;
+using mopt::tools::OutputDirs;
+using mopt::tools::PreviousOutputs;
+using mopt::tools::RunWriter;
+using mopt::tools::StopSignals;
+
+// The encoding of overlays: JPEG (quality 90) by default for camera frames, PNG on request.
+struct OverlayFormat {
+  std::string ext;
+  std::vector<int> params;
+};
+OverlayFormat overlay_format(const std::string& name) {
+  if (name == "auto" || name == "jpg" || name == "jpeg")
+    return {".jpg", {cv::IMWRITE_JPEG_QUALITY, 90}};
+  if (name == "png") return {".png", {}};
+  throw mopt::Error("--overlay-format must be jpg or png, not '" + name + "'");
 }
 
 int run_run(const RunArgs& a) {
-  // A folder that cannot be written is an error before any work, the model's loading included.
-  mopt::io::check_writable_dir(a.output);
+  StopSignals signals;
+  // Declared first, so destroyed last: the folders this run made go again if they stay empty.
+  OutputDirs dirs;
+  // A used folder, or one that cannot be written, is an error before any work, the model's
+  // loading included.
+  OutputDirs::refuse_non_empty(a.output, a.overwrite);
+  dirs.make(a.output);
   mopt::LoadOptions lo;
   lo.reference_kernels = a.reference;
   auto model = mopt::Model::load(a.model, lo);
@@ -50,7 +67,7 @@ int run_run(const RunArgs& a) {
                         " is a " + mopt::io::source_kind_name(source->kind()) +
                         " of camera images, which it cannot take (it takes LiDAR scans: .bin files)");
     }
-    return mopt::tools::run_lidar(a, model);
+    return mopt::tools::run_lidar(a, model, dirs);
   }
   if (mopt::io::is_scan_input(a.input))
     throw mopt::Error(a.input + " holds LiDAR scans (.bin); " + a.model +
@@ -62,6 +79,7 @@ int run_run(const RunArgs& a) {
     throw mopt::Error("--on-error must be stop or skip, not '" + a.on_error + "'");
   if (a.size_mismatch != "resize" && a.size_mismatch != "error")
     throw mopt::Error("--size-mismatch must be resize or error, not '" + a.size_mismatch + "'");
+  const OverlayFormat ov = overlay_format(a.overlay_format);
   int video_fourcc = 0;
   if (!a.video.empty()) {
     std::string ext = fs::path(a.video).extension().string();
@@ -78,16 +96,16 @@ int run_run(const RunArgs& a) {
 
   // Output folders first: a folder that cannot be written is an error before any work.
   const fs::path out(a.output);
-  mopt::io::check_writable_dir(out.string());
-  if (!a.no_overlay) mopt::io::check_writable_dir((out / "overlay").string());
-  if (!a.no_segments) mopt::io::check_writable_dir((out / "segments").string());
-  if (write_kitti) mopt::io::check_writable_dir((out / "kitti-mots").string());
+  if (!a.no_overlay) dirs.make((out / "overlay").string());
+  if (!a.no_segments) dirs.make((out / "segments").string());
+  if (write_kitti) dirs.make((out / "kitti-mots").string());
   if (!a.video.empty()) {
     const fs::path vdir = fs::path(a.video).parent_path();
-    mopt::io::check_writable_dir(vdir.empty() ? "." : vdir.string());
+    dirs.make(vdir.empty() ? "." : vdir.string());
   }
 
   auto source = mopt::io::open_source(a.input, a.camera);
+  const mopt::io::SourceKind kind = source->kind();
   const mopt::ModelInfo& info = model->info();
   mopt::PipelineOptions po;
   po.num_threads = a.threads;
@@ -109,121 +127,162 @@ int run_run(const RunArgs& a) {
   for (auto& ch : seq_file)
     if (ch == '/' || ch == '\\' || ch == ' ') ch = '_';
   if (seq_file.empty()) seq_file = "sequence";
-  if (write_kitti) mopt::io::check_writable_dir((out / "kitti-mots" / seq_file).string());
-  std::string kitti_txt;
+  if (write_kitti) dirs.make((out / "kitti-mots" / seq_file).string());
 
-  cv::VideoWriter video;
-  std::string video_tmp;
   double video_fps = 10;
-  if (source->kind() == mopt::io::SourceKind::Video) {
+  if (kind == mopt::io::SourceKind::Video) {
     cv::VideoCapture probe(a.input);
     const double f = probe.get(cv::CAP_PROP_FPS);
     if (f > 0 && f < 1000) video_fps = f;
+  }
+  RunWriter writer;
+  if (write_kitti) writer.set_txt((out / "kitti-mots" / (seq_file + ".txt")).string());
+  if (video_fourcc) writer.set_video(a.video, video_fourcc, video_fps);
+
+  // --overwrite: the previous run's files of the kinds this run writes, nothing else (docs/run.md).
+  if (a.overwrite) {
+    int64_t removed = 0;
+    if (write_mopt) removed += PreviousOutputs::remove_label_pngs(out.string());
+    if (!a.no_overlay)
+      removed += PreviousOutputs::remove((out / "overlay").string(), {".png", ".jpg", ".jpeg"});
+    if (!a.no_segments) removed += PreviousOutputs::remove((out / "segments").string(), {".json"});
+    if (write_kitti) {
+      const fs::path k = out / "kitti-mots";
+      removed += PreviousOutputs::remove(k.string(), {".txt"});
+      std::error_code ec;
+      for (const auto& e : fs::directory_iterator(k, ec))
+        if (e.is_directory(ec) && !e.is_symlink(ec))
+          removed += PreviousOutputs::remove(e.path().string(), {".png"});
+    }
+    std::error_code ec;
+    if (video_fourcc && fs::is_regular_file(fs::symlink_status(a.video, ec))) {
+      if (!fs::remove(a.video, ec) && ec)
+        throw mopt::Error(a.video + ": cannot remove the previous run's video: " + ec.message());
+      ++removed;
+    }
+    if (removed > 0)
+      std::fprintf(stderr, "mopt run: --overwrite: removed %lld files of a previous run\n",
+                   static_cast<long long>(removed));
   }
 
   const int64_t total = a.max_frames >= 0 && (source->size() < 0 || a.max_frames < source->size())
                             ? a.max_frames
                             : source->size();
   std::fprintf(stderr, "mopt run: %s, %s %s (%s frames), %s tracker, output %s\n", a.model.c_str(),
-               mopt::io::source_kind_name(source->kind()), a.input.c_str(),
+               mopt::io::source_kind_name(kind), a.input.c_str(),
                total >= 0 ? std::to_string(total).c_str() : "?", a.tracker.c_str(),
                a.output.c_str());
+  const std::string video_stem = fs::path(a.input).stem().string();
   Progress progress(a.progress, total);
   int64_t done = 0, skipped = 0;
+  int stopped_by = 0;
   double sum_pre = 0, sum_net = 0, sum_post = 0, sum_write = 0;
   bool warned_size = false;
   const auto t_start = Clock::now();
   mopt::io::SourceFrame sf;
-  while ((a.max_frames < 0 || done + skipped < a.max_frames) && source->next(sf)) {
-    if (!sf.error.empty()) {
-      if (a.on_error == "stop")
-        throw mopt::Error(sf.error + " (use --on-error skip to skip such frames)");
-      progress.message("mopt run: warning: " + sf.error + "; skipped");
-      ++skipped;
-      continue;
-    }
-    if (!warned_size && (sf.bgr.rows != pipeline.height() || sf.bgr.cols != pipeline.width())) {
-      if (a.size_mismatch == "error")
-        throw mopt::Error(sf.name + ": " + std::to_string(sf.bgr.cols) + "x" +
-                          std::to_string(sf.bgr.rows) + " is not the model's input size " +
-                          std::to_string(pipeline.width()) + "x" +
-                          std::to_string(pipeline.height()));
-      progress.message(
-          "mopt run: warning: " + sf.name + " is " + std::to_string(sf.bgr.cols) + "x" +
-          std::to_string(sf.bgr.rows) + ", not the model's " + std::to_string(pipeline.width()) +
-          "x" + std::to_string(pipeline.height()) +
-          ": frames of another size are resized to it, and the outputs back to the frame's size");
-      warned_size = true;
-    }
-    const mopt::PanopticFrame frame = pipeline.step(sf.bgr);
-    const mopt::StepTimings& t = pipeline.last_timings();
-    sum_pre += t.preprocess_ms;
-    sum_net += t.network_ms;
-    sum_post += t.postops_ms;
+  try {
+    for (;;) {
+      // A signal stops the run between frames: the frame in progress is always completed.
+      if ((stopped_by = StopSignals::pending()) != 0) break;
+      if (a.max_frames >= 0 && done + skipped >= a.max_frames) break;
+      if (!source->next(sf)) break;
+      if (!sf.error.empty()) {
+        if (a.on_error == "stop")
+          throw mopt::Error(sf.error + " (use --on-error skip to skip such frames)");
+        progress.message("mopt run: warning: " + sf.error + "; skipped");
+        ++skipped;
+        continue;
+      }
+      if (!warned_size && (sf.bgr.rows != pipeline.height() || sf.bgr.cols != pipeline.width())) {
+        if (a.size_mismatch == "error")
+          throw mopt::Error(sf.name + ": " + std::to_string(sf.bgr.cols) + "x" +
+                            std::to_string(sf.bgr.rows) + " is not the model's input size " +
+                            std::to_string(pipeline.width()) + "x" +
+                            std::to_string(pipeline.height()));
+        progress.message(
+            "mopt run: warning: " + sf.name + " is " + std::to_string(sf.bgr.cols) + "x" +
+            std::to_string(sf.bgr.rows) + ", not the model's " + std::to_string(pipeline.width()) +
+            "x" + std::to_string(pipeline.height()) +
+            ": frames of another size are resized to it, and the outputs back to the frame's size");
+        warned_size = true;
+      }
+      const mopt::PanopticFrame frame = pipeline.step(sf.bgr);
+      const mopt::StepTimings& t = pipeline.last_timings();
+      sum_pre += t.preprocess_ms;
+      sum_net += t.network_ms;
+      sum_post += t.postops_ms;
 
-    const auto tw = Clock::now();
-    const std::string stem = frame_stem(sf.number);
-    if (write_mopt)
-      mopt::io::write_image_atomic((out / (stem + ".png")).string(),
-                                   mopt::io::encode_mopt_label(frame, sf.name));
-    if (write_kitti) {
-      mopt::io::write_image_atomic((out / "kitti-mots" / seq_file / (stem + ".png")).string(),
-                                   mopt::io::encode_kitti_mots_png(frame, kitti_class, sf.name));
-      cv::Mat mask;
-      for (const auto& s : frame.segments) {
-        if (!s.is_thing || s.track_id <= 0 || s.area <= 0) continue;
-        if (s.class_id < 0 || s.class_id >= static_cast<int>(kitti_class.size())) continue;
-        cv::compare(frame.track_map, cv::Scalar(s.track_id), mask, cv::CMP_EQ);
-        kitti_txt +=
-            std::to_string(sf.number) + " " +
-            std::to_string(kitti_class[s.class_id] * 1000 + s.track_id) + " " +
-            std::to_string(kitti_class[s.class_id]) + " " + std::to_string(frame.class_map.rows) +
-            " " + std::to_string(frame.class_map.cols) + " " + mopt::eval::rle_encode(mask) + "\n";
-      }
-    }
-    if (!a.no_segments) {
-      mopt::io::SegmentsInfo si{sf.number, sf.name, names};
-      mopt::io::write_file_atomic((out / "segments" / (stem + ".json")).string(),
-                                  mopt::io::segments_json(frame, si));
-    }
-    if (!a.no_overlay || video_fourcc) {
-      const cv::Mat overlay = mopt::io::render_overlay(sf.bgr, frame, colours);
-      if (!a.no_overlay)
-        mopt::io::write_image_atomic((out / "overlay" / (stem + ".png")).string(), overlay);
-      if (video_fourcc) {
-        if (!video.isOpened()) {
-          const fs::path vp(a.video);
-          video_tmp =
-              (vp.parent_path() / (vp.stem().string() + ".tmp" + vp.extension().string())).string();
-          if (!video.open(video_tmp, video_fourcc, video_fps, overlay.size()))
-            throw mopt::Error(a.video + ": OpenCV cannot write this video (fourcc " +
-                              (fs::path(a.video).extension() == ".avi" ? "MJPG" : "mp4v") +
-                              "); try an .avi file");
+      const auto tw = Clock::now();
+      const bool is_video = kind == mopt::io::SourceKind::Video;
+      const std::string stem = mopt::tools::output_stem(
+          kind == mopt::io::SourceKind::Vkitti2Scene, is_video,
+          is_video ? video_stem : fs::path(sf.name).stem().string(), sf.number);
+      // All of a frame's files, its txt lines and its video image, or none of them.
+      writer.begin_frame();
+      if (write_mopt)
+        writer.write_image((out / (stem + ".png")).string(),
+                           mopt::io::encode_mopt_label(frame, sf.name));
+      if (write_kitti) {
+        writer.write_image((out / "kitti-mots" / seq_file / (stem + ".png")).string(),
+                           mopt::io::encode_kitti_mots_png(frame, kitti_class, sf.name));
+        cv::Mat mask;
+        std::string lines;
+        for (const auto& s : frame.segments) {
+          if (!s.is_thing || s.track_id <= 0 || s.area <= 0) continue;
+          if (s.class_id < 0 || s.class_id >= static_cast<int>(kitti_class.size())) continue;
+          cv::compare(frame.track_map, cv::Scalar(s.track_id), mask, cv::CMP_EQ);
+          lines += std::to_string(sf.number) + " " +
+                   std::to_string(kitti_class[s.class_id] * 1000 + s.track_id) + " " +
+                   std::to_string(kitti_class[s.class_id]) + " " +
+                   std::to_string(frame.class_map.rows) + " " +
+                   std::to_string(frame.class_map.cols) + " " + mopt::eval::rle_encode(mask) + "\n";
         }
-        video.write(overlay);
+        writer.add_txt(lines);
       }
+      if (!a.no_segments) {
+        mopt::io::SegmentsInfo si{sf.number, sf.name, names};
+        writer.write((out / "segments" / (stem + ".json")).string(),
+                     mopt::io::segments_json(frame, si));
+      }
+      if (!a.no_overlay || video_fourcc) {
+        const cv::Mat overlay = mopt::io::render_overlay(sf.bgr, frame, colours, 0.5, names);
+        if (!a.no_overlay)
+          writer.write_image((out / "overlay" / (stem + ov.ext)).string(), overlay, ov.params);
+        if (video_fourcc) writer.add_video_frame(overlay);
+      }
+      writer.end_frame();
+      sum_write += std::chrono::duration<double, std::milli>(Clock::now() - tw).count();
+      ++done;
+      progress.update(done + skipped, false);
     }
-    sum_write += std::chrono::duration<double, std::milli>(Clock::now() - tw).count();
-    ++done;
-    progress.update(done + skipped, false);
-  }
-  progress.update(done + skipped, true);
-  if (write_kitti)
-    mopt::io::write_file_atomic((out / "kitti-mots" / (seq_file + ".txt")).string(), kitti_txt);
-  if (video.isOpened()) {
-    video.release();
-    std::error_code ec;
-    fs::rename(video_tmp, a.video, ec);
-    if (ec) throw mopt::Error(a.video + ": cannot rename " + video_tmp + ": " + ec.message());
+    if (stopped_by == 0) stopped_by = StopSignals::pending();
+    progress.update(done + skipped, true);
+    if (done == 0 && stopped_by == 0) throw mopt::Error(a.input + ": no frame could be processed");
+    writer.finish();
+  } catch (...) {
+    // Frames already written stay whole: their files, their txt lines and, when it is still
+    // good, the video of them.
+    writer.finish_after_error();
+    throw;
   }
   const double total_s = std::chrono::duration<double>(Clock::now() - t_start).count();
-  if (done == 0) throw mopt::Error(a.input + ": no frame could be processed");
-  const double n = static_cast<double>(done);
-  std::printf(
-      "mopt run: %lld frames (%lld skipped) in %.2f s, %.2f fps\n"
-      "  mean per frame: network %.2f ms, post-ops %.2f ms, preprocess %.2f ms, writing %.2f ms\n",
-      static_cast<long long>(done), static_cast<long long>(skipped), total_s, n / total_s,
-      sum_net / n, sum_post / n, sum_pre / n, sum_write / n);
+  const double n = static_cast<double>(std::max<int64_t>(done, 1));
+  std::printf("mopt run: %lld frames (%lld skipped) in %.2f s, %.2f fps%s\n",
+              static_cast<long long>(done), static_cast<long long>(skipped), total_s,
+              static_cast<double>(done) / total_s, stopped_by ? ", interrupted" : "");
+  if (done > 0)
+    std::printf(
+        "  mean per frame: network %.2f ms, post-ops %.2f ms, preprocess %.2f ms, writing %.2f "
+        "ms\n",
+        sum_net / n, sum_post / n, sum_pre / n, sum_write / n);
+  std::fflush(stdout);
+  if (stopped_by != 0) {
+    std::fprintf(stderr,
+                 "mopt run: interrupted by %s after %lld frames; their files, the KITTI-MOTS txt "
+                 "and the video are complete\n",
+                 StopSignals::name(stopped_by), static_cast<long long>(done));
+    return 128 + stopped_by;
+  }
   return 0;
 }
 
@@ -242,7 +301,9 @@ std::function<int()> setup_run(CLI::App& app) {
                   "SemanticKITTI sequence (sequences/08 with velodyne/), a dataset root with "
                   "sequences/, a folder of .bin scans or one .bin")
       ->required();
-  cmd->add_option("--output,-o", a->output, "output folder (created if missing)")->required();
+  cmd->add_option("--output,-o", a->output,
+                  "output folder (created if missing; a non-empty one needs --overwrite)")
+      ->required();
   cmd->add_option("--format", a->format,
                   "labels: mopt (16-bit PNG, class*1000+track, 65535 void), kitti-mots (PNG + "
                   "txt in OUT/kitti-mots/), or all; LiDAR graphs write SemanticKITTI .label files "
@@ -263,7 +324,15 @@ std::function<int()> setup_run(CLI::App& app) {
   cmd->add_option("--camera", a->camera, "Virtual KITTI 2 camera (default 0)");
   cmd->add_option("--max-frames", a->max_frames, "stop after this many frames");
   cmd->add_option("--progress", a->progress, "auto, bar, lines or none")->capture_default_str();
-  cmd->add_flag("--no-overlay", a->no_overlay, "do not write overlay PNGs (LiDAR: nor bird's-eye views)");
+  cmd->add_option("--overlay-format", a->overlay_format,
+                  "overlays: jpg (quality 90) or png; auto: jpg for camera frames, png for LiDAR "
+                  "range overlays and bird's-eye views")
+      ->capture_default_str();
+  cmd->add_flag("--overwrite", a->overwrite,
+                "write into a non-empty output folder, first removing the previous run's files of "
+                "the kinds this run writes (docs/run.md)");
+  cmd->add_flag("--no-overlay", a->no_overlay,
+                "do not write overlays (LiDAR: nor bird's-eye views)");
   cmd->add_flag("--no-segments", a->no_segments, "do not write segment JSON files");
   cmd->add_flag("--reference-kernels", a->reference, "use the reference kernels (slow; testing)");
   return [a]() { return run_run(*a); };

@@ -2,14 +2,38 @@
 #include <cstdio>
 #include <exception>
 #include <functional>
+#include <string>
 #include <vector>
 
 #include "command.h"
+#include "kernels/isa.h"
 #include "mopt/error.h"
+#include "mopt_version.h"
+
+namespace {
+
+// Version, git revision at configure time, the kernel ISA this process uses, compiler, build.
+std::string version_text() {
+  namespace k = mopt::kernels;
+  std::string isa;
+  try {
+    isa = k::isa_name(k::default_isa());
+  } catch (const std::exception& e) {  // a bad MOPT_ISA: said here, an error in any command
+    isa = std::string("? (") + e.what() + ")";
+  }
+  return std::string("mopt ") + MOPT_VERSION + " (git " + MOPT_GIT_REVISION + ")\n" +
+         "kernels: " + isa + " (this CPU: up to " + k::isa_name(k::detected_isa()) +
+         "; MOPT_ISA caps it)\n" + "compiler: " + MOPT_COMPILER + ", C++" +
+         std::to_string(__cplusplus / 100 % 100) + ", " + MOPT_BUILD_TYPE + " build";
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"mopt: Multi-Object Panoptic Tracking runtime"};
   app.require_subcommand(1);
+  app.set_version_flag("--version", version_text(),
+                       "print the version, git revision, kernel ISA and compiler");
   std::vector<std::pair<CLI::App*, std::function<int()>>> runners;
   for (auto& setup : mopt::cli::CommandRegistry::all()) {
     size_t before = app.get_subcommands({}).size();

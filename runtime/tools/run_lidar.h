@@ -8,19 +8,22 @@
 #include <vector>
 
 #include "mopt/model.h"
+#include "run_outputs.h"
 
 namespace mopt::tools {
 
 struct RunArgs {
   std::string model, input, output, video, format = "mopt", tracker = "embedding";
   std::string on_error = "stop", size_mismatch = "resize", progress = "auto";
+  std::string overlay_format = "auto";
   std::vector<std::string> params;
   int threads = 0, camera = 0;
   int64_t max_frames = -1;
-  bool no_overlay = false, no_segments = false, reference = false;
+  bool no_overlay = false, no_segments = false, reference = false, overwrite = false;
 };
 
-// Runs the already loaded LiDAR `model` over the scans of a.input. Returns the exit code.
-int run_lidar(const RunArgs& a, std::shared_ptr<const Model> model);
+// Runs the already loaded LiDAR `model` over the scans of a.input. Returns the exit code (128 +
+// the signal when SIGINT/SIGTERM stopped it). `dirs` records the folders it creates.
+int run_lidar(const RunArgs& a, std::shared_ptr<const Model> model, OutputDirs& dirs);
 
 }  // namespace mopt::tools

@@ -1,5 +1,6 @@
 #include "io/writers.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -146,15 +147,18 @@ cv::Scalar track_color(int track_id) {
 }
 
 cv::Mat render_overlay(const cv::Mat& bgr, const PanopticFrame& f,
-                       const std::vector<std::array<uint8_t, 3>>& class_rgb, double alpha) {
+                       const std::vector<std::array<uint8_t, 3>>& class_rgb, double alpha,
+                       const std::vector<std::string>& class_names) {
   check_frame(f, "overlay");
   if (bgr.size() != f.class_map.size() || bgr.type() != CV_8UC3)
     throw Error("overlay: image and frame sizes differ");
   cv::Mat colour(bgr.size(), CV_8UC3);
   // Per-track colours are looked up once per segment, not per pixel.
   std::map<int, cv::Vec3b> tcol;
+  std::map<int, int> tclass;
   for (const auto& s : f.segments)
     if (s.is_thing && s.track_id > 0) {
+      tclass[s.track_id] = s.class_id;
       const cv::Scalar c = track_color(s.track_id);
       tcol[s.track_id] =
           cv::Vec3b(static_cast<uchar>(c[0]), static_cast<uchar>(c[1]), static_cast<uchar>(c[2]));
@@ -188,11 +192,21 @@ cv::Mat render_overlay(const cv::Mat& bgr, const PanopticFrame& f,
   cv::addWeighted(bgr, 1.0 - alpha, colour, alpha, 0.0, out);
   const double scale = std::max(0.3, std::min(1.0, bgr.rows / 600.0));
   for (const auto& [id, a] : centre) {
-    const std::string text = std::to_string(id);
+    // Car, Van and Truck share a look: the class name goes beside the id.
+    std::string text = std::to_string(id);
+    const auto cls = tclass.find(id);
+    if (cls != tclass.end() && cls->second >= 0 &&
+        static_cast<size_t>(cls->second) < class_names.size())
+      text += " " + class_names[cls->second];
     int base = 0;
     const cv::Size ts = cv::getTextSize(text, cv::FONT_HERSHEY_SIMPLEX, scale, 1, &base);
-    const cv::Point org(static_cast<int>(a.x / a.n) - ts.width / 2,
-                        static_cast<int>(a.y / a.n) + ts.height / 2);
+    // Inside the image (the 3 px outline included) even for a thing at the border; a label
+    // wider than the image starts at its left edge.
+    const int x =
+        std::max(2, std::min(static_cast<int>(a.x / a.n) - ts.width / 2, out.cols - ts.width - 2));
+    const int y = std::min(std::max(static_cast<int>(a.y / a.n) + ts.height / 2, ts.height + 2),
+                           out.rows - base - 2);
+    const cv::Point org(x, std::max(y, ts.height));
     cv::putText(out, text, org, cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar(0, 0, 0), 3,
                 cv::LINE_AA);
     cv::putText(out, text, org, cv::FONT_HERSHEY_SIMPLEX, scale, cv::Scalar(255, 255, 255), 1,

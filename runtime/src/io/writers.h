@@ -36,10 +36,12 @@ cv::Mat encode_kitti_mots_png(const PanopticFrame& frame, const std::vector<int>
 // colour).
 cv::Scalar track_color(int track_id);
 // Colour overlay: alpha-blends the class colour (stuff) or the track colour (things) over `bgr`
-// and draws each thing's track id at the centroid of its pixels. `class_rgb[c]` = RGB of class c.
-// `bgr` must be the frame's size.
+// and draws each thing's label, "<track id> <class name>" (the id alone without `class_names`),
+// centred on the centroid of its pixels and moved inside the image where it would cross the
+// border. `class_rgb[c]` = RGB of class c. `bgr` must be the frame's size.
 cv::Mat render_overlay(const cv::Mat& bgr, const PanopticFrame& frame,
-                       const std::vector<std::array<uint8_t, 3>>& class_rgb, double alpha = 0.5);
+                       const std::vector<std::array<uint8_t, 3>>& class_rgb, double alpha = 0.5,
+                       const std::vector<std::string>& class_names = {});
 
 struct SegmentsInfo {
   int64_t frame = 0;
