@@ -255,6 +255,36 @@ TEST_CASE("mopt run: a video that cannot be written in full is an error, the txt
   check_whole_frames(out, 1);
 }
 
+TEST_CASE("mopt run: a full disk leaves whole frames, a complete txt and a non-zero exit") {
+  // A real ENOSPC needs a small file system: a 256 KB tmpfs, where root may mount one.
+  const fs::path dir = case_dir("fulldisk");
+  const fs::path mnt = dir / "mnt";
+  fs::create_directories(mnt);
+  if (::geteuid() != 0 ||
+      std::system(("mount -t tmpfs -o size=256k tmpfs " + q(mnt) + " 2>/dev/null").c_str()) != 0) {
+    WARN(
+        "no tmpfs here (needs root and mount): the full-disk case is covered by the file size "
+        "limit case only");
+    return;
+  }
+  struct Unmount {
+    fs::path m;
+    ~Unmount() { std::system(("umount " + q(m)).c_str()); }
+  } unmount{mnt};
+  const fs::path in = scene(dir, 40), out = mnt / "out";
+  const Result r =
+      sh(kCli + " run " + q(tiny_graph()) + " --input " + q(in) + " --output " + q(out) +
+         " --format all --video " + q(out / "run.avi") + " --threads 2 --progress none");
+  INFO(r.out);
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("mopt: error:"));
+  check_whole_frames(out, 1);
+  CHECK(count_tmp(out) == 0);
+  // The video is there only if it holds every frame written.
+  if (fs::exists(out / "run.avi"))
+    CHECK(video_frames(out / "run.avi") == static_cast<int>(stems(out, ".png").size()));
+}
+
 TEST_CASE("mopt run: a used output folder needs --overwrite, which removes only the old outputs") {
   const std::string graph = tiny_graph();
   const fs::path dir = case_dir("overwrite");

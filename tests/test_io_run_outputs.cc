@@ -289,6 +289,43 @@ TEST_CASE("overlay: class colours for stuff, one stable colour per track, black 
   CHECK_THROWS_AS(io::render_overlay(cv::Mat(5, 6, CV_8UC3), f, rgb), Error);
 }
 
+TEST_CASE("overlay: the class name beside the track id, the label kept inside the image") {
+  // A Truck (class 12, track 7) in the last 6 columns of a 60-wide frame.
+  PanopticFrame f;
+  f.class_map = cv::Mat(40, 60, CV_8UC1, cv::Scalar(5));
+  f.track_map = cv::Mat(40, 60, CV_32SC1, cv::Scalar(0));
+  f.class_map(cv::Rect(54, 10, 6, 20)).setTo(12);
+  f.track_map(cv::Rect(54, 10, 6, 20)).setTo(7);
+  Segment s;
+  s.class_id = 12;
+  s.track_id = 7;
+  s.is_thing = true;
+  s.area = 120;
+  f.segments.push_back(s);
+  std::vector<std::array<uint8_t, 3>> rgb(14, {0, 0, 0});
+  std::vector<std::string> names(14, "x");
+  names[12] = "Truck";
+  const cv::Mat black(40, 60, CV_8UC3, cv::Scalar(0, 0, 0));
+  const cv::Mat with = io::render_overlay(black, f, rgb, 1.0, names);
+  const cv::Mat without = io::render_overlay(black, f, rgb, 1.0);
+  CHECK(cv::countNonZero(cv::Mat(with != without).reshape(1)) > 0);
+  // "7 Truck" is wider than the thing: moved left so that it ends inside the image, so there is
+  // white text well left of the thing, and none in the last column.
+  cv::Mat white;
+  cv::inRange(with, cv::Scalar(200, 200, 200), cv::Scalar(255, 255, 255), white);
+  CHECK(cv::countNonZero(white(cv::Rect(0, 0, 30, 40))) > 0);
+  CHECK(cv::countNonZero(white(cv::Rect(59, 0, 1, 40))) == 0);
+  // Labels stay inside at the bottom edge too.
+  f.track_map.setTo(0);
+  f.class_map.setTo(5);
+  f.class_map(cv::Rect(20, 38, 10, 2)).setTo(12);
+  f.track_map(cv::Rect(20, 38, 10, 2)).setTo(7);
+  const cv::Mat bottom = io::render_overlay(black, f, rgb, 1.0, names);
+  cv::inRange(bottom, cv::Scalar(200, 200, 200), cv::Scalar(255, 255, 255), white);
+  CHECK(cv::countNonZero(white) > 0);
+  CHECK(cv::countNonZero(white(cv::Rect(0, 39, 60, 1))) == 0);
+}
+
 TEST_CASE("an output folder that cannot be written is an error") {
   const fs::path d = fresh_dir("unwritable");
   std::ofstream(d / "file") << "x";

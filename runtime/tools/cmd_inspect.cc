@@ -32,7 +32,7 @@ std::string floats(const std::vector<float>& v) {
   return "[" + s + "]";
 }
 
-// The same content as the text output, for programs (docs/run.md lists the keys).
+// The same content as the text output, for programs (README.md lists the keys).
 int print_json(const std::string& path, const mopt::Model& model) {
   using nlohmann::json;
   const auto& info = model.info();

@@ -299,12 +299,8 @@ void RunWriter::open_video(cv::Size size) {
 
 void RunWriter::check_video_growth() {
   std::error_code ec;
-  const auto size = static_cast<int64_t>(fs::file_size(video_tmp_, ec));
-  if (ec) {
-    video_failed_ = true;
-    throw Error(video_path_ + ": its temporary file " + video_tmp_ +
-                " cannot be read back: " + ec.message());
-  }
+  int64_t size = static_cast<int64_t>(fs::file_size(video_tmp_, ec));
+  if (ec) size = 0;  // not created yet by every backend; the read-back at the end decides
   if (size > video_bytes_) {
     video_bytes_ = size;
     frames_at_growth_ = video_frames_;
