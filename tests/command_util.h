@@ -1,7 +1,9 @@
 // Running the CLI (or any shell command) from a test: exit code and combined stdout + stderr.
 #pragma once
 
+#include <signal.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
@@ -28,5 +30,27 @@ inline CommandResult run_command(const std::string& cmd, const std::filesystem::
 
 // A path quoted for the shell.
 inline std::string quote(const std::filesystem::path& p) { return "'" + p.string() + "'"; }
+
+// Starts `cmd` (through /bin/sh, exec'd: the pid is the command's) with stdout and stderr to
+// `log`, so that a test can signal it. SIGINT and SIGTERM start at their defaults: an ignored
+// SIGINT would stay ignored across exec.
+inline pid_t spawn_command(const std::string& cmd, const std::filesystem::path& log) {
+  const std::string full = "exec " + cmd + " > " + quote(log) + " 2>&1";
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::signal(SIGINT, SIG_DFL);
+    ::signal(SIGTERM, SIG_DFL);
+    ::execl("/bin/sh", "sh", "-c", full.c_str(), static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  return pid;
+}
+
+// The exit status of a spawned command; -1 if it did not exit normally.
+inline int wait_exit(pid_t pid) {
+  int st = 0;
+  if (::waitpid(pid, &st, 0) != pid) return -2;
+  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
 
 }  // namespace mopt::test

@@ -1,15 +1,18 @@
 // LiDAR end to end: a random-weight tiny LiDAR graph (exporter, 64x2048, 5 channels), a 5-scan
 // synthetic SemanticKITTI sequence (`mopt synth --lidar`), `mopt run` (one .label of 4 bytes a
 // point per scan, overlays, bird's-eye views, video) and `mopt eval` on the points; the .label
-// round trip against the Pipeline's in-memory result; bad scans through `mopt run`.
+// round trip against the Pipeline's in-memory result; bad scans through `mopt run`; SIGINT.
+#include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
-#include <filesystem>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
 #include <vector>
 
 #include "command_util.h"
@@ -114,6 +117,55 @@ TEST_CASE("mopt run on a SemanticKITTI sequence, then mopt eval on the points") 
   REQUIRE(r.code == 0);
   CHECK_THAT(r.out, Catch::Contains("sPTQ") && Catch::Contains("LSTQ"));
   CHECK(fs::exists(out / "eval.json"));
+}
+
+TEST_CASE("mopt run on scans: SIGINT stops after the scan, whole files, a playable video, 130") {
+  const std::string graph = lidar_graph();
+  const fs::path data = lidar_data();
+  const fs::path out = kWork / ("sigint." + std::to_string(::getpid()));
+  fs::remove_all(out);
+  const fs::path pred = out / "sequences" / "00" / "predictions";
+  const pid_t pid = mopt::test::spawn_command(
+      std::string(MOPT_CLI) + " run " + q(graph) + " --input " + q(data / "sequences" / "00") +
+          " --output " + q(out) + " --video " + q(out / "bev.avi") +
+          " --threads 1 --progress lines",
+      kWork / ("sigint." + std::to_string(::getpid()) + ".log"));
+  REQUIRE(pid > 0);
+  // The first scan's label, then the signal: the run is inside a later scan (or between two).
+  bool mid_run = false;
+  for (int i = 0; i < 150000 && !mid_run; ++i) {
+    std::error_code ec;
+    mid_run = fs::exists(pred / "000000.label", ec);
+    int st = 0;
+    if (!mid_run && ::waitpid(pid, &st, WNOHANG) == pid) break;
+    if (!mid_run) ::usleep(2000);
+  }
+  if (mid_run) ::kill(pid, SIGINT);
+  const int code = mopt::test::wait_exit(pid);
+  std::ifstream lf(kWork / ("sigint." + std::to_string(::getpid()) + ".log"));
+  const std::string log((std::istreambuf_iterator<char>(lf)), {});
+  INFO(log);
+  REQUIRE(mid_run);
+  CHECK(code == 130);
+  CHECK_THAT(log, Catch::Contains("interrupted by SIGINT"));
+  int labels = 0;
+  for (const auto& e : fs::directory_iterator(pred)) labels += e.path().extension() == ".label";
+  CHECK(labels >= 1);
+  CHECK(labels < 5);
+  for (const char* sub : {"overlay", "bev"}) {
+    int n = 0;
+    for (const auto& e : fs::directory_iterator(out / "sequences" / "00" / sub))
+      n += e.path().extension() == ".png";
+    CHECK(n == labels);
+  }
+  cv::VideoCapture v((out / "bev.avi").string());
+  REQUIRE(v.isOpened());
+  cv::Mat f;
+  int frames = 0;
+  while (v.read(f)) ++frames;
+  CHECK(frames == labels);
+  for (const auto& e : fs::recursive_directory_iterator(out))
+    CHECK(e.path().filename().string().find(".tmp") == std::string::npos);
 }
 
 TEST_CASE("a .label written by mopt run reads back as the Pipeline's per-point result") {

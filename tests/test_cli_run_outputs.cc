@@ -29,6 +29,8 @@ namespace {
 const fs::path kWork = fs::path(MOPT_BINARY_DIR) / "test-data" / "cli_run_outputs";
 using Result = mopt::test::CommandResult;
 std::string q(const fs::path& p) { return mopt::test::quote(p); }
+using mopt::test::spawn_command;
+using mopt::test::wait_exit;
 const std::string kCli = MOPT_CLI;
 
 fs::path case_dir(const std::string& name) {
@@ -95,20 +97,6 @@ int count_tmp(const fs::path& dir) {
   return n;
 }
 
-// `mopt run` as a child process of its own, so that the test can signal it.
-pid_t spawn(const std::string& cmd, const fs::path& log) {
-  const std::string full = "exec " + cmd + " > " + q(log) + " 2>&1";
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    // An ignored SIGINT would stay ignored across exec (and mopt respects that): not here.
-    ::signal(SIGINT, SIG_DFL);
-    ::signal(SIGTERM, SIG_DFL);
-    ::execl("/bin/sh", "sh", "-c", full.c_str(), static_cast<char*>(nullptr));
-    ::_exit(127);
-  }
-  return pid;
-}
-
 // Waits until `dir` holds `n` files of `ext` or the child has exited (then returns false).
 bool wait_for_files(pid_t pid, const fs::path& dir, const std::string& ext, size_t n) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -119,12 +107,6 @@ bool wait_for_files(pid_t pid, const fs::path& dir, const std::string& ext, size
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
   return false;
-}
-
-int wait_exit(pid_t pid) {
-  int st = 0;
-  if (::waitpid(pid, &st, 0) != pid) return -2;
-  return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
 }
 
 std::string read_text(const fs::path& p) {
@@ -173,10 +155,10 @@ TEST_CASE("mopt run: SIGINT at a random frame leaves a playable video and a comp
   const size_t k = 1 + rd() % 8;  // frames to wait for before the signal
   INFO("SIGINT after " << k << " frames");
   // Reference kernels and one thread: slow frames, so the signal lands mid-run.
-  const pid_t pid = spawn(kCli + " run " + q(graph) + " --input " + q(in) + " --output " + q(out) +
-                              " --format all --video " + q(out / "run.avi") +
-                              " --threads 1 --reference-kernels --progress lines",
-                          dir / "log");
+  const pid_t pid = spawn_command(kCli + " run " + q(graph) + " --input " + q(in) + " --output " +
+                                      q(out) + " --format all --video " + q(out / "run.avi") +
+                                      " --threads 1 --reference-kernels --progress lines",
+                                  dir / "log");
   REQUIRE(pid > 0);
   const bool mid_run = wait_for_files(pid, out / "segments", ".json", k);
   if (mid_run) ::kill(pid, SIGINT);
@@ -200,7 +182,7 @@ TEST_CASE("mopt run: SIGTERM exits 143, a second signal at once; frames stay who
   const fs::path in = scene(dir, 40), out = dir / "out";
   const std::string cmd = kCli + " run " + q(graph) + " --input " + q(in) + " --output " + q(out) +
                           " --format all --threads 1 --reference-kernels --progress none";
-  pid_t pid = spawn(cmd + " --video " + q(out / "run.avi"), dir / "log");
+  pid_t pid = spawn_command(cmd + " --video " + q(out / "run.avi"), dir / "log");
   bool mid_run = wait_for_files(pid, out / "segments", ".json", 2);
   if (mid_run) ::kill(pid, SIGTERM);
   int code = wait_exit(pid);
@@ -215,7 +197,7 @@ TEST_CASE("mopt run: SIGTERM exits 143, a second signal at once; frames stay who
   // Two signals: the second ends the run in the middle of a frame, whose files are removed; the
   // unfinished video goes too.
   fs::remove_all(out);
-  pid = spawn(cmd + " --video " + q(out / "run.avi"), dir / "log2");
+  pid = spawn_command(cmd + " --video " + q(out / "run.avi"), dir / "log2");
   mid_run = wait_for_files(pid, out / "segments", ".json", 2);
   if (mid_run) {
     ::kill(pid, SIGINT);

@@ -1,6 +1,7 @@
 #include "run_outputs.h"
 
 #include <fcntl.h>
+#include <pthread.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -38,6 +39,9 @@ volatile std::sig_atomic_t g_frame_done = 0;
 std::atomic<long long> g_txt_size{0};
 static_assert(std::atomic<long long>::is_always_lock_free, "the signal handler reads it");
 
+// The thread that writes the outputs: a second signal is handled there, so that no write of the
+// frame in progress can happen after its files are removed.
+pthread_t g_main_thread;
 struct sigaction g_old_int, g_old_term;
 bool g_int_installed = false, g_term_installed = false;
 
@@ -47,6 +51,10 @@ void say(const char* msg) {
 
 void on_stop_signal(int sig) {
   if (g_signal != 0) {
+    if (!pthread_equal(pthread_self(), g_main_thread)) {  // a kernel thread caught it
+      pthread_kill(g_main_thread, sig);
+      return;
+    }
     if (!g_frame_done) {
       const int n = g_num_frame_files;
       for (int i = 0; i < n && i < kMaxFrameFiles; ++i) ::unlink(g_frame_files[i]);
@@ -105,6 +113,7 @@ void refuse_non_regular(const std::string& path, const std::string& what) {
 
 StopSignals::StopSignals() {
   g_signal = 0;
+  g_main_thread = pthread_self();
   struct sigaction sa;
   std::memset(&sa, 0, sizeof sa);
   sa.sa_handler = on_stop_signal;
