@@ -42,9 +42,9 @@ void validate(const FusionParams& p, const SemanticLogits& sem, int height, int 
                 " channels, the classes need " + std::to_string(p.num_stuff + p.num_thing));
   }
   if (height <= 0 || width <= 0 || height > sem.height || width > sem.width) {
-    throw Error("fusion: frame size " + std::to_string(height) + "x" + std::to_string(width) +
-                " does not fit in the semantic logits (" + std::to_string(sem.height) + "x" +
-                std::to_string(sem.width) + ")");
+    throw Error("fusion: frame size " + std::to_string(width) + "x" + std::to_string(height) +
+                " does not fit in the semantic logits (" + std::to_string(sem.width) + "x" +
+                std::to_string(sem.height) + ")");
   }
   if (dets.count < 0) throw Error("fusion: negative detection count");
   if (dets.count == 0) return;

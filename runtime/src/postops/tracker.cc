@@ -244,8 +244,8 @@ void MaskIouTracker::update(const Detections& dets, FusionResult& fused) {
   }
   if (height_ >= 0 && !tracks_.empty() && (segmap.rows != height_ || segmap.cols != width_)) {
     throw Error("mask-IoU tracker: frame size changed within a sequence (" +
-                std::to_string(height_) + "x" + std::to_string(width_) + " -> " +
-                std::to_string(segmap.rows) + "x" + std::to_string(segmap.cols) +
+                std::to_string(width_) + "x" + std::to_string(height_) + " -> " +
+                std::to_string(segmap.cols) + "x" + std::to_string(segmap.rows) +
                 "); call reset() between sequences");
   }
   height_ = segmap.rows;
