@@ -32,7 +32,7 @@ std::string version_text() {
 int main(int argc, char** argv) {
   CLI::App app{"mopt: Multi-Object Panoptic Tracking runtime"};
   app.require_subcommand(1);
-  app.set_version_flag("--version", version_text(),
+  app.set_version_flag("--version", std::function<std::string()>(version_text),
                        "print the version, git revision, kernel ISA and compiler");
   std::vector<std::pair<CLI::App*, std::function<int()>>> runners;
   for (auto& setup : mopt::cli::CommandRegistry::all()) {
