@@ -14,6 +14,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <opencv2/imgproc.hpp>
 
 #include "io/writers.h"
 #include "mopt/error.h"
@@ -297,6 +298,7 @@ void RunWriter::open_video(cv::Size size) {
   copy_path(g_video_tmp, video_tmp_);
   std::atomic_signal_fence(std::memory_order_seq_cst);
   g_has_video_tmp = 1;
+  video_size_ = size;
   if (!video_.open(video_tmp_, video_fourcc_, video_fps_, size)) {
     video_failed_ = true;
     ::unlink(video_tmp_.c_str());
@@ -366,6 +368,12 @@ void RunWriter::end_frame() {
     if (!video_path_.empty() && !pending_video_.empty()) {
       if (video_failed_) throw Error(video_path_ + ": the video failed earlier");
       if (!video_.isOpened()) open_video(pending_video_.size());
+      // A video has one size: frames of another (a mixed folder) are scaled to the first's.
+      if (pending_video_.size() != video_size_) {
+        cv::Mat scaled;
+        cv::resize(pending_video_, scaled, video_size_, 0, 0, cv::INTER_AREA);
+        pending_video_ = scaled;
+      }
       video_.write(pending_video_);
       ++video_frames_;
       check_video_growth();

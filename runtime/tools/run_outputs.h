@@ -109,6 +109,7 @@ class RunWriter {
   int video_fourcc_ = 0;
   double video_fps_ = 10;
   cv::VideoWriter video_;
+  cv::Size video_size_;
   int64_t video_frames_ = 0, video_bytes_ = 0, frames_at_growth_ = 0;
   bool video_failed_ = false;
 };
