@@ -223,8 +223,8 @@ TEST_CASE("mopt run: a video that cannot be written in full is an error, the txt
   const fs::path dir = case_dir("fsize");
   const fs::path in = scene(dir, 12), out = dir / "out";
   // A 12 KB file size limit (24 blocks of 512 bytes in dash; deterministic, no root needed): every
-  // label, overlay and JSON fits (about 4 KB at most here),
-  // the MJPG video of 12 frames (about 40 KB) does not. SIGXFSZ ignored: writes fail with EFBIG instead.
+  // label, overlay and JSON fits (4 KB at most here), the MJPG video of 12 frames (about 40 KB)
+  // does not. SIGXFSZ ignored: writes fail with EFBIG instead.
   const Result r =
       sh("/bin/sh -c " +
          mopt::test::quote("trap \"\" XFSZ; ulimit -f 24; exec " + kCli + " run " + q(graph) +
