@@ -381,6 +381,26 @@ TEST_CASE("mopt run: a failed run leaves no empty folders behind") {
   CHECK(fs::is_empty(dir / "o3"));
 }
 
+TEST_CASE("mopt run: a video or txt target that is not a regular file is refused, never replaced") {
+  const fs::path dir = case_dir("nonregular");
+  fs::create_directories(dir / "in");
+  cv::imwrite((dir / "in" / "a.png").string(), cv::Mat(64, 128, CV_8UC3, cv::Scalar(50)));
+  fs::create_directories(dir / "out" / "kitti-mots");
+  fs::create_symlink("/dev/null", dir / "out" / "v.avi");
+  const std::string run = kCli + " run " + q(tiny_graph()) + " --input " + q(dir / "in") +
+                          " --output " + q(dir / "out") + " --progress none --overwrite";
+  Result r = sh(run + " --video " + q(dir / "out" / "v.avi"));
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("v.avi") && Catch::Contains("not a regular file"));
+  CHECK(fs::is_symlink(dir / "out" / "v.avi"));
+  CHECK(fs::is_character_file("/dev/null"));
+  fs::create_symlink("/dev/null", dir / "out" / "kitti-mots" / "in.txt");
+  r = sh(run + " --format kitti-mots");
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("in.txt") && Catch::Contains("not a regular file"));
+  CHECK(fs::is_symlink(dir / "out" / "kitti-mots" / "in.txt"));
+}
+
 TEST_CASE("mopt --version prints the version, git revision, kernel ISA and compiler") {
   const Result r = sh(kCli + " --version");
   INFO(r.out);
