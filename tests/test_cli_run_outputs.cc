@@ -208,7 +208,8 @@ TEST_CASE("mopt run: SIGTERM exits 143, a second signal at once; frames stay who
   INFO(read_text(dir / "log2"));
   REQUIRE(mid_run);
   CHECK(code == 130);
-  check_whole_frames(out, 2);
+  // The second JSON may belong to the frame that the second signal cut short (and removed).
+  check_whole_frames(out, 1);
   // Had the first signal come between two frames, the run may have finished the video before the
   // second: then it is whole. Never a half-written one.
   for (const auto& e : fs::directory_iterator(out))
