@@ -63,10 +63,13 @@ def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding"):
         return os.path.join(pred_root, rel_of(scene))
 
     for scene in scenes:
-        cmd = [mopt, "run", model, "--input", scene,
+        # LiDAR: one run over DATA (every sequence its own for the tracker) into OUT/pred/sequences.
+        if modality == "lidar" and scene is not scenes[0]:
+            continue
+        cmd = [mopt, "run", model, "--input", root if modality == "lidar" else scene,
                "--output", pred_root if modality == "lidar" else pred_of(scene),
                "--threads", str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay",
-               "--no-segments"]
+               "--no-segments", "--overwrite"]  # a re-evaluation into OUT must not score old frames
         for p in params:
             cmd += ["--param", p]
         _run(cmd)
