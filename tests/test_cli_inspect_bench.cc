@@ -75,6 +75,12 @@ TEST_CASE("inspect prints metadata, nodes, totals and the verification result") 
   // The weight checksums: every buffer verified, with the time it took; or skipped on request.
   CHECK_THAT(r.out, Catch::Contains("weights: 8 of 8 constant buffers CRC-32 verified") &&
                         Catch::Contains(" ms"));
+  auto js = run("inspect --json " + path + " 2>/dev/null");
+  REQUIRE(js.code == 0);
+  const auto j = nlohmann::json::parse(js.out);
+  CHECK(j["weights"]["verified"] == 8);
+  CHECK(j["weights"]["buffers"] == 8);
+  CHECK(j["weights"]["skipped"] == false);
   auto skip = run("inspect --no-verify-weights " + path);
   CHECK(skip.code == 0);
   CHECK_THAT(skip.out, Catch::Contains("checksums not verified (--no-verify-weights)"));
