@@ -59,6 +59,7 @@ int run_run(const RunArgs& a) {
   dirs.make(a.output);
   mopt::LoadOptions lo;
   lo.reference_kernels = a.reference;
+  lo.verify_weights = !a.no_verify_weights;
   auto model = mopt::Model::load(a.model, lo);
   if (model->info().modality == mopt::Modality::Lidar) {
     if (!mopt::io::is_scan_input(a.input)) {
@@ -335,6 +336,8 @@ std::function<int()> setup_run(CLI::App& app) {
                 "do not write overlays (LiDAR: nor bird's-eye views)");
   cmd->add_flag("--no-segments", a->no_segments, "do not write segment JSON files");
   cmd->add_flag("--reference-kernels", a->reference, "use the reference kernels (slow; testing)");
+  cmd->add_flag("--no-verify-weights", a->no_verify_weights,
+                "skip the weight checksums at load (Buffer.crc32)");
   return [a]() { return run_run(*a); };
 }
 

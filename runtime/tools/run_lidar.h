@@ -20,6 +20,7 @@ struct RunArgs {
   int threads = 0, camera = 0;
   int64_t max_frames = -1;
   bool no_overlay = false, no_segments = false, reference = false, overwrite = false;
+  bool no_verify_weights = false;
 };
 
 // Runs the already loaded LiDAR `model` over the scans of a.input. Returns the exit code (128 +
