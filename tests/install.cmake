@@ -42,3 +42,23 @@ if(NOT LAST_OUTPUT MATCHES "rgb_00001.png: [0-9]+ segments, network [0-9.]+ ms"
    OR NOT LAST_OUTPUT MATCHES "track +[1-9]")
   message(FATAL_ERROR "unexpected example output:\n${LAST_OUTPUT}")
 endif()
+
+# The LiDAR example on two synthetic scans with the shipped LiDAR model.
+run("mopt synth --lidar" ${MOPT_CLI} synth --lidar --out ${WORK}/lidar --frames 2 --seed 4)
+file(MAKE_DIRECTORY ${WORK}/lidar-out)
+set(velo ${WORK}/lidar/sequences/00/velodyne)
+run("the LiDAR example" ${WORK}/consumer/mopt_lidar
+    ${MOPT_SOURCE}/graphs/models/ptn_tiny_semantickitti.mopt ${WORK}/lidar-out
+    ${velo}/000000.bin ${velo}/000001.bin)
+message(STATUS "${LAST_OUTPUT}")
+if(NOT LAST_OUTPUT MATCHES "000001.bin: [0-9]+ points, [0-9]+ tracks"
+   OR NOT LAST_OUTPUT MATCHES "track +[1-9][0-9]* +(car|person|truck|bicyclist)"
+   OR NOT EXISTS ${WORK}/lidar-out/000001.label)
+  message(FATAL_ERROR "unexpected LiDAR example output:\n${LAST_OUTPUT}")
+endif()
+file(SIZE ${WORK}/lidar-out/000001.label label_bytes)
+file(SIZE ${velo}/000001.bin scan_bytes)
+math(EXPR expect "${scan_bytes} / 4")
+if(NOT label_bytes EQUAL expect)
+  message(FATAL_ERROR "the LiDAR example's .label has ${label_bytes} bytes, expected ${expect}")
+endif()
