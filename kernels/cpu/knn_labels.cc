@@ -22,7 +22,6 @@ void knn_labels(const float* range_image, const int32_t* labels, int height, int
   const std::vector<float> w = reference::knn_inverse_gaussian(p.window, p.sigma);
   const int h = p.window / 2;
   const int k = std::min(p.k, p.window * p.window);
-  const float inf = std::numeric_limits<float>::infinity();
   KnnScratch local;
   KnnScratch& s = scratch ? *scratch : local;
   const size_t pixels = static_cast<size_t>(height) * width;
@@ -90,57 +89,55 @@ void knn_labels(const float* range_image, const int32_t* labels, int height, int
       cols[dx + h] = c < 0 ? c + width : (c >= width ? c - width : c);
     }
     // Keys (distance bits << 8 | window index): distances are >= 0, so their bits order as the
-    // floats do, and equal distances fall back to the window index, the reference's order. The
-    // k smallest are taken by k branch-free minimum passes.
-    const int size = p.window * p.window;
-    uint64_t key[kMaxWindow * kMaxWindow];
-    int32_t lab[kMaxWindow * kMaxWindow];
-    uint64_t nearest = ~uint64_t{0};  // nearest neighbour with a label, for the no-vote fallback
-    for (int dy = -h; dy <= h; ++dy) {
-      const int r = row + dy;
-      const bool inside = r >= 0 && r < height;
-      for (int dx = -h; dx <= h; ++dx) {
-        const int j = (dy + h) * p.window + (dx + h);
-        float d = inf;
-        int32_t label = -1;
-        if (inside) {
-          const float rn = range_image[r * width + cols[dx + h]];
-          if (rn > 0) {
-            d = std::fabs(rn - ri) * w[j];
-            label = labels[r * width + cols[dx + h]];
-          }
-        }
+    // floats do, and equal distances fall back to the window index, the reference's order. Only
+    // neighbours within the cutoff can vote, and they rank before every other: the votes are the
+    // first min(k, m) of the m near keys (void ones hold their rank without voting). The others
+    // matter only for the no-vote fallback.
+    uint64_t near_key[kMaxWindow * kMaxWindow];
+    int32_t near_lab[kMaxWindow * kMaxWindow];
+    int m = 0;
+    uint64_t nearest = ~uint64_t{0};  // nearest neighbour with a label, for the fallback
+    int32_t nearest_label = -1;
+    for (int r = std::max(0, row - h); r <= std::min(height - 1, row + h); ++r) {
+      const float* rr = range_image + static_cast<int64_t>(r) * width;
+      const int32_t* ll = labels + static_cast<int64_t>(r) * width;
+      const int jrow = (r - row + h) * p.window;
+      for (int x = 0; x < p.window; ++x) {
+        const float rn = rr[cols[x]];
+        if (!(rn > 0)) continue;  // no return: never a neighbour
+        const float d = std::fabs(rn - ri) * w[jrow + x];
+        const int32_t label = ll[cols[x]];
         uint32_t bits;
         std::memcpy(&bits, &d, 4);
-        key[j] = (uint64_t{bits} << 8) | static_cast<uint64_t>(j);
-        lab[j] = label;
-        if (label >= 0) nearest = std::min(nearest, key[j]);
+        const uint64_t key = (uint64_t{bits} << 8) | static_cast<uint64_t>(jrow + x);
+        if (label >= 0 && key < nearest) nearest = key, nearest_label = label;
+        near_key[m] = key;
+        near_lab[m] = label;
+        m += d <= p.cutoff;
       }
     }
-    float best_d[kMaxWindow * kMaxWindow];
-    int32_t best_label[kMaxWindow * kMaxWindow];
-    for (int a = 0; a < k; ++a) {
-      uint64_t m = key[0];
-      for (int j = 1; j < size; ++j) m = std::min(m, key[j]);
-      const int j = static_cast<int>(m & 0xFF);
-      const uint32_t bits = static_cast<uint32_t>(m >> 8);
-      std::memcpy(&best_d[a], &bits, 4);
-      best_label[a] = lab[j];
-      key[j] = ~uint64_t{0};
+    if (m > k) {  // keep the k smallest in near_key[0..k)
+      for (int a = 0; a < k; ++a) {
+        int arg = a;
+        for (int j = a + 1; j < m; ++j) arg = near_key[j] < near_key[arg] ? j : arg;
+        std::swap(near_key[a], near_key[arg]);
+        std::swap(near_lab[a], near_lab[arg]);
+      }
+      m = k;
     }
-    const int kept = k;
-    const int32_t nearest_label = nearest == ~uint64_t{0} ? -1 : lab[nearest & 0xFF];
+    // Most votes; on a tie the label with the smaller first (nearest) key.
     int32_t best = -1;
     int best_count = 0;
-    for (int a = 0; a < kept; ++a) {
-      const int32_t label = best_label[a];
-      if (!(best_d[a] <= p.cutoff) || label < 0) continue;
-      bool seen = false;  // counted already at its first (nearest) rank
-      for (int b = 0; b < a && !seen; ++b) seen = best_label[b] == label && best_d[b] <= p.cutoff;
-      if (seen) continue;
-      int count = 1;
-      for (int b = a + 1; b < kept; ++b) count += best_label[b] == label && best_d[b] <= p.cutoff;
-      if (count > best_count) best = label, best_count = count;
+    uint64_t best_key = ~uint64_t{0};
+    for (int a = 0; a < m; ++a) {
+      const int32_t label = near_lab[a];
+      if (label < 0) continue;
+      int count = 0;
+      uint64_t first = ~uint64_t{0};
+      for (int b = 0; b < m; ++b)
+        if (near_lab[b] == label) ++count, first = std::min(first, near_key[b]);
+      if (count > best_count || (count == best_count && first < best_key))
+        best = label, best_count = count, best_key = first;
     }
     point_label[i] = best >= 0 ? best : nearest_label;
   }
