@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "command_util.h"
+#include "exported_graphs.h"
 #include "eval/readers.h"
 #include "io/scan_source.h"
 #include "io/semantickitti.h"
@@ -38,30 +39,12 @@ Result sh(const std::string& cmd) {
 
 std::string q(const fs::path& p) { return mopt::test::quote(p); }
 
-// Made once per build directory; each process exports to its own file, then renames.
-std::string lidar_graph() {
-  static std::string path;
-  if (!path.empty()) return path;
-  fs::create_directories(kWork);
-  const fs::path g = kWork / "tiny_lidar_64x2048.mopt";
-  if (!fs::exists(g)) {
-    const fs::path part = g.string() + "." + std::to_string(::getpid()) + ".part";
-    const Result r = sh("cd " + q(fs::path(MOPT_SOURCE_DIR) / "exporter") + " && MOPT_FB_PYTHON=" +
-                        q(fs::path(MOPT_BINARY_DIR) / "generated" / "python") +
-                        " /usr/bin/python3 -m mopt_export --arch tiny --classes semantickitti "
-                        "--size 2048x64 --max-det 20 --random-seed 0 --out " +
-                        q(part));
-    INFO(r.out);
-    REQUIRE(r.code == 0);
-    fs::rename(part, g);
-  }
-  return path = g.string();
-}
 
 // A synthetic sequence, made once per process.
 fs::path lidar_data() {
   static fs::path root;
   if (!root.empty()) return root;
+  fs::create_directories(kWork);
   root = kWork / ("data." + std::to_string(::getpid()));
   fs::remove_all(root);
   const Result r = sh(std::string(MOPT_CLI) + " synth --lidar --out " + q(root) +
@@ -74,7 +57,7 @@ fs::path lidar_data() {
 }  // namespace
 
 TEST_CASE("mopt run on a SemanticKITTI sequence, then mopt eval on the points") {
-  const std::string graph = lidar_graph();
+  const std::string graph = mopt::test::tiny_lidar_graph();
   const fs::path data = lidar_data();
   const fs::path out = kWork / ("run." + std::to_string(::getpid()));
   fs::remove_all(out);
@@ -121,7 +104,7 @@ TEST_CASE("mopt run on a SemanticKITTI sequence, then mopt eval on the points") 
 }
 
 TEST_CASE("mopt run on scans: SIGINT stops after the scan, whole files, a playable video, 130") {
-  const std::string graph = lidar_graph();
+  const std::string graph = mopt::test::tiny_lidar_graph();
   const fs::path data = lidar_data();
   const fs::path out = kWork / ("sigint." + std::to_string(::getpid()));
   fs::remove_all(out);
@@ -170,7 +153,7 @@ TEST_CASE("mopt run on scans: SIGINT stops after the scan, whole files, a playab
 }
 
 TEST_CASE("a .label written by mopt run reads back as the Pipeline's per-point result") {
-  const std::string graph = lidar_graph();
+  const std::string graph = mopt::test::tiny_lidar_graph();
   const fs::path data = lidar_data();
   auto model = Model::load(graph);
   PipelineOptions po;
@@ -218,7 +201,7 @@ TEST_CASE("a .label written by mopt run reads back as the Pipeline's per-point r
 }
 
 TEST_CASE("mopt run on bad scans: truncated, empty and non-finite name the file") {
-  const std::string graph = lidar_graph();
+  const std::string graph = mopt::test::tiny_lidar_graph();
   const fs::path data = lidar_data();
   const fs::path bad = kWork / ("bad." + std::to_string(::getpid()));
   fs::remove_all(bad);

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "command_util.h"
+#include "exported_graphs.h"
 #include "eval/readers.h"
 #include "graph_builder.h"
 #include "mopt/pipeline.h"
@@ -25,6 +26,7 @@ namespace {
 const fs::path kWork = fs::path(MOPT_BINARY_DIR) / "test-data" / "cli_run";
 
 using Result = mopt::test::CommandResult;
+using mopt::test::tiny_graph;
 
 Result sh(const std::string& cmd) {
   // One log per process: ctest runs the cases of this program in parallel.
@@ -34,28 +36,6 @@ Result sh(const std::string& cmd) {
 
 std::string q(const fs::path& p) { return mopt::test::quote(p); }
 
-// A 64x128 tiny graph from the exporter, made once per build directory.
-std::string tiny_graph() {
-  static std::string path;
-  if (!path.empty()) return path;
-  fs::create_directories(kWork);
-  const fs::path g = kWork / "tiny_64x128.mopt";
-  if (!fs::exists(g)) {
-    // ctest runs the cases of this program in parallel: each exports to its own file, then renames.
-    const fs::path part = g.string() + "." + std::to_string(::getpid()) + ".part";
-    const Result r = sh("cd " + q(fs::path(MOPT_SOURCE_DIR) / "exporter") + " && MOPT_FB_PYTHON=" +
-                        q(fs::path(MOPT_BINARY_DIR) / "generated" / "python") +
-                        " /usr/bin/python3 -m mopt_export --arch tiny --size 128x64 "
-                        "--max-det 20 --random-seed 0 --out " +
-                        q(part));
-    if (r.code != 0) {
-      WARN("exporter unavailable, using the committed 60x120 fixture: " << r.out);
-      return path = std::string(MOPT_SOURCE_DIR) + "/tests/fixtures/tiny/graph.mopt";
-    }
-    fs::rename(part, g);
-  }
-  return path = g.string();
-}
 
 nlohmann::json read_json(const fs::path& p) {
   std::ifstream in(p);

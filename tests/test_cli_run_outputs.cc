@@ -19,6 +19,7 @@
 #include <thread>
 
 #include "command_util.h"
+#include "exported_graphs.h"
 #include "eval/readers.h"
 
 namespace fs = std::filesystem;
@@ -28,6 +29,7 @@ namespace {
 
 const fs::path kWork = fs::path(MOPT_BINARY_DIR) / "test-data" / "cli_run_outputs";
 using Result = mopt::test::CommandResult;
+using mopt::test::tiny_graph;
 std::string q(const fs::path& p) { return mopt::test::quote(p); }
 using mopt::test::spawn_command;
 using mopt::test::wait_exit;
@@ -46,29 +48,6 @@ Result sh(const std::string& cmd) {
                                  kWork / ("last_command." + std::to_string(::getpid()) + ".log"));
 }
 
-// The 64x128 tiny graph of test_cli_run (exported once per build directory), else the committed
-// 60x120 fixture.
-std::string tiny_graph() {
-  static std::string path;
-  if (!path.empty()) return path;
-  const fs::path dir = fs::path(MOPT_BINARY_DIR) / "test-data" / "cli_run";
-  fs::create_directories(dir);
-  const fs::path g = dir / "tiny_64x128.mopt";
-  if (!fs::exists(g)) {
-    const fs::path part = g.string() + "." + std::to_string(::getpid()) + ".part";
-    const Result r = sh("cd " + q(fs::path(MOPT_SOURCE_DIR) / "exporter") + " && MOPT_FB_PYTHON=" +
-                        q(fs::path(MOPT_BINARY_DIR) / "generated" / "python") +
-                        " /usr/bin/python3 -m mopt_export --arch tiny --size 128x64 "
-                        "--max-det 20 --random-seed 0 --out " +
-                        q(part));
-    if (r.code != 0) {
-      WARN("exporter unavailable, using the committed 60x120 fixture: " << r.out);
-      return path = std::string(MOPT_SOURCE_DIR) + "/tests/fixtures/tiny/graph.mopt";
-    }
-    fs::rename(part, g);
-  }
-  return path = g.string();
-}
 
 // A synthetic Virtual KITTI 2 scene of `frames` frames, 128x64.
 fs::path scene(const fs::path& dir, int frames) {

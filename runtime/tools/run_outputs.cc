@@ -16,6 +16,7 @@
 #include <fstream>
 #include <opencv2/imgproc.hpp>
 
+#include "io/frame_source.h"
 #include "io/writers.h"
 #include "mopt/error.h"
 
@@ -459,21 +460,12 @@ void RunWriter::finish_after_error() noexcept {
 
 // --- names ---------------------------------------------------------------------------------
 
-int64_t last_number(const std::string& stem) {
-  int end = static_cast<int>(stem.size()) - 1;
-  while (end >= 0 && !std::isdigit(static_cast<unsigned char>(stem[end]))) --end;
-  if (end < 0) return -1;
-  int begin = end;
-  while (begin > 0 && std::isdigit(static_cast<unsigned char>(stem[begin - 1]))) --begin;
-  if (end - begin + 1 > 15) return -1;
-  return std::stoll(stem.substr(begin, end - begin + 1));
-}
 
 std::string output_stem(bool vkitti2, bool video, const std::string& source_stem, int64_t number) {
   char digits[32];
   std::snprintf(digits, sizeof(digits), "%06lld", static_cast<long long>(number));
   if (vkitti2) return digits;
-  if (!video && !source_stem.empty() && last_number(source_stem) == number) return source_stem;
+  if (!video && !source_stem.empty() && io::last_number(source_stem) == number) return source_stem;
   return (source_stem.empty() ? std::string("frame") : source_stem) + "_" + digits;
 }
 

@@ -119,7 +119,5 @@ class RunWriter {
 // frame number; a video's frames are "<video stem>_<NNNNNN>", a Virtual KITTI 2 scene's
 // "<NNNNNN>". The last number of every name is its frame number, which `mopt eval` pairs by.
 std::string output_stem(bool vkitti2, bool video, const std::string& source_stem, int64_t number);
-// The last run of digits in `stem` (at most 15), or -1.
-int64_t last_number(const std::string& stem);
 
 }  // namespace mopt::tools

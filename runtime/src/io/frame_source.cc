@@ -22,17 +22,8 @@ std::string lower(std::string s) {
   return s;
 }
 
-// The last run of digits in the file stem, or -1.
-int64_t number_in_name(const std::string& path) {
-  const std::string stem = fs::path(path).stem().string();
-  int end = static_cast<int>(stem.size()) - 1;
-  while (end >= 0 && !std::isdigit(static_cast<unsigned char>(stem[end]))) --end;
-  if (end < 0) return -1;
-  int begin = end;
-  while (begin > 0 && std::isdigit(static_cast<unsigned char>(stem[begin - 1]))) --begin;
-  if (end - begin + 1 > 15) return -1;
-  return std::stoll(stem.substr(begin, end - begin + 1));
-}
+int64_t number_in_name(const std::string& path) { return last_number(fs::path(path).stem().string()); }
+
 
 // A gap in a Virtual KITTI 2 scene's frame numbers is a missing frame: its expected name
 // (rgb_%05d and the others' extension) joins the list, so reading it reports the file as missing
@@ -283,6 +274,16 @@ std::unique_ptr<FrameSource> open_source(const std::string& path, int camera) {
     return std::make_unique<ImageListSource>(SourceKind::Image, std::vector<std::string>{path},
                                              fs::path(path).stem().string());
   return std::make_unique<VideoSource>(path);
+}
+
+int64_t last_number(const std::string& stem) {
+  int end = static_cast<int>(stem.size()) - 1;
+  while (end >= 0 && !std::isdigit(static_cast<unsigned char>(stem[end]))) --end;
+  if (end < 0) return -1;
+  int begin = end;
+  while (begin > 0 && std::isdigit(static_cast<unsigned char>(stem[begin - 1]))) --begin;
+  if (end - begin + 1 > 15) return -1;
+  return std::stoll(stem.substr(begin, end - begin + 1));
 }
 
 }  // namespace mopt::io

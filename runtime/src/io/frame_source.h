@@ -15,6 +15,10 @@ namespace mopt::io {
 // byte-wise; on a tie the plain byte order decides.
 bool natural_less(const std::string& a, const std::string& b);
 
+// The last run of digits in `text` (a file stem: "rgb_00042" -> 42), or -1 when there is none or
+// it is longer than 15 digits. Frame and scan numbers come from it.
+int64_t last_number(const std::string& text);
+
 // True for the image extensions OpenCV reads here (.png .jpg .jpeg .bmp .tif .tiff .webp .ppm
 // .pgm .pnm; any case).
 bool is_image_file(const std::string& path);

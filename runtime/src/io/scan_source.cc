@@ -9,6 +9,7 @@
 #include <map>
 #include <system_error>
 
+#include "io/frame_source.h"
 #include "mopt/error.h"
 
 namespace fs = std::filesystem;
@@ -38,18 +39,6 @@ std::vector<fs::path> bin_files(const fs::path& dir) {
 
 bool has_bins(const fs::path& dir) { return !bin_files(dir).empty(); }
 
-// The last run of digits of the stem, or -1.
-int64_t scan_number(const fs::path& p) {
-  const std::string stem = p.stem().string();
-  int end = static_cast<int>(stem.size()) - 1;
-  while (end >= 0 && !std::isdigit(static_cast<unsigned char>(stem[end]))) --end;
-  if (end < 0) return -1;
-  int begin = end;
-  while (begin > 0 && std::isdigit(static_cast<unsigned char>(stem[begin - 1]))) --begin;
-  if (end - begin + 1 > 15) return -1;
-  return std::stoll(stem.substr(begin, end - begin + 1));
-}
-
 // A folder's name, or for .../08/velodyne the sequence's ("08").
 std::string sequence_name(const fs::path& bin_dir) {
   fs::path d = fs::absolute(bin_dir).lexically_normal();
@@ -65,7 +54,7 @@ ScanSequence sequence_of(const fs::path& bin_dir, const std::vector<fs::path>& f
   seq.dir = bin_dir.string();
   std::map<int64_t, std::string> by_number;
   for (const auto& f : files) {
-    const int64_t n = scan_number(f);
+    const int64_t n = last_number(f.stem().string());
     if (n < 0) throw Error(f.string() + ": no scan number in the file name (e.g. 000042.bin)");
     const auto [it, fresh] = by_number.emplace(n, f.string());
     if (!fresh)

@@ -33,6 +33,7 @@ void detach_if_shared(cv::Mat& m) {
 struct Pipeline::LidarBuffers {
   std::vector<int32_t> pixel_of_point, point_of_pixel, point_segment;
   std::vector<float> point_range;
+  cv::Mat range;
   kernels::cpu::KnnScratch knn;
 };
 
@@ -261,8 +262,11 @@ LidarFrame Pipeline::step(const PointCloud& cloud) {
   b.pixel_of_point.resize(n);
   b.point_range.resize(n);
   b.point_of_pixel.resize(static_cast<size_t>(rp.height) * rp.width);
+  // The range image is reused from scan to scan unless the caller still holds the last one.
+  detach_if_shared(b.range);
+  b.range.create(rp.height, rp.width, CV_32FC1);
   LidarFrame out;
-  out.range.create(rp.height, rp.width, CV_32FC1);
+  out.range = b.range;
   kernels::RangeProjectionOutput o;
   o.pixel_of_point = b.pixel_of_point.data();
   o.point_range = b.point_range.data();
