@@ -22,7 +22,9 @@ std::string lower(std::string s) {
   return s;
 }
 
-int64_t number_in_name(const std::string& path) { return last_number(fs::path(path).stem().string()); }
+int64_t number_in_name(const std::string& path) {
+  return last_number(fs::path(path).stem().string());
+}
 
 
 // A gap in a Virtual KITTI 2 scene's frame numbers is a missing frame: its expected name
