@@ -113,6 +113,9 @@ file(CONFIGURE OUTPUT ${MOPT_GEN_DIR}/ops_list.inc CONTENT "${MOPT_OPS_LIST}")
 mopt_module(mopt_util DIRS runtime/src/util)
 mopt_module(mopt_core DIRS runtime/src/format runtime/src/graph runtime/src/exec runtime/src/ops kernels
   DEPS mopt_util)
+# The projection's square roots must vectorise; nothing reads errno after them.
+file(GLOB MOPT_PROJECTION_SRCS ${CMAKE_SOURCE_DIR}/kernels/cpu/range_projection*.cc)
+set_property(SOURCE ${MOPT_PROJECTION_SRCS} APPEND PROPERTY COMPILE_OPTIONS -fno-math-errno)
 mopt_module(mopt_io DIRS runtime/src/io DEPS mopt_util)
 mopt_module(mopt_postops DIRS runtime/src/postops)
 mopt_module(mopt_eval DIRS runtime/src/eval DEPS mopt_io)

@@ -95,7 +95,8 @@ struct Projected {
     point_of_pixel.resize(kH * kW);
     labels.resize(kH * kW);
     image.resize(kH * kW * 5);
-    mopt::kernels::cpu::range_projection(pts.data(), n, 4, params(), out(), 2);
+    mopt::kernels::cpu::range_projection(mopt::kernels::default_isa(), pts.data(), n, 4, params(),
+                                         out(), 2);
     // Labels in bands of the range image, like segments.
     for (int i = 0; i < kH * kW; ++i)
       labels[i] = range[i] > 0 ? (i % kW) / 97 + 20 * (i / kW / 16) : -1;
@@ -113,7 +114,8 @@ void BM_Projection(benchmark::State& state) {
   const int threads = static_cast<int>(state.range(1));
   for (auto _ : state) {
     if (fast)
-      mopt::kernels::cpu::range_projection(s.pts.data(), s.n, 4, params(), s.out(), threads);
+      mopt::kernels::cpu::range_projection(mopt::kernels::default_isa(), s.pts.data(), s.n, 4,
+                                           params(), s.out(), threads);
     else
       mopt::kernels::reference::range_projection(s.pts.data(), s.n, 4, params(), s.out());
     benchmark::DoNotOptimize(s.image.data());

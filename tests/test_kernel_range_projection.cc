@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "kernels/cpu/range_projection.h"
+#include "kernels/isa.h"
 #include "kernels/reference/range_projection.h"
 
 namespace {
@@ -33,7 +34,7 @@ struct Projected {
 };
 
 Projected project(const std::vector<float>& pts, const RangeProjectionParams& p, bool fast,
-                  int pad_rows = 0, int pad_cols = 0, int threads = 2) {
+                  int pad_rows = 0, int pad_cols = 0, int threads = 2, Isa isa = default_isa()) {
   const int64_t n = static_cast<int64_t>(pts.size() / 4);
   Projected r;
   r.pixel_of_point.assign(n, -7);
@@ -51,7 +52,7 @@ Projected project(const std::vector<float>& pts, const RangeProjectionParams& p,
                           row_floats,
                           rows};
   if (fast)
-    cpu::range_projection(pts.data(), n, 4, p, o, threads);
+    cpu::range_projection(isa, pts.data(), n, 4, p, o, threads);
   else
     reference::range_projection(pts.data(), n, 4, p, o);
   return r;
@@ -141,14 +142,52 @@ TEST_CASE("range projection: fast kernel equals the reference on random scans") 
       pts.insert(pts.end(), {r * u(rng), r * u(rng), r * 0.3f * u(rng), std::abs(u(rng))});
     }
     pts.insert(pts.end(), {0, 0, 0, 0.5f});
-    for (int threads : {1, 2}) {
-      const Projected ref = project(pts, hdl64(h, w), false, trial % 2, 3 * (trial % 2));
-      const Projected fast = project(pts, hdl64(h, w), true, trial % 2, 3 * (trial % 2), threads);
-      CHECK(ref.pixel_of_point == fast.pixel_of_point);
-      CHECK(ref.point_range == fast.point_range);
-      CHECK(ref.point_of_pixel == fast.point_of_pixel);
-      CHECK(ref.range_image == fast.range_image);
-      CHECK(ref.image == fast.image);
-    }
+    const Projected ref = project(pts, hdl64(h, w), false, trial % 2, 3 * (trial % 2));
+    for (Isa isa : supported_isas())
+      for (int threads : {1, 2}) {
+        INFO(isa_name(isa) << ", " << threads << " threads");
+        const Projected fast =
+            project(pts, hdl64(h, w), true, trial % 2, 3 * (trial % 2), threads, isa);
+        CHECK(ref.pixel_of_point == fast.pixel_of_point);
+        CHECK(ref.point_range == fast.point_range);
+        CHECK(ref.point_of_pixel == fast.point_of_pixel);
+        CHECK(ref.range_image == fast.range_image);
+        CHECK(ref.image == fast.image);
+      }
+  }
+}
+
+// The fast kernel's float pixel coordinates are only trusted away from pixel edges: points placed
+// on and just beside every kind of edge (column, row, the seam, the fov limits) must still land
+// where the reference puts them.
+TEST_CASE("range projection: fast kernel equals the reference at pixel edges") {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> unit(0, 1);
+  const double offsets[] = {0, 1e-6, -1e-6, 1e-4, -1e-4, 2e-3, -2e-3, 5e-3, -5e-3};
+  const RangeProjectionParams p = hdl64();
+  const double fov = p.fov_up_rad - p.fov_down_rad;
+  std::vector<float> pts;
+  for (int i = 0; i < 20000; ++i) {
+    // Pixel coordinates (u, v); one of them on an edge plus a small offset.
+    double u = unit(rng) * p.width, v = unit(rng) * (p.height + 4) - 2;
+    const double off = offsets[i % 9];
+    if (i % 2)
+      u = std::floor(u) + off;
+    else
+      v = std::floor(v) + off;
+    if (i % 97 == 0) u = off;  // the seam
+    const double yaw = (2.0 * u / p.width - 1.0) * M_PI;
+    const double pitch = (1.0 - v / p.height) * fov + p.fov_down_rad;
+    const double r = 1 + 70 * unit(rng);
+    pts.insert(pts.end(), {static_cast<float>(r * std::cos(pitch) * std::cos(-yaw)),
+                           static_cast<float>(r * std::cos(pitch) * std::sin(-yaw)),
+                           static_cast<float>(r * std::sin(pitch)), 0.5f});
+  }
+  const Projected ref = project(pts, p, false);
+  for (Isa isa : supported_isas()) {
+    INFO(isa_name(isa));
+    const Projected fast = project(pts, p, true, 0, 0, 2, isa);
+    CHECK(ref.pixel_of_point == fast.pixel_of_point);
+    CHECK(ref.point_range == fast.point_range);
   }
 }

@@ -91,8 +91,8 @@ void knn_labels(const float* range_image, const int32_t* labels, int height, int
     // Keys (distance bits << 8 | window index): distances are >= 0, so their bits order as the
     // floats do, and equal distances fall back to the window index, the reference's order. Only
     // neighbours within the cutoff can vote, and they rank before every other: the votes are the
-    // first min(k, m) of the m near keys (void ones hold their rank without voting). The others
-    // matter only for the no-vote fallback.
+    // k smallest near keys (void ones hold their rank without voting), kept sorted by insertion
+    // while scanning. The others matter only for the no-vote fallback.
     uint64_t near_key[kMaxWindow * kMaxWindow];
     int32_t near_lab[kMaxWindow * kMaxWindow];
     int m = 0;
@@ -111,19 +111,15 @@ void knn_labels(const float* range_image, const int32_t* labels, int height, int
         std::memcpy(&bits, &d, 4);
         const uint64_t key = (uint64_t{bits} << 8) | static_cast<uint64_t>(jrow + x);
         if (label >= 0 && key < nearest) nearest = key, nearest_label = label;
-        near_key[m] = key;
-        near_lab[m] = label;
-        m += d <= p.cutoff;
+        if (!(d <= p.cutoff) || (m == k && key >= near_key[k - 1])) continue;
+        int at = m < k ? m++ : k - 1;
+        for (; at > 0 && near_key[at - 1] > key; --at) {
+          near_key[at] = near_key[at - 1];
+          near_lab[at] = near_lab[at - 1];
+        }
+        near_key[at] = key;
+        near_lab[at] = label;
       }
-    }
-    if (m > k) {  // keep the k smallest in near_key[0..k)
-      for (int a = 0; a < k; ++a) {
-        int arg = a;
-        for (int j = a + 1; j < m; ++j) arg = near_key[j] < near_key[arg] ? j : arg;
-        std::swap(near_key[a], near_key[arg]);
-        std::swap(near_lab[a], near_lab[arg]);
-      }
-      m = k;
     }
     // Most votes; on a tie the label with the smaller first (nearest) key.
     int32_t best = -1;

@@ -2,20 +2,29 @@
 
 #include <algorithm>
 
-#include "kernels/reference/range_projection.h"
+#include "kernels/cpu/range_projection_impl.h"
 
 namespace mopt::kernels::cpu {
 
-void range_projection(const float* points, int64_t n, int64_t stride,
+namespace detail {
+void project_points_scalar(const float* points, int64_t begin, int64_t end, int64_t stride,
+                           const RangeProjectionParams& p, int32_t* pixel_of_point,
+                           float* point_range) {
+  project_points_impl(points, begin, end, stride, p, pixel_of_point, point_range);
+}
+}  // namespace detail
+
+void range_projection(Isa isa, const float* points, int64_t n, int64_t stride,
                       const RangeProjectionParams& p, const RangeProjectionOutput& out,
                       int num_threads) {
   const int64_t pixels = static_cast<int64_t>(p.height) * p.width;
-  // The per-point trigonometry is the cost; the pixel arithmetic is the reference's own.
+  const detail::ProjectPointsFn project = isa == Isa::Avx512 ? detail::project_points_avx512
+                                          : isa == Isa::Avx2 ? detail::project_points_avx2
+                                                             : detail::project_points_scalar;
+  constexpr int64_t kChunk = 4096;
 #pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t i = 0; i < n; ++i) {
-    const float* q = points + i * stride;
-    out.pixel_of_point[i] = reference::project_point(q[0], q[1], q[2], p, &out.point_range[i]);
-  }
+  for (int64_t i = 0; i < n; i += kChunk)
+    project(points, i, std::min(n, i + kChunk), stride, p, out.pixel_of_point, out.point_range);
   std::fill(out.point_of_pixel, out.point_of_pixel + pixels, -1);
   std::fill(out.range_image, out.range_image + pixels, 0.0f);
   for (int64_t i = 0; i < n; ++i) {

@@ -1,16 +1,32 @@
-// Fast range projection: the pixel of every point in parallel, then one pass that keeps the
-// closest point per pixel (the later index on equal range), the same assignment as the
-// reference's stable sort, without sorting. Portable.
+// Fast range projection: the pixel of every point in parallel (vectorised, see
+// range_projection_impl.h), then one pass that keeps the closest point per pixel (the later index
+// on equal range), the same assignment as the reference's stable sort, without sorting.
 #pragma once
 
 #include <cstdint>
 
+#include "kernels/isa.h"
 #include "kernels/lidar_params.h"
 
 namespace mopt::kernels::cpu {
 
-void range_projection(const float* points, int64_t n, int64_t stride,
+void range_projection(Isa isa, const float* points, int64_t n, int64_t stride,
                       const RangeProjectionParams& p, const RangeProjectionOutput& out,
                       int num_threads);
+
+namespace detail {
+// pixel_of_point and point_range of points [begin, end), one per ISA.
+using ProjectPointsFn = void (*)(const float*, int64_t, int64_t, int64_t,
+                                 const RangeProjectionParams&, int32_t*, float*);
+void project_points_scalar(const float* points, int64_t begin, int64_t end, int64_t stride,
+                           const RangeProjectionParams& p, int32_t* pixel_of_point,
+                           float* point_range);
+void project_points_avx2(const float* points, int64_t begin, int64_t end, int64_t stride,
+                         const RangeProjectionParams& p, int32_t* pixel_of_point,
+                         float* point_range);
+void project_points_avx512(const float* points, int64_t begin, int64_t end, int64_t stride,
+                           const RangeProjectionParams& p, int32_t* pixel_of_point,
+                           float* point_range);
+}  // namespace detail
 
 }  // namespace mopt::kernels::cpu
