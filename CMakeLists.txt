@@ -14,15 +14,17 @@ endif()
 
 option(MOPT_BUILD_TESTS "Build the Catch2 tests" ON)
 option(MOPT_BUILD_BENCHMARKS "Build the micro-benchmarks" ON)
-option(MOPT_FUZZ "Build the libFuzzer target for the graph loader (needs clang)" OFF)
+option(MOPT_FUZZ "Build the libFuzzer targets for the loader and for execution (needs clang)" OFF)
 
 add_compile_options(-Wall -Wextra)
 if(MOPT_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "MOPT_FUZZ needs clang (configure with -DCMAKE_CXX_COMPILER=clang++)")
   endif()
-  add_compile_options(-fsanitize=fuzzer-no-link,address -fno-omit-frame-pointer)
-  add_link_options(-fsanitize=address)
+  # UBSan stops at the first report, so the fuzzer sees it as a crash.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+    -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -31,6 +33,7 @@ find_package(FlatBuffers REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
+find_package(JPEG REQUIRED)
 find_program(FLATC flatc REQUIRED)
 
 # Generated FlatBuffers code: C++ for the runtime, Python for the exporter.
@@ -69,11 +72,11 @@ function(mopt_module name)
   if(NOT srcs)
     set(srcs ${CMAKE_SOURCE_DIR}/runtime/src/empty.cc)
   endif()
-  # The loader fuzz build leaves the SIMD kernels uninstrumented: the loader never runs them, and
-  # their unrolled micro-kernels take clang minutes per file under ASan.
+  # The fuzz build leaves the SIMD kernels uninstrumented (their unrolled micro-kernels take clang
+  # minutes per file under ASan); the execution target runs the portable, instrumented ones.
   set(isa_extra)
   if(MOPT_FUZZ)
-    set(isa_extra -fno-sanitize=address,fuzzer-no-link)
+    set(isa_extra -fno-sanitize=address,undefined,fuzzer-no-link)
   endif()
   foreach(src ${srcs})
     if(src MATCHES "_avx512\\.cc$")
@@ -117,6 +120,8 @@ mopt_module(mopt_core DIRS runtime/src/format runtime/src/graph runtime/src/exec
 file(GLOB MOPT_PROJECTION_SRCS ${CMAKE_SOURCE_DIR}/kernels/cpu/range_projection*.cc)
 set_property(SOURCE ${MOPT_PROJECTION_SRCS} APPEND PROPERTY COMPILE_OPTIONS -fno-math-errno)
 mopt_module(mopt_io DIRS runtime/src/io DEPS mopt_util)
+# libjpeg directly: OpenCV hides its warnings about corrupt JPEG data (see io/image_file.cc).
+target_link_libraries(mopt_io PRIVATE JPEG::JPEG)
 mopt_module(mopt_postops DIRS runtime/src/postops)
 mopt_module(mopt_eval DIRS runtime/src/eval DEPS mopt_io)
 mopt_module(mopt_pipeline DIRS runtime/src/pipeline DEPS mopt_core mopt_io mopt_postops)
@@ -149,9 +154,12 @@ target_include_directories(mopt_cli PRIVATE ${CMAKE_SOURCE_DIR}/runtime/src ${CM
 target_link_libraries(mopt_cli PRIVATE mopt CLI11::CLI11 nlohmann_json::nlohmann_json Eigen3::Eigen flatbuffers::flatbuffers)
 
 if(MOPT_FUZZ)
-  add_executable(fuzz_loader tests/fuzz/fuzz_loader.cc)
-  target_link_libraries(fuzz_loader PRIVATE mopt_core)
-  target_link_options(fuzz_loader PRIVATE -fsanitize=fuzzer)
+  foreach(target fuzz_loader fuzz_execute)
+    add_executable(${target} tests/fuzz/${target}.cc)
+    target_link_libraries(${target} PRIVATE mopt_core)
+    target_include_directories(${target} PRIVATE ${CMAKE_SOURCE_DIR}/runtime/src ${MOPT_GEN_DIR})
+    target_link_options(${target} PRIVATE -fsanitize=fuzzer)
+  endforeach()
 endif()
 
 # Build-time graphs from the exporter (targets mopt_graph_tiny, mopt_graph_b5; not built by default).

@@ -4,7 +4,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 packages=(build-essential cmake ninja-build ccache pkg-config
-  libeigen3-dev libflatbuffers-dev flatbuffers-compiler libopencv-dev catch2 libcli11-dev nlohmann-json3-dev
+  libeigen3-dev libflatbuffers-dev flatbuffers-compiler libopencv-dev libjpeg-dev catch2 libcli11-dev nlohmann-json3-dev
   libbenchmark-dev libomp-dev clang
   python3 python3-numpy python3-pytest python3-flatbuffers python3-torch python3-torchvision python3-onnx
   libopenblas0-pthread)

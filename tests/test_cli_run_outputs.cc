@@ -19,8 +19,8 @@
 #include <thread>
 
 #include "command_util.h"
-#include "exported_graphs.h"
 #include "eval/readers.h"
+#include "exported_graphs.h"
 
 namespace fs = std::filesystem;
 using namespace mopt;
@@ -47,7 +47,6 @@ Result sh(const std::string& cmd) {
   return mopt::test::run_command(cmd,
                                  kWork / ("last_command." + std::to_string(::getpid()) + ".log"));
 }
-
 
 // A synthetic Virtual KITTI 2 scene of `frames` frames, 128x64.
 fs::path scene(const fs::path& dir, int frames) {
@@ -361,7 +360,10 @@ TEST_CASE("mopt run: a failed run leaves no empty folders behind") {
   CHECK(fs::is_empty(dir / "o3"));
 }
 
-TEST_CASE("mopt run: a video or txt target that is not a regular file is refused, never replaced") {
+// One rule for every output (util/atomic_file.h): links are followed and stay links; a device or
+// FIFO is written through where the output is a stream (the txt) and refused where it must be a
+// file (the video); nothing is ever replaced by a file.
+TEST_CASE("mopt run: video and txt targets that are links or devices follow the one output rule") {
   const fs::path dir = case_dir("nonregular");
   fs::create_directories(dir / "in");
   cv::imwrite((dir / "in" / "a.png").string(), cv::Mat(64, 128, CV_8UC3, cv::Scalar(50)));
@@ -371,13 +373,30 @@ TEST_CASE("mopt run: a video or txt target that is not a regular file is refused
                           " --output " + q(dir / "out") + " --progress none --overwrite";
   Result r = sh(run + " --video " + q(dir / "out" / "v.avi"));
   CHECK(r.code == 1);
-  CHECK_THAT(r.out, Catch::Contains("v.avi") && Catch::Contains("not a regular file"));
+  CHECK_THAT(r.out, Catch::Contains("v.avi") && Catch::Contains("device or FIFO"));
   CHECK(fs::is_symlink(dir / "out" / "v.avi"));
   CHECK(fs::is_character_file("/dev/null"));
+  // A link to a regular file: the video lands in the target, the link stays.
+  std::ofstream(dir / "real.avi") << "old";
+  fs::remove(dir / "out" / "v.avi");
+  fs::create_symlink(dir / "real.avi", dir / "out" / "v.avi");
+  r = sh(run + " --video " + q(dir / "out" / "v.avi"));
+  INFO(r.out);
+  CHECK(r.code == 0);
+  CHECK(fs::is_symlink(dir / "out" / "v.avi"));
+  CHECK(fs::file_size(dir / "real.avi") > 100);
+  // The txt through a link to /dev/null: written through, the link and the device stay.
   fs::create_symlink("/dev/null", dir / "out" / "kitti-mots" / "in.txt");
   r = sh(run + " --format kitti-mots");
+  CHECK(r.code == 0);
+  CHECK(fs::is_symlink(dir / "out" / "kitti-mots" / "in.txt"));
+  CHECK(fs::is_character_file("/dev/null"));
+  // A dangling link is refused.
+  fs::remove(dir / "out" / "kitti-mots" / "in.txt");
+  fs::create_symlink(dir / "nowhere.txt", dir / "out" / "kitti-mots" / "in.txt");
+  r = sh(run + " --format kitti-mots");
   CHECK(r.code == 1);
-  CHECK_THAT(r.out, Catch::Contains("in.txt") && Catch::Contains("not a regular file"));
+  CHECK_THAT(r.out, Catch::Contains("in.txt") && Catch::Contains("does not exist"));
   CHECK(fs::is_symlink(dir / "out" / "kitti-mots" / "in.txt"));
 }
 

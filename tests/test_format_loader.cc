@@ -1,5 +1,5 @@
-// Loading: verification and semantic validation reject every kind of broken file with a message that names
-// the file, node or tensor.
+// Loading: verification and semantic validation reject every kind of broken file with a message
+// that names the file, node or tensor.
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -57,13 +57,15 @@ TEST_CASE("a valid graph loads and reports its metadata") {
 }
 
 TEST_CASE("a missing file is an error naming it") {
-  CHECK_THROWS_WITH(Model::load("/nonexistent/graph.mopt"), Catch::Contains("/nonexistent/graph.mopt"));
+  CHECK_THROWS_WITH(Model::load("/nonexistent/graph.mopt"),
+                    Catch::Contains("/nonexistent/graph.mopt"));
 }
 
 TEST_CASE("a truncated file is rejected at every length") {
   auto bytes = small_net().bytes();
-  for (size_t len : {size_t{0}, size_t{4}, size_t{7}, size_t{16}, bytes.size() / 3, bytes.size() / 2,
-                     bytes.size() - 80}) {  // the last 64 bytes may be alignment padding
+  for (size_t len :
+       {size_t{0}, size_t{4}, size_t{7}, size_t{16}, bytes.size() / 3, bytes.size() / 2,
+        bytes.size() - 80}) {  // the last 64 bytes may be alignment padding
     std::vector<uint8_t> cut(bytes.begin(), bytes.begin() + len);
     auto msg = load_error(cut, "cut.mopt");
     INFO("length " << len);
@@ -172,7 +174,8 @@ TEST_CASE("a huge dimension that would overflow is rejected") {
   auto b = small_net();
   int out = b.graph.output_tensors[0];
   b.graph.tensors[out].shape = {1 << 30, 1 << 30, 1 << 30, 8};
-  CHECK_THAT(load_error(b.bytes()), Catch::Contains("too many elements") || Catch::Contains("invalid dimension"));
+  CHECK_THAT(load_error(b.bytes()),
+             Catch::Contains("too many elements") || Catch::Contains("invalid dimension"));
 }
 
 TEST_CASE("a constant whose buffer is too small is rejected") {
@@ -191,15 +194,16 @@ TEST_CASE("an unknown op type is rejected with its node named") {
   flatbuffers::FlatBufferBuilder fbb;
   std::vector<int64_t> shape{1, 4, 4, 2};
   std::vector<flatbuffers::Offset<fb::Tensor>> tensors{
-      fb::CreateTensorDirect(fbb, "x", fb::DType::F32, &shape), fb::CreateTensorDirect(fbb, "y", fb::DType::F32, &shape)};
+      fb::CreateTensorDirect(fbb, "x", fb::DType::F32, &shape),
+      fb::CreateTensorDirect(fbb, "y", fb::DType::F32, &shape)};
   auto attrs = fb::CreateRelu(fbb).Union();
   std::vector<int> ins{0}, outs{1};
   std::vector<flatbuffers::Offset<fb::Node>> nodes{
       fb::CreateNodeDirect(fbb, "mystery", &ins, &outs, static_cast<fb::OpAttributes>(200), attrs)};
   std::vector<flatbuffers::Offset<fb::GraphInput>> inputs{fb::CreateGraphInputDirect(fbb, 0)};
   std::vector<int> outputs{1};
-  auto root = fb::CreateGraphDirect(fbb, format::kFormatVersion, "g", fb::Modality::Camera, &tensors, &nodes, nullptr,
-                                    &inputs, &outputs);
+  auto root = fb::CreateGraphDirect(fbb, format::kFormatVersion, "g", fb::Modality::Camera,
+                                    &tensors, &nodes, nullptr, &inputs, &outputs);
   fb::FinishGraphBuffer(fbb, root);
   std::vector<uint8_t> bytes(fbb.GetBufferPointer(), fbb.GetBufferPointer() + fbb.GetSize());
   auto msg = load_error(bytes);
@@ -262,22 +266,22 @@ TEST_CASE(
 }
 
 TEST_CASE("a graph without checksums (written before them) still loads, unverified") {
-  // The committed tiny fixture predates Buffer.crc32.
-  std::ifstream in(std::string(MOPT_SOURCE_DIR) + "/tests/fixtures/tiny/graph.mopt",
+  // The committed fuzz seed predates Buffer.crc32 (two convolutions, 8 buffers).
+  std::ifstream in(std::string(MOPT_SOURCE_DIR) + "/tests/fixtures/fuzz/small.mopt",
                    std::ios::binary);
   std::vector<uint8_t> bytes{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
   REQUIRE(bytes.size() > 1000);
   REQUIRE_FALSE(fb::GetGraph(bytes.data())->buffers()->Get(0)->crc32().has_value());
   auto model = Model::load_from_memory(bytes.data(), bytes.size(), "old.mopt");
-  CHECK(model->state().weights.buffers > 100);
+  CHECK(model->state().weights.buffers == 8);
   CHECK(model->state().weights.verified == 0);
   CHECK_FALSE(model->state().weights.skipped);
   // Re-written by this runtime it carries them, and all verify.
   auto g = format::read_graph(bytes.data(), bytes.size(), "old.mopt");
   auto rewritten = format::write_graph(g);
   auto m2 = Model::load_from_memory(rewritten.data(), rewritten.size(), "new.mopt");
-  CHECK(m2->state().weights.verified == m2->state().weights.buffers);
-  CHECK(m2->state().weights.bytes > 100000);
+  CHECK(m2->state().weights.verified == 8);
+  CHECK(m2->state().weights.bytes == 808 * 4);
 }
 
 TEST_CASE("a model path that is a FIFO or a directory is refused before it is opened") {

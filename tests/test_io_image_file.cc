@@ -131,3 +131,90 @@ TEST_CASE("the frame source turns hostile images into frame errors and goes on")
   CHECK_THAT(errors[0], Catch::Contains("f1.png") && Catch::Contains("limit"));
   CHECK_THAT(errors[1], Catch::Contains("f2.jpg") && Catch::Contains("truncated JPEG"));
 }
+
+TEST_CASE("a JPEG with corrupt data in the middle is an error, not a frame with grey blocks") {
+  const fs::path d = fresh_dir("corrupt_jpeg");
+  cv::Mat img(240, 320, CV_8UC3);
+  cv::randu(img, 0, 255);
+  std::vector<unsigned char> bytes;
+  REQUIRE(cv::imencode(".jpg", img, bytes));
+  // Cut a third out of the entropy-coded data; the end (and its EOI marker) stays, so the
+  // header and tail checks pass and only decoding finds the damage.
+  std::vector<unsigned char> cut(bytes.begin(), bytes.begin() + bytes.size() / 3);
+  cut.insert(cut.end(), bytes.begin() + 2 * bytes.size() / 3, bytes.end());
+  const fs::path p = d / "cut_middle.jpg";
+  write_bytes(p, cut);
+  CHECK_NOTHROW(io::probe_image(p.string()));
+  CHECK_THROWS_WITH(io::read_image(p.string(), cv::IMREAD_COLOR),
+                    Catch::Contains("cut_middle.jpg") && Catch::Contains("corrupt JPEG data"));
+  // The intact file still reads.
+  write_bytes(p, bytes);
+  CHECK(io::read_image(p.string(), cv::IMREAD_COLOR).cols == 320);
+}
+
+TEST_CASE("TIFF and WebP headers are parsed, and a huge claimed size is refused before decoding") {
+  const fs::path d = fresh_dir("tiff_webp");
+  cv::Mat img(48, 64, CV_8UC3);
+  cv::randu(img, 0, 255);
+  struct Case {
+    std::string ext, name;
+    std::vector<int> params;
+  };
+  // WebP: lossy (a VP8 chunk) and lossless (VP8L); each stores 14-bit sizes.
+  for (const Case& c :
+       {Case{".tiff", "img.tiff", {}}, Case{".webp", "lossy.webp", {cv::IMWRITE_WEBP_QUALITY, 80}},
+        Case{".webp", "lossless.webp", {cv::IMWRITE_WEBP_QUALITY, 101}}}) {
+    INFO(c.name);
+    if (!cv::haveImageWriter(c.ext)) {
+      WARN("OpenCV cannot write " << c.ext << " here; skipped");
+      continue;
+    }
+    std::vector<unsigned char> bytes;
+    REQUIRE(cv::imencode(c.ext, img, bytes, c.params));
+    const fs::path p = d / c.name;
+    write_bytes(p, bytes);
+    const io::ImageHeader h = io::probe_image(p.string());
+    CHECK(h.width == 64);
+    CHECK(h.height == 48);
+    CHECK(io::read_image(p.string(), cv::IMREAD_COLOR).rows == 48);
+    // Rewrite the size fields the probe just read: 30000 x 30000 (TIFF), 16384 x 16384 (WebP's
+    // largest), both beyond the pixel limit.
+    std::string claimed;
+    if (c.ext == ".tiff") {
+      claimed = "30000x30000";
+      const bool little = bytes[0] == 'I';
+      auto u16 = [&](size_t o) {
+        return little ? bytes[o] | (bytes[o + 1] << 8) : (bytes[o] << 8) | bytes[o + 1];
+      };
+      const size_t ifd = little ? bytes[4] | (bytes[5] << 8) | (bytes[6] << 16) | (bytes[7] << 24)
+                                : (bytes[4] << 24) | (bytes[5] << 16) | (bytes[6] << 8) | bytes[7];
+      int patched = 0;
+      for (int e = 0; e < u16(ifd); ++e) {
+        const size_t at = ifd + 2 + 12 * e;
+        const int tag = u16(at);
+        if (tag != 256 && tag != 257) continue;
+        bytes[at + 2] = little ? 4 : 0;  // type LONG
+        bytes[at + 3] = little ? 0 : 4;
+        const uint32_t v = 30000;
+        for (int k = 0; k < 4; ++k)
+          bytes[at + 8 + k] = static_cast<unsigned char>(little ? v >> (8 * k) : v >> (24 - 8 * k));
+        ++patched;
+      }
+      REQUIRE(patched == 2);
+    } else {
+      claimed = "16384x16384";
+      const std::string chunk(bytes.begin() + 12, bytes.begin() + 16);
+      if (chunk == "VP8 ") {  // 16383 in each 14-bit field
+        bytes[26] = 0xFF, bytes[27] = 0x3F, bytes[28] = 0xFF, bytes[29] = 0x3F;
+        claimed = "16383x16383";
+      } else {
+        REQUIRE(chunk == "VP8L");  // width-1 and height-1 in 14 bits each, from bit 0 of byte 21
+        bytes[21] = 0xFF, bytes[22] = 0xFF, bytes[23] = 0xFF, bytes[24] |= 0x0F;
+      }
+    }
+    write_bytes(p, bytes);
+    CHECK_THROWS_WITH(io::read_image(p.string(), cv::IMREAD_COLOR), Catch::Contains(c.name) &&
+                                                                        Catch::Contains(claimed) &&
+                                                                        Catch::Contains("limit"));
+  }
+}

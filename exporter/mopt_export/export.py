@@ -506,7 +506,25 @@ def graph_metadata(cfg: ModelConfig):
 
 def serialize(ex: Exporter) -> bytes:
     g, cfg = ex.g, ex.cfg
-    total = sum(a.nbytes for a in g.buffers)
+    meta = graph_metadata(cfg)
+    lidar = cfg.in_channels == 5
+    graph = dict(
+        format_version=FORMAT_VERSION, name=meta["name"],
+        modality=enum("Modality", "Lidar" if cfg.modality == "lidar" else "Camera"),
+        tensors=g.tensors, nodes=g.nodes, buffers=g.buffers, outputs=ex.outputs,
+        inputs=[dict(tensor=g.index["image"], channel_order=enum("ChannelOrder", "Lidar5" if lidar else "RGB"),
+                     mean=meta["mean"], std=meta["std"], image_h=cfg.input_h, image_w=cfg.input_w,
+                     projection=meta["projection"])],
+        classes=[dict(name=c.name, is_thing=c.is_thing, color=c.color) for c in meta["classes"]],
+        params={k: float(v) if kind == "Float" else int(v) for k, (kind, v) in meta["params"].items()})
+    return write_graph(graph)
+
+
+def write_graph(graph) -> bytes:
+    """The one .mopt writer. `graph` has reader.read_graph's form: tensors, nodes (attrs in snake_case, enums
+    by name), buffers (numpy arrays), inputs, outputs, classes, params (a float value is a Float param, an int
+    an Int one), name, modality, format_version. Every buffer gets its CRC-32."""
+    total = sum(a.nbytes for a in graph["buffers"])
     b = flatbuffers.Builder(total + (4 << 20))
     Buffer, Tensor, Node, GraphInput = fbmod("Buffer"), fbmod("Tensor"), fbmod("Node"), fbmod("GraphInput")
     ClassInfo, Param, Graph = fbmod("ClassInfo"), fbmod("Param"), fbmod("Graph")
@@ -515,7 +533,7 @@ def serialize(ex: Exporter) -> bytes:
     # Buffers: 64-byte aligned bulk copies (the runtime uses them in place from the mmap), each with the
     # CRC-32 of its bytes (zlib's, the runtime's util::crc32), verified at load.
     buf_offs = []
-    for arr in g.buffers:
+    for arr in graph["buffers"]:
         raw = np.ascontiguousarray(arr).reshape(-1).view(np.uint8)
         b.StartVector(1, raw.size, 64)
         b.head = b.head - raw.size
@@ -526,9 +544,9 @@ def serialize(ex: Exporter) -> bytes:
         Buffer.BufferAddCrc32(b, zlib.crc32(raw))
         buf_offs.append(Buffer.BufferEnd(b))
 
-    dtypes = {"F32": 0, "I32": 3}
+    dtypes = {"F32": 0, "BF16": 1, "I8": 2, "I32": 3}
     t_offs = []
-    for t in g.tensors:
+    for t in graph["tensors"]:
         name = b.CreateString(t["name"])
         shape = _vector(b, t["shape"], np.int64)
         Tensor.TensorStart(b)
@@ -540,7 +558,7 @@ def serialize(ex: Exporter) -> bytes:
         t_offs.append(Tensor.TensorEnd(b))
 
     n_offs = []
-    for n in g.nodes:
+    for n in graph["nodes"]:
         name = b.CreateString(n["name"])
         ins = _vector(b, n["inputs"], np.int32)
         outs = _vector(b, n["outputs"], np.int32)
@@ -553,50 +571,52 @@ def serialize(ex: Exporter) -> bytes:
         Node.NodeAddAttributes(b, attrs)
         n_offs.append(Node.NodeEnd(b))
 
-    meta = graph_metadata(cfg)
-    mean = _vector(b, meta["mean"], np.float32)
-    std = _vector(b, meta["std"], np.float32)
-    proj = None
-    if cfg.in_channels == 5:
-        RangeProjection = fbmod("RangeProjection")
-        p = meta["projection"]
-        RangeProjection.RangeProjectionStart(b)
-        RangeProjection.RangeProjectionAddHeight(b, p["height"])
-        RangeProjection.RangeProjectionAddWidth(b, p["width"])
-        RangeProjection.RangeProjectionAddFovUpDeg(b, p["fov_up_deg"])
-        RangeProjection.RangeProjectionAddFovDownDeg(b, p["fov_down_deg"])
-        proj = RangeProjection.RangeProjectionEnd(b)
-    GraphInput.GraphInputStart(b)
-    GraphInput.GraphInputAddTensor(b, g.index["image"])
-    GraphInput.GraphInputAddChannelOrder(b, enum("ChannelOrder", "Lidar5" if cfg.in_channels == 5 else "RGB"))
-    GraphInput.GraphInputAddMean(b, mean)
-    GraphInput.GraphInputAddStd(b, std)
-    GraphInput.GraphInputAddImageH(b, cfg.input_h)
-    GraphInput.GraphInputAddImageW(b, cfg.input_w)
-    if proj is not None:
-        GraphInput.GraphInputAddProjection(b, proj)
-    gin = GraphInput.GraphInputEnd(b)
+    in_offs = []
+    for gi in graph["inputs"]:
+        mean = _vector(b, gi["mean"], np.float32)
+        std = _vector(b, gi["std"], np.float32)
+        proj = None
+        if gi.get("projection") is not None:
+            RangeProjection = fbmod("RangeProjection")
+            p = gi["projection"]
+            RangeProjection.RangeProjectionStart(b)
+            RangeProjection.RangeProjectionAddHeight(b, p["height"])
+            RangeProjection.RangeProjectionAddWidth(b, p["width"])
+            RangeProjection.RangeProjectionAddFovUpDeg(b, p["fov_up_deg"])
+            RangeProjection.RangeProjectionAddFovDownDeg(b, p["fov_down_deg"])
+            proj = RangeProjection.RangeProjectionEnd(b)
+        GraphInput.GraphInputStart(b)
+        GraphInput.GraphInputAddTensor(b, gi["tensor"])
+        GraphInput.GraphInputAddChannelOrder(b, gi["channel_order"])
+        GraphInput.GraphInputAddMean(b, mean)
+        GraphInput.GraphInputAddStd(b, std)
+        GraphInput.GraphInputAddImageH(b, gi["image_h"])
+        GraphInput.GraphInputAddImageW(b, gi["image_w"])
+        if proj is not None:
+            GraphInput.GraphInputAddProjection(b, proj)
+        in_offs.append(GraphInput.GraphInputEnd(b))
 
     c_offs = []
-    for c in meta["classes"]:
-        name = b.CreateString(c.name)
-        color = _vector(b, c.color, np.uint8)
+    for c in graph["classes"]:
+        name = b.CreateString(c["name"])
+        color = _vector(b, c["color"], np.uint8)
         ClassInfo.ClassInfoStart(b)
         ClassInfo.ClassInfoAddName(b, name)
-        ClassInfo.ClassInfoAddIsThing(b, c.is_thing)
+        ClassInfo.ClassInfoAddIsThing(b, c["is_thing"])
         ClassInfo.ClassInfoAddColor(b, color)
         c_offs.append(ClassInfo.ClassInfoEnd(b))
 
     p_offs = []
-    for key in sorted(meta["params"], key=lambda k: k.encode()):  # key-sorted for binary search
-        kind, value = meta["params"][key]
+    for key in sorted(graph["params"], key=lambda k: k.encode()):  # key-sorted for binary search
+        value = graph["params"][key]
         ks = b.CreateString(key)
         Param.ParamStart(b)
         Param.ParamAddKey(b, ks)
-        Param.ParamAddType(b, enum("ParamType", kind))
-        if kind == "Float":
-            Param.ParamAddFloatValue(b, float(value))
+        if isinstance(value, float):
+            Param.ParamAddType(b, enum("ParamType", "Float"))
+            Param.ParamAddFloatValue(b, value)
         else:
+            Param.ParamAddType(b, enum("ParamType", "Int"))
             Param.ParamAddIntValue(b, int(value))
         p_offs.append(Param.ParamEnd(b))
 
@@ -607,13 +627,13 @@ def serialize(ex: Exporter) -> bytes:
         return _end_vector(b, len(offs))
 
     tensors_v, nodes_v, bufs_v = table_vector(t_offs), table_vector(n_offs), table_vector(buf_offs)
-    inputs_v, classes_v, params_v = table_vector([gin]), table_vector(c_offs), table_vector(p_offs)
-    outputs_v = _vector(b, ex.outputs, np.int32)
-    gname = b.CreateString(meta["name"])
+    inputs_v, classes_v, params_v = table_vector(in_offs), table_vector(c_offs), table_vector(p_offs)
+    outputs_v = _vector(b, graph["outputs"], np.int32)
+    gname = b.CreateString(graph["name"])
     Graph.GraphStart(b)
-    Graph.GraphAddFormatVersion(b, FORMAT_VERSION)
+    Graph.GraphAddFormatVersion(b, graph["format_version"])
     Graph.GraphAddName(b, gname)
-    Graph.GraphAddModality(b, enum("Modality", "Lidar" if cfg.modality == "lidar" else "Camera"))
+    Graph.GraphAddModality(b, graph["modality"])
     Graph.GraphAddTensors(b, tensors_v)
     Graph.GraphAddNodes(b, nodes_v)
     Graph.GraphAddBuffers(b, bufs_v)

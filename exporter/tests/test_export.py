@@ -94,6 +94,22 @@ def test_every_buffer_carries_its_crc32(tiny_graph, tmp_path):
         read_graph(str(bad))
 
 
+def test_checksum_tool_adds_crc32_and_keeps_everything_else(tmp_path):
+    import zlib
+    from mopt_export.checksum import main as checksum_main
+    src = os.path.join(os.path.dirname(__file__), "..", "..", "tests", "fixtures", "fuzz", "small.mopt")
+    old = read_graph(src)
+    assert all(c is None for c in old["buffer_crc32"])  # written before Buffer.crc32
+    out = tmp_path / "small_crc.mopt"
+    assert checksum_main([src, str(out)]) == 0
+    new = read_graph(str(out))
+    assert all(c == zlib.crc32(b) for c, b in zip(new["buffer_crc32"], new["buffers"]))
+    for key in ("tensors", "nodes", "inputs", "outputs", "classes", "params", "name", "modality"):
+        assert new[key] == old[key], key
+    assert all(np.array_equal(a, b) for a, b in zip(old["buffers"], new["buffers"]))
+    assert checksum_main([str(tmp_path / "missing.mopt"), str(out)]) == 1
+
+
 def test_weights_are_ohwi_and_pads_tf_same(tiny, tiny_graph):
     _, _, g = tiny_graph
     nodes = {n["name"]: n for n in g["nodes"]}

@@ -19,6 +19,7 @@
 #include "io/frame_source.h"
 #include "io/writers.h"
 #include "mopt/error.h"
+#include "util/atomic_file.h"
 
 namespace fs = std::filesystem;
 
@@ -99,15 +100,6 @@ std::string lower(std::string s) {
 }
 
 bool is_tmp_leftover(const std::string& name) { return name.find(".tmp") != std::string::npos; }
-
-// A path that exists and is not a regular file (a symlink, device, FIFO, folder) is never
-// replaced by an output.
-void refuse_non_regular(const std::string& path, const std::string& what) {
-  struct stat st;
-  if (::lstat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode))
-    throw Error(path + ": exists and is not a regular file (a link, device, FIFO or folder); " +
-                "refusing to write the " + what + " over it");
-}
 
 }  // namespace
 
@@ -252,19 +244,27 @@ RunWriter::~RunWriter() {
   }
 }
 
+// Outputs follow the atomic writer's rule (util/atomic_file.h): a symlink is followed to its
+// target, a device or FIFO is written through (the txt) or refused (the video, which OpenCV must
+// seek and which is renamed into place), never replaced.
 void RunWriter::set_txt(const std::string& path) {
-  refuse_non_regular(path, "KITTI-MOTS txt");
-  txt_path_ = path;
+  const util::OutputTarget t = util::resolve_output(path);
+  txt_path_ = t.path;
+  txt_fifo_ = t.stream && S_ISFIFO(t.mode);
 }
 
 void RunWriter::set_video(const std::string& path, int fourcc, double fps) {
-  refuse_non_regular(path, "video");
-  const fs::path vp(path);
+  const util::OutputTarget t = util::resolve_output(path);
+  if (t.stream)
+    throw Error(path +
+                ": is a device or FIFO; the video must be a regular file (it is written "
+                "to a temporary next to it and renamed into place)");
+  const fs::path vp(t.path);
   // Unique per process, and keeps the extension (OpenCV picks the container by it).
   video_tmp_ = (vp.parent_path() / (vp.stem().string() + ".tmp-" + std::to_string(::getpid()) +
                                     vp.extension().string()))
                    .string();
-  video_path_ = path;
+  video_path_ = t.path;
   video_fourcc_ = fourcc;
   video_fps_ = fps;
 }
@@ -338,10 +338,15 @@ void RunWriter::end_frame() {
   try {
     if (!txt_path_.empty()) {
       if (txt_fd_ < 0) {
-        txt_fd_ =
-            ::open(txt_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOFOLLOW, 0644);
+        // O_NONBLOCK only for the open: a FIFO without a reader fails (ENXIO) instead of hanging.
+        txt_fd_ = ::open(
+            txt_path_.c_str(),
+            O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC | O_NOCTTY | (txt_fifo_ ? O_NONBLOCK : 0),
+            0644);
         if (txt_fd_ < 0)
-          throw Error(txt_path_ + ": cannot create the KITTI-MOTS txt: " + std::strerror(errno));
+          throw Error(txt_path_ + ": cannot create the KITTI-MOTS txt: " +
+                      (errno == ENXIO ? "a FIFO without a reader" : std::strerror(errno)));
+        if (txt_fifo_) ::fcntl(txt_fd_, F_SETFL, ::fcntl(txt_fd_, F_GETFL) & ~O_NONBLOCK);
         txt_size_ = txt_new = 0;
         g_txt_size = 0;
         g_txt_fd = txt_fd_;
@@ -459,7 +464,6 @@ void RunWriter::finish_after_error() noexcept {
 }
 
 // --- names ---------------------------------------------------------------------------------
-
 
 std::string output_stem(bool vkitti2, bool video, const std::string& source_stem, int64_t number) {
   char digits[32];

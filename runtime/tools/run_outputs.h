@@ -102,6 +102,7 @@ class RunWriter {
   bool in_frame_ = false;
 
   std::string txt_path_;
+  bool txt_fifo_ = false;
   int txt_fd_ = -1;
   int64_t txt_size_ = 0;
 

@@ -71,34 +71,44 @@ void write_through(const std::string& path, bool fifo, const void* data, size_t 
 
 }  // namespace
 
-void write_file_atomic(const std::string& path, const void* data, size_t size) {
+OutputTarget resolve_output(const std::string& path) {
   if (path.empty()) throw Error("cannot write a file with an empty name");
-  std::string target = path;
+  OutputTarget t;
+  t.path = path;
   struct stat st {};
-  bool exists = false;
-  if (::lstat(path.c_str(), &st) == 0) {
-    exists = true;
-    const bool link = S_ISLNK(st.st_mode);
-    // stat() follows the link chain (also /proc magic links such as /dev/stdout -> pipe:[...]).
-    if (link && ::stat(path.c_str(), &st) != 0)
-      throw Error(path + ": a symlink whose target does not exist (" + errno_text(errno) +
-                  "); refusing to replace the link");
-    if (S_ISCHR(st.st_mode) || S_ISFIFO(st.st_mode)) {
-      write_through(path, S_ISFIFO(st.st_mode), data, size);
-      return;
-    }
-    if (!S_ISREG(st.st_mode))
-      throw Error(path + ": is a " + kind_name(st.st_mode) +
-                  ", not a regular file; refusing to write it");
-    if (link) {
-      std::error_code ec;
-      target = fs::canonical(path, ec).string();
-      if (ec) throw Error(path + ": cannot resolve the symlink: " + ec.message());
-    }
-  } else if (errno != ENOENT) {
-    throw Error(path + ": cannot write: " + errno_text(errno));
+  if (::lstat(path.c_str(), &st) != 0) {
+    if (errno != ENOENT) throw Error(path + ": cannot write: " + errno_text(errno));
+    return t;
   }
+  t.exists = true;
+  const bool link = S_ISLNK(st.st_mode);
+  // stat() follows the link chain (also /proc magic links such as /dev/stdout -> pipe:[...]).
+  if (link && ::stat(path.c_str(), &st) != 0)
+    throw Error(path + ": a symlink whose target does not exist (" + errno_text(errno) +
+                "); refusing to replace the link");
+  t.mode = st.st_mode;
+  if (S_ISCHR(st.st_mode) || S_ISFIFO(st.st_mode)) {
+    t.stream = true;
+    return t;
+  }
+  if (!S_ISREG(st.st_mode))
+    throw Error(path + ": is a " + kind_name(st.st_mode) +
+                ", not a regular file; refusing to write it");
+  if (link) {
+    std::error_code ec;
+    t.path = fs::canonical(path, ec).string();
+    if (ec) throw Error(path + ": cannot resolve the symlink: " + ec.message());
+  }
+  return t;
+}
 
+void write_file_atomic(const std::string& path, const void* data, size_t size) {
+  const OutputTarget t = resolve_output(path);
+  if (t.stream) {
+    write_through(path, S_ISFIFO(t.mode), data, size);
+    return;
+  }
+  const std::string& target = t.path;
   // The temporary lives next to the target: rename() is only atomic within one file system.
   const std::string tmp = target + ".tmp." + std::to_string(::getpid()) + "." +
                           std::to_string(g_temp_counter.fetch_add(1));
@@ -110,7 +120,7 @@ void write_file_atomic(const std::string& path, const void* data, size_t size) {
     ::unlink(tmp.c_str());
     throw Error(path + ": " + what + ": " + errno_text(err));
   };
-  if (exists) (void)::fchmod(fd, st.st_mode & 07777);  // best effort: keep the old permissions
+  if (t.exists) (void)::fchmod(fd, t.mode & 07777);  // best effort: keep the old permissions
   if (!write_all(fd, static_cast<const char*>(data), size)) fail("write failed", errno);
   // The data must be on disk before the rename makes it visible under the real name.
   if (::fsync(fd) != 0) fail("fsync failed", errno);

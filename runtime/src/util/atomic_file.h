@@ -22,6 +22,17 @@ namespace mopt::util {
 //   would destroy it. A FIFO without a reader is an error, not a hang.
 // * Directory, block device, socket: refused.
 void write_file_atomic(const std::string& path, const void* data, size_t size);
+
+// The rule above for writers that cannot write in one piece (the video, the KITTI-MOTS txt
+// appended per frame): what `path` names. Throws mopt::Error for a dangling link, a directory, a
+// block device or a socket.
+struct OutputTarget {
+  std::string path;     // the file to create or replace: `path`, or a symlink's final target
+  bool exists = false;  // something is at `path` now
+  bool stream = false;  // a character device or FIFO: write through it, never replace it
+  unsigned mode = 0;    // st_mode of what exists (after following links)
+};
+OutputTarget resolve_output(const std::string& path);
 inline void write_file_atomic(const std::string& path, const std::string& bytes) {
   write_file_atomic(path, bytes.data(), bytes.size());
 }

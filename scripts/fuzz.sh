@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Builds a libFuzzer target with clang (AddressSanitizer + UBSan) and runs it for a bounded time.
+# usage: scripts/fuzz.sh loader|execute [SECONDS] [BUILD_DIR]
+#   loader:  any byte string either loads as a graph or gives mopt::Error (seeds: tests/fixtures/fuzz)
+#   execute: a graph that loads is also run once on a seeded input with the scalar kernels (seeds: the
+#            fixture graphs, and a tiny LiDAR graph from the exporter when it can run)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+usage="usage: scripts/fuzz.sh loader|execute [SECONDS] [BUILD_DIR]"
+target=${1:?$usage}
+case $target in
+  loader | execute) ;;
+  *) echo "fuzz.sh: unknown target '$target'; $usage" >&2; exit 2 ;;
+esac
+secs=${2:-60}
+dir=${3:-build-fuzz}
+cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
+  -DMOPT_FUZZ=ON -DMOPT_BUILD_TESTS=OFF -DMOPT_BUILD_BENCHMARKS=OFF >/dev/null
+cmake --build "$dir" --target "fuzz_$target" -j "${MOPT_JOBS:-$(nproc)}"
+corpus="$dir/corpus_$target"
+mkdir -p "$corpus"
+cp tests/fixtures/fuzz/*.mopt "$corpus/"
+if [ "$target" = execute ]; then
+  cp tests/fixtures/tiny/graph.mopt "$corpus/tiny_camera_60x120.mopt"
+  lidar="$PWD/$corpus/tiny_lidar_256x32.mopt"
+  if [ ! -f "$lidar" ] && /usr/bin/python3 -c 'import torch' 2>/dev/null; then
+    (cd exporter && PYTHONPATH=. /usr/bin/python3 -m mopt_export --arch tiny --classes semantickitti \
+      --size 256x32 --max-det 10 --random-seed 0 --out "$lidar") >/dev/null
+  fi
+fi
+# -rss_limit_mb and -malloc_limit_mb bound memory (a graph may declare huge buffers); -timeout flags a hang.
+"$dir/fuzz_$target" -max_total_time="$secs" -timeout=10 -rss_limit_mb=4096 -malloc_limit_mb=4096 \
+  -print_final_stats=1 "$corpus"
