@@ -18,11 +18,6 @@ constexpr float kEps = 1e-3f;         // hits closer than this to the origin are
 constexpr double kDropout = 0.025;    // rays lost at random
 constexpr double kRangeSigma = 0.02;  // metres
 constexpr double kRemSigma = 0.03;
-// Foliage is porous: a share of the rays that reach a crown or hedge pass through it, the others
-// return from an exponentially distributed depth inside it, with a rougher remission.
-constexpr double kLeafGap = 0.25;
-constexpr double kLeafDepth = 0.25;  // metres, mean
-constexpr double kLeafRemSigma = 0.08;
 
 // Sensor-frame transform of a world primitive for the ego pose (cx, cy relative to the ego).
 struct Frame {
@@ -345,15 +340,6 @@ void cast_scan(const CastInput& in, LidarScan& out) {
         float t, nn[3];
         const Prim& p = prims[e.index];
         if (intersect(p, o, d, best, t, nn)) {
-          if (p.sem == kLidarVegetation) {
-            const uint64_t leaf =
-                mix64(in.scan_key ^ mix64((static_cast<uint64_t>(e.index) << 24) ^
-                                          (static_cast<uint64_t>(b) * kLidarColumns + col)));
-            if (unit(leaf) < kLeafGap) continue;
-            t += static_cast<float>(
-                std::min(1.0, -kLeafDepth * std::log(1.0 - unit(mix64(leaf + 1)))));
-            if (t >= best || t >= max_range - 0.1f) continue;
-          }
           best = t, ground = false;
           n[0] = nn[0], n[1] = nn[1], n[2] = nn[2];
           sem = p.sem, inst = p.inst, base = p.remission;
@@ -371,10 +357,9 @@ void cast_scan(const CastInput& in, LidarScan& out) {
       const double u_drop = unit(key);
       const double g1 = gauss(mix64(key + 1)), g2 = gauss(mix64(key + 2));
       const double cos_inc = std::fabs(n[0] * d[0] + n[1] * d[1] + n[2] * d[2]);
-      const double rem =
-          std::clamp(base * (0.55 + 0.45 * cos_inc) * (1.0 - 0.2 * best / max_range) +
-                         (sem == kLidarVegetation ? kLeafRemSigma : kRemSigma) * g2,
-                     0.0, 1.0);
+      const double rem = std::clamp(
+          base * (0.55 + 0.45 * cos_inc) * (1.0 - 0.2 * best / max_range) + kRemSigma * g2, 0.0,
+          1.0);
       // Return probability: lower at grazing incidence and for dark, distant surfaces.
       double keep = (1.0 - kDropout) * (0.5 + 0.5 * std::min(1.0, cos_inc / 0.1));
       if (rem < 0.08) keep *= 1.0 - 0.5 * (best / max_range);

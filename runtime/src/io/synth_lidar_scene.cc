@@ -30,7 +30,7 @@ void add_tree(Scene& sc, Rng& r, double x, double y) {
   double rxy = r.uniform(1.4, 2.8), rz = r.uniform(1.5, 3.2);
   add_prim(sc, make_cylinder(kLidarTrunk, static_cast<float>(r.uniform(0.22, 0.32)), x, y, 0.0,
                              trunk_h + 0.5 * rz, trunk_r));
-  add_prim(sc, make_ellipsoid(kLidarVegetation, static_cast<float>(r.uniform(0.4, 0.6)), x, y,
+  add_prim(sc, make_ellipsoid(kLidarVegetation, static_cast<float>(r.uniform(0.35, 0.5)), x, y,
                               trunk_h + 0.8 * rz, rxy, rxy * r.uniform(0.85, 1.0), rz,
                               r.uniform(0, kPi)));
 }
@@ -91,7 +91,7 @@ void add_buildings(Scene& sc, Rng& r, double a_lo, double a_hi,
       double am = 0.5 * (b0 + b1), bm = setback + 0.5 * depth;
       double wx, wy;
       world(am, bm, wx, wy);
-      float rem = static_cast<float>(r.uniform(0.12, 0.38));
+      float rem = static_cast<float>(r.uniform(0.15, 0.45));
       add_prim(sc, along_x ? make_box(kLidarBuilding, rem, wx, wy, 0, h, b1 - b0, depth, 0)
                            : make_box(kLidarBuilding, rem, wx, wy, 0, h, depth, b1 - b0, 0));
     }
@@ -101,7 +101,7 @@ void add_buildings(Scene& sc, Rng& r, double a_lo, double a_hi,
       for (int i = 0; i < n; ++i) {
         double wx, wy, rad = r.uniform(0.5, 1.2);
         world(b1 + r.uniform(0.5, gap - 0.5), r.uniform(0.5, 4), wx, wy);
-        add_prim(sc, make_ellipsoid(kLidarVegetation, static_cast<float>(r.uniform(0.4, 0.6)), wx,
+        add_prim(sc, make_ellipsoid(kLidarVegetation, static_cast<float>(r.uniform(0.3, 0.5)), wx,
                                     wy, 0.6 * rad, rad, rad * r.uniform(0.7, 1.0), rad * 0.8,
                                     r.uniform(0, kPi)));
       }
@@ -147,7 +147,7 @@ void build_static(Scene& sc, Rng& r) {
         for (auto& p : pieces(x0 + r.uniform(0, 6), x0 + 40 - r.uniform(0, 6), item_holes, 40.0)) {
           double w = std::min(r.uniform(0.6, 1.2), 0.8 * tr), h = r.uniform(0.7, 1.6);
           add_prim(sc,
-                   make_box(kLidarVegetation, static_cast<float>(r.uniform(0.4, 0.55)),
+                   make_box(kLidarVegetation, static_cast<float>(r.uniform(0.3, 0.45)),
                             0.5 * (p.first + p.second), sgn * ut, 0, h, p.second - p.first, w, 0));
         }
       }
