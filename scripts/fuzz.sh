@@ -19,7 +19,7 @@ cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPIL
 cmake --build "$dir" --target "fuzz_$target" -j "${MOPT_JOBS:-$(nproc)}"
 corpus="$dir/corpus_$target"
 mkdir -p "$corpus"
-cp tests/fixtures/fuzz/*.mopt "$corpus/"
+cp tests/fixtures/fuzz/*.mopt tests/fixtures/fuzz/regressions/* "$corpus/"
 if [ "$target" = execute ]; then
   cp tests/fixtures/tiny/graph.mopt "$corpus/tiny_camera_60x120.mopt"
   lidar="$PWD/$corpus/tiny_lidar_256x32.mopt"
@@ -29,5 +29,7 @@ if [ "$target" = execute ]; then
   fi
 fi
 # -rss_limit_mb and -malloc_limit_mb bound memory (a graph may declare huge buffers); -timeout flags a hang.
+# -max_len above the 1.3 MB graph seeds (libFuzzer's default stops at 1 MB, which cuts them).
 "$dir/fuzz_$target" -max_total_time="$secs" -timeout=10 -rss_limit_mb=4096 -malloc_limit_mb=4096 \
+  -max_len=2000000 -artifact_prefix="$dir/" \
   -print_final_stats=1 "$corpus"

@@ -281,7 +281,9 @@ TEST_CASE("a graph without checksums (written before them) still loads, unverifi
   auto rewritten = format::write_graph(g);
   auto m2 = Model::load_from_memory(rewritten.data(), rewritten.size(), "new.mopt");
   CHECK(m2->state().weights.verified == 8);
-  CHECK(m2->state().weights.bytes == 808 * 4);
+  size_t weight_bytes = 0;
+  for (const auto* b : *fb::GetGraph(bytes.data())->buffers()) weight_bytes += b->data()->size();
+  CHECK(m2->state().weights.bytes == weight_bytes);
 }
 
 TEST_CASE("a model path that is a FIFO or a directory is refused before it is opened") {
@@ -292,4 +294,16 @@ TEST_CASE("a model path that is a FIFO or a directory is refused before it is op
   CHECK_THROWS_WITH(Model::load(fifo), Catch::Contains(fifo) && Catch::Contains("FIFO"));
   ::unlink(fifo.c_str());
   CHECK_THROWS_WITH(Model::load(MOPT_BINARY_DIR), Catch::Contains("directory"));
+}
+
+// Found by the executing fuzz target under UBSan: a mutated file whose tensor-shape vector (int64
+// values) starts at an address that is only 4-byte aligned passes FlatBuffers' verifier.
+TEST_CASE("a graph whose shape vector is misaligned is refused, not read") {
+  const std::string path =
+      std::string(MOPT_SOURCE_DIR) + "/tests/fixtures/fuzz/regressions/misaligned_shape.bin";
+  std::ifstream in(path, std::ios::binary);
+  std::vector<uint8_t> bytes{std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+  REQUIRE(bytes.size() == 5248);
+  CHECK_THROWS_WITH(Model::load_from_memory(bytes.data(), bytes.size(), "misaligned.mopt"),
+                    Catch::Contains("misaligned.mopt") && Catch::Contains("misaligned vector"));
 }

@@ -5,6 +5,8 @@
 // kernels. Built with -DMOPT_FUZZ=ON and clang (scripts/fuzz_execute.sh).
 #include <cstddef>
 #include <cstdint>
+#include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <numeric>
 
@@ -20,6 +22,15 @@ namespace {
 constexpr size_t kMaxArenaBytes = size_t{512} << 20;
 constexpr double kMaxFlops = 2e9;
 
+// What the inputs did, printed at exit (the target counts executed graphs, not inputs).
+long g_loaded = 0, g_run = 0, g_run_errors = 0;
+
+void print_counts() {
+  std::fprintf(stderr,
+               "fuzz_execute: %ld inputs loaded, %ld graphs run (%ld of them threw mopt::Error)\n",
+               g_loaded, g_run, g_run_errors);
+}
+
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
@@ -27,11 +38,14 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   lo.isa = "scalar";
   lo.verify_weights = false;
   std::shared_ptr<const mopt::Model> model;
+  static const bool registered = std::atexit(print_counts) == 0;
+  (void)registered;
   try {
     model = mopt::Model::load_from_memory(data, size, "fuzz.mopt", lo);
   } catch (const mopt::Error&) {
     return 0;
   }
+  ++g_loaded;
   const auto& flops = model->state().node_flops;
   if (model->arena_bytes() > kMaxArenaBytes ||
       std::accumulate(flops.begin(), flops.end(), 0.0) > kMaxFlops)
@@ -49,8 +63,10 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
         x[i] = static_cast<float>(state >> 8) * (4.0f / 16777216.0f) - 2.0f;
       }
     }
+    ++g_run;
     session.run();
   } catch (const mopt::Error&) {
+    ++g_run_errors;
   }
   return 0;
 }

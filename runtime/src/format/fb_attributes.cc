@@ -19,6 +19,7 @@ Padding pad(int t, int l, int b, int r) { return {t, l, b, r}; }
 
 template <typename T>
 std::vector<T> vec(const flatbuffers::Vector<T>* v) {
+  check_aligned(v, "attribute vector");
   return v ? std::vector<T>(v->begin(), v->end()) : std::vector<T>{};
 }
 
@@ -63,14 +64,18 @@ Attributes attributes_from_fb(const fb::Node& node) {
       r.act = act(a->activation(), a->leaky_slope());
       return r;
     }
-    case T::Relu: return ReluAttrs{};
-    case T::LeakyRelu: return LeakyReluAttrs{node.attributes_as_LeakyRelu()->slope()};
-    case T::Sigmoid: return SigmoidAttrs{};
+    case T::Relu:
+      return ReluAttrs{};
+    case T::LeakyRelu:
+      return LeakyReluAttrs{node.attributes_as_LeakyRelu()->slope()};
+    case T::Sigmoid:
+      return SigmoidAttrs{};
     case T::Add: {
       auto* a = node.attributes_as_Add();
       return AddAttrs{act(a->activation(), a->leaky_slope())};
     }
-    case T::Concat: return ConcatAttrs{node.attributes_as_Concat()->axis()};
+    case T::Concat:
+      return ConcatAttrs{node.attributes_as_Concat()->axis()};
     case T::ResizeNearest: {
       auto* a = node.attributes_as_ResizeNearest();
       return Attributes(std::in_place_index<static_cast<size_t>(OpType::ResizeNearest)>,
@@ -95,8 +100,10 @@ Attributes attributes_from_fb(const fb::Node& node) {
       auto* a = node.attributes_as_Linear();
       return LinearAttrs{act(a->activation(), a->leaky_slope())};
     }
-    case T::Softmax: return SoftmaxAttrs{node.attributes_as_Softmax()->axis()};
-    case T::ArgMax: return ArgMaxAttrs{};
+    case T::Softmax:
+      return SoftmaxAttrs{node.attributes_as_Softmax()->axis()};
+    case T::ArgMax:
+      return ArgMaxAttrs{};
     case T::Slice: {
       auto* a = node.attributes_as_Slice();
       SliceAttrs r;
@@ -149,17 +156,21 @@ Attributes attributes_from_fb(const fb::Node& node) {
       r.image_w = a->image_w();
       return r;
     }
-    case T::MaskSelect: return MaskSelectAttrs{};
-    case T::MaskPool: return MaskPoolAttrs{node.attributes_as_MaskPool()->epsilon()};
-    case T::ClassSlice: return ClassSliceAttrs{node.attributes_as_ClassSlice()->slice_size()};
-    default: break;
+    case T::MaskSelect:
+      return MaskSelectAttrs{};
+    case T::MaskPool:
+      return MaskPoolAttrs{node.attributes_as_MaskPool()->epsilon()};
+    case T::ClassSlice:
+      return ClassSliceAttrs{node.attributes_as_ClassSlice()->slice_size()};
+    default:
+      break;
   }
   throw Error("unknown op type (union tag " +
               std::to_string(static_cast<int>(node.attributes_type())) + ")");
 }
 
-flatbuffers::Offset<void> attributes_to_fb(flatbuffers::FlatBufferBuilder& fbb, const Attributes& attrs,
-                                           fb::OpAttributes& type) {
+flatbuffers::Offset<void> attributes_to_fb(flatbuffers::FlatBufferBuilder& fbb,
+                                           const Attributes& attrs, fb::OpAttributes& type) {
   using T = fb::OpAttributes;
   auto fa = [](const FusedActivation& a) { return static_cast<fb::Activation>(a.kind); };
   switch (op_type_of(attrs)) {
@@ -185,11 +196,15 @@ flatbuffers::Offset<void> attributes_to_fb(flatbuffers::FlatBufferBuilder& fbb, 
                                  a.act.leaky_slope)
           .Union();
     }
-    case OpType::Relu: type = T::Relu; return fb::CreateRelu(fbb).Union();
+    case OpType::Relu:
+      type = T::Relu;
+      return fb::CreateRelu(fbb).Union();
     case OpType::LeakyRelu:
       type = T::LeakyRelu;
       return fb::CreateLeakyRelu(fbb, std::get<LeakyReluAttrs>(attrs).slope).Union();
-    case OpType::Sigmoid: type = T::Sigmoid; return fb::CreateSigmoid(fbb).Union();
+    case OpType::Sigmoid:
+      type = T::Sigmoid;
+      return fb::CreateSigmoid(fbb).Union();
     case OpType::Add: {
       const auto& a = std::get<AddAttrs>(attrs);
       type = T::Add;
@@ -223,7 +238,9 @@ flatbuffers::Offset<void> attributes_to_fb(flatbuffers::FlatBufferBuilder& fbb, 
     case OpType::Softmax:
       type = T::Softmax;
       return fb::CreateSoftmax(fbb, std::get<SoftmaxAttrs>(attrs).axis).Union();
-    case OpType::ArgMax: type = T::ArgMax; return fb::CreateArgMax(fbb).Union();
+    case OpType::ArgMax:
+      type = T::ArgMax;
+      return fb::CreateArgMax(fbb).Union();
     case OpType::Slice: {
       const auto& a = std::get<SliceAttrs>(attrs);
       type = T::Slice;
@@ -232,11 +249,11 @@ flatbuffers::Offset<void> attributes_to_fb(flatbuffers::FlatBufferBuilder& fbb, 
     case OpType::AnchorProposals: {
       const auto& a = std::get<AnchorProposalsAttrs>(attrs);
       type = T::AnchorProposals;
-      return fb::CreateAnchorProposals(fbb, fbb.CreateVector(a.strides), fbb.CreateVector(a.anchor_sizes),
-                                       fbb.CreateVector(a.ratios), a.pre_nms_top_k, a.post_nms_top_k,
-                                       a.max_proposals, a.nms_iou, a.nms_strict, a.delta_clamp,
-                                       static_cast<fb::BoxConvention>(a.convention), a.image_h,
-                                       a.image_w)
+      return fb::CreateAnchorProposals(
+                 fbb, fbb.CreateVector(a.strides), fbb.CreateVector(a.anchor_sizes),
+                 fbb.CreateVector(a.ratios), a.pre_nms_top_k, a.post_nms_top_k, a.max_proposals,
+                 a.nms_iou, a.nms_strict, a.delta_clamp,
+                 static_cast<fb::BoxConvention>(a.convention), a.image_h, a.image_w)
           .Union();
     }
     case OpType::MultiLevelRoIAlign: {
@@ -250,20 +267,23 @@ flatbuffers::Offset<void> attributes_to_fb(flatbuffers::FlatBufferBuilder& fbb, 
     case OpType::DetectionOutput: {
       const auto& a = std::get<DetectionOutputAttrs>(attrs);
       type = T::DetectionOutput;
-      return fb::CreateDetectionOutput(fbb, a.num_classes, a.score_threshold, a.nms_iou, a.nms_strict,
-                                       a.max_detections, fbb.CreateVector(a.box_weights),
-                                       a.delta_clamp, static_cast<fb::BoxConvention>(a.convention),
-                                       a.image_h, a.image_w)
+      return fb::CreateDetectionOutput(
+                 fbb, a.num_classes, a.score_threshold, a.nms_iou, a.nms_strict, a.max_detections,
+                 fbb.CreateVector(a.box_weights), a.delta_clamp,
+                 static_cast<fb::BoxConvention>(a.convention), a.image_h, a.image_w)
           .Union();
     }
-    case OpType::MaskSelect: type = T::MaskSelect; return fb::CreateMaskSelect(fbb).Union();
+    case OpType::MaskSelect:
+      type = T::MaskSelect;
+      return fb::CreateMaskSelect(fbb).Union();
     case OpType::MaskPool:
       type = T::MaskPool;
       return fb::CreateMaskPool(fbb, std::get<MaskPoolAttrs>(attrs).epsilon).Union();
     case OpType::ClassSlice:
       type = T::ClassSlice;
       return fb::CreateClassSlice(fbb, std::get<ClassSliceAttrs>(attrs).slice_size).Union();
-    case OpType::Count: break;
+    case OpType::Count:
+      break;
   }
   throw Error("attributes_to_fb: bad op type");
 }

@@ -86,10 +86,14 @@ std::string tensor_label(const fb::Tensor* t, size_t index) {
 
 DType convert_dtype(fb::DType d, const std::string& where) {
   switch (d) {
-    case fb::DType::F32: return DType::F32;
-    case fb::DType::BF16: return DType::BF16;
-    case fb::DType::I8: return DType::I8;
-    case fb::DType::I32: return DType::I32;
+    case fb::DType::F32:
+      return DType::F32;
+    case fb::DType::BF16:
+      return DType::BF16;
+    case fb::DType::I8:
+      return DType::I8;
+    case fb::DType::I32:
+      return DType::I32;
   }
   throw Error(where + ": unknown dtype " + std::to_string(static_cast<int>(d)));
 }
@@ -133,6 +137,7 @@ Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name, boo
     if (info.name.empty()) throw Error(where + ": empty name");
     if (!names.insert(info.name).second) throw Error(where + ": duplicate tensor name");
     info.dtype = convert_dtype(t->dtype(), where);
+    check_aligned(t->shape(), where + ": shape");
     if (t->shape()->size() > static_cast<size_t>(kMaxRank))
       throw Error(where + ": rank " + std::to_string(t->shape()->size()) + " exceeds " +
                   std::to_string(kMaxRank));
@@ -152,7 +157,8 @@ Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name, boo
       if (static_cast<size_t>(t->buffer()) >= num_buffers)
         throw Error(where + ": buffer index " + std::to_string(t->buffer()) + " out of range (" +
                     std::to_string(num_buffers) + " buffers)");
-      if (info.variable_dim >= 0) throw Error(where + ": a constant cannot have a variable dimension");
+      if (info.variable_dim >= 0)
+        throw Error(where + ": a constant cannot have a variable dimension");
       const auto* data = buffers->Get(t->buffer())->data();
       size_t want = info.num_bytes();
       if (!data || data->size() != want)
@@ -243,7 +249,8 @@ Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name, boo
     info.name = t.name;
     info.shape = t.shape;
     auto order = static_cast<int>(in->channel_order());
-    if (order < 0 || order > 2) throw Error(name + ": graph input '" + t.name + "': unknown channel order");
+    if (order < 0 || order > 2)
+      throw Error(name + ": graph input '" + t.name + "': unknown channel order");
     info.channel_order = static_cast<ChannelOrder>(order);
     if (in->mean()) info.mean.assign(in->mean()->begin(), in->mean()->end());
     if (in->std()) info.std.assign(in->std()->begin(), in->std()->end());
@@ -282,12 +289,17 @@ Graph read_graph(const uint8_t* bytes, size_t size, const std::string& name, boo
   if (g->params()) {
     for (const fb::Param* p : *g->params()) {
       switch (p->type()) {
-        case fb::ParamType::Float: graph.info.params[p->key()->str()] = p->float_value(); break;
-        case fb::ParamType::Int: graph.info.params[p->key()->str()] = static_cast<int64_t>(p->int_value()); break;
+        case fb::ParamType::Float:
+          graph.info.params[p->key()->str()] = p->float_value();
+          break;
+        case fb::ParamType::Int:
+          graph.info.params[p->key()->str()] = static_cast<int64_t>(p->int_value());
+          break;
         case fb::ParamType::String:
           graph.info.params[p->key()->str()] = p->string_value() ? p->string_value()->str() : "";
           break;
-        default: throw Error(name + ": param '" + p->key()->str() + "': unknown type");
+        default:
+          throw Error(name + ": param '" + p->key()->str() + "': unknown type");
       }
     }
   }
@@ -308,8 +320,8 @@ std::vector<uint8_t> write_graph(const Graph& graph, uint32_t version) {
       buffer = static_cast<int>(buffers.size());
       buffers.push_back(fb::CreateBuffer(fbb, data, util::crc32(t.data, t.num_bytes())));
     }
-    tensors.push_back(fb::CreateTensorDirect(fbb, t.name.c_str(), static_cast<fb::DType>(t.dtype), &t.shape,
-                                             t.variable_dim, buffer));
+    tensors.push_back(fb::CreateTensorDirect(fbb, t.name.c_str(), static_cast<fb::DType>(t.dtype),
+                                             &t.shape, t.variable_dim, buffer));
   }
   std::vector<flatbuffers::Offset<fb::Node>> nodes;
   for (const auto& n : graph.nodes) {
@@ -324,9 +336,9 @@ std::vector<uint8_t> write_graph(const Graph& graph, uint32_t version) {
     if (in.channel_order == ChannelOrder::Lidar5 && version >= 2)
       projection = fb::CreateRangeProjection(fbb, in.projection.height, in.projection.width,
                                              in.projection.fov_up_deg, in.projection.fov_down_deg);
-    inputs.push_back(fb::CreateGraphInputDirect(fbb, graph.input_tensors[i],
-                                                static_cast<fb::ChannelOrder>(in.channel_order), &in.mean,
-                                                &in.std, in.image_h, in.image_w, projection));
+    inputs.push_back(fb::CreateGraphInputDirect(
+        fbb, graph.input_tensors[i], static_cast<fb::ChannelOrder>(in.channel_order), &in.mean,
+        &in.std, in.image_h, in.image_w, projection));
   }
   std::vector<flatbuffers::Offset<fb::ClassInfo>> classes;
   for (const auto& c : graph.info.classes) {
@@ -336,16 +348,17 @@ std::vector<uint8_t> write_graph(const Graph& graph, uint32_t version) {
   std::vector<flatbuffers::Offset<fb::Param>> params;
   for (const auto& [key, value] : graph.info.params) {
     if (auto* d = std::get_if<double>(&value))
-      params.push_back(fb::CreateParamDirect(fbb, key.c_str(), fb::ParamType::Float, *d, 0, nullptr));
+      params.push_back(
+          fb::CreateParamDirect(fbb, key.c_str(), fb::ParamType::Float, *d, 0, nullptr));
     else if (auto* i = std::get_if<int64_t>(&value))
       params.push_back(fb::CreateParamDirect(fbb, key.c_str(), fb::ParamType::Int, 0, *i, nullptr));
     else
       params.push_back(fb::CreateParamDirect(fbb, key.c_str(), fb::ParamType::String, 0, 0,
                                              std::get<std::string>(value).c_str()));
   }
-  auto root = fb::CreateGraphDirect(fbb, version, graph.info.name.c_str(),
-                                    static_cast<fb::Modality>(graph.info.modality), &tensors, &nodes,
-                                    &buffers, &inputs, &graph.output_tensors, &classes, &params);
+  auto root = fb::CreateGraphDirect(
+      fbb, version, graph.info.name.c_str(), static_cast<fb::Modality>(graph.info.modality),
+      &tensors, &nodes, &buffers, &inputs, &graph.output_tensors, &classes, &params);
   fb::FinishGraphBuffer(fbb, root);
   return std::vector<uint8_t>(fbb.GetBufferPointer(), fbb.GetBufferPointer() + fbb.GetSize());
 }
