@@ -17,12 +17,12 @@ dir=${3:-build-fuzz}
 cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
   -DMOPT_FUZZ=ON -DMOPT_BUILD_TESTS=OFF -DMOPT_BUILD_BENCHMARKS=OFF >/dev/null
 cmake --build "$dir" --target "fuzz_$target" -j "${MOPT_JOBS:-$(nproc)}"
-corpus="$dir/corpus_$target"
-mkdir -p "$corpus"
+mkdir -p "$dir/corpus_$target"
+corpus=$(cd "$dir/corpus_$target" && pwd)
 cp tests/fixtures/fuzz/*.mopt tests/fixtures/fuzz/regressions/* "$corpus/"
 if [ "$target" = execute ]; then
   cp tests/fixtures/tiny/graph.mopt "$corpus/tiny_camera_60x120.mopt"
-  lidar="$PWD/$corpus/tiny_lidar_256x32.mopt"
+  lidar="$corpus/tiny_lidar_256x32.mopt"
   if [ ! -f "$lidar" ] && /usr/bin/python3 -c 'import torch' 2>/dev/null; then
     (cd exporter && PYTHONPATH=. /usr/bin/python3 -m mopt_export --arch tiny --classes semantickitti \
       --size 256x32 --max-det 10 --random-seed 0 --out "$lidar") >/dev/null
