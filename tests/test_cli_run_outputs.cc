@@ -410,6 +410,23 @@ TEST_CASE("mopt --version prints the version, git revision, kernel ISA and compi
   CHECK_THAT(s.out, Catch::Contains("kernels: scalar"));
 }
 
+// libgomp takes its spin budget from the environment at start: mopt sets it and re-executes
+// itself; what the user set in the environment wins.
+TEST_CASE("mopt starts its OpenMP threads with a short spin, --spin-count or the environment") {
+  const std::string clean = "env -u GOMP_SPINCOUNT -u OMP_WAIT_POLICY ";
+  CHECK_THAT(sh(clean + kCli + " --version").out,
+             Catch::Contains("idle threads spin 1000 iterations (GOMP_SPINCOUNT)"));
+  CHECK_THAT(sh(clean + kCli + " --version --spin-count 50").out,
+             Catch::Contains("idle threads spin 50 iterations"));
+  CHECK_THAT(sh(clean + "OMP_WAIT_POLICY=passive " + kCli + " --version --spin-count 50").out,
+             Catch::Contains("as OMP_WAIT_POLICY=passive"));
+  CHECK_THAT(sh(clean + "GOMP_SPINCOUNT=7 " + kCli + " --version").out,
+             Catch::Contains("idle threads spin 7 iterations"));
+  const Result bad = sh(clean + kCli + " bench " + q(tiny_graph()) + " --spin-count x");
+  CHECK(bad.code != 0);
+  CHECK_THAT(bad.out, Catch::Contains("--spin-count"));
+}
+
 TEST_CASE("mopt inspect --json has the metadata and node table of the text output") {
   const std::string graph = tiny_graph();
   const Result r = sh(kCli + " inspect --json " + q(graph));

@@ -12,7 +12,10 @@
 namespace mopt {
 
 struct SessionOptions {
-  int num_threads = 0;  // 0 = OpenMP's default
+  // 0 = OpenMP's default. How long idle threads spin is libgomp's, read from the environment when
+  // the program starts (GOMP_SPINCOUNT, OMP_WAIT_POLICY); on a shared machine set GOMP_SPINCOUNT=1000
+  // before starting (the `mopt` program does it itself).
+  int num_threads = 0;
 };
 
 // Per-node timings of one profiled run.
