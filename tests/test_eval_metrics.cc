@@ -388,7 +388,8 @@ TEST_CASE("point clouds: thing segments under min_points become void on both sid
   // 1 x 10 scan, classes 0 road (stuff), 1 car, 2 van (things). GT: road 0..3, car track 1 on
   // 4..8 (5 points), van track 2 on 9 (1 point). Prediction: road 0..3, car track 5 on 4..7 (4
   // points), van track 6 on 8..9 (2 points).
-  const ClassSet three("three", {{0, "road", false, {}}, {1, "car", true, {}}, {2, "van", true, {}}});
+  const ClassSet three("three",
+                       {{0, "road", false, {}}, {1, "car", true, {}}, {2, "van", true, {}}});
   auto frame = [](std::vector<int> cls, std::vector<int> trk) {
     PanopticFrame f;
     f.class_map.create(1, static_cast<int>(cls.size()), CV_8UC1);
@@ -419,4 +420,28 @@ TEST_CASE("point clouds: thing segments under min_points become void on both sid
   std::vector<ClassStats> stats3(3);
   match_segments(count_pairs(gt, pred, three, "f"), Options{}, stats3, nullptr);
   CHECK(stats3[2].fp == 0);
+}
+
+// deeplab2's STQ: predicted void on a labelled pixel is a class of its own with IoU 0 in SQ (its
+// column of the confusion matrix stays; the GT-void row goes). mIoU and LSTQ's S_cls leave it out.
+TEST_CASE("eval: STQ's SQ counts predicted void on labelled pixels as a class with IoU 0") {
+  Evaluator ev(test_classes(), opts());
+  // GT: 4 car (track 1), 4 road, 2 void. Prediction: car on 3 of the car pixels, void on the 4th,
+  // road on the 4 road pixels and on both GT-void pixels (dropped with the GT-void row).
+  ev.add_frame("s", 0, row({1001, 1001, 1001, 1001, R, R, R, R, V, V}),
+               row({1003, 1003, 1003, V, R, R, R, R, R, R}));
+  const Results r = ev.finish();
+  // car IoU 3/4 (TP 3, FN 1), road IoU 4/4: mIoU 7/8. SQ: (3/4 + 1 + 0) / 3 = 7/12.
+  CHECK(r.all.miou == Approx(7.0 / 8));
+  CHECK(r.stq_sq == Approx(7.0 / 12));
+  CHECK(r.lstq_cls == Approx(7.0 / 8));
+  // AQ: the car tube (4 px) and the predicted car3 tube (3 px) overlap 3: (1/4) 3 (3/4) = 9/16.
+  CHECK(r.aq == Approx(9.0 / 16));
+  CHECK(r.stq == Approx(std::sqrt(9.0 / 16 * 7.0 / 12)));
+  // Without predicted void on labelled pixels SQ is the mIoU.
+  Evaluator ev2(test_classes(), opts());
+  ev2.add_frame("s", 0, row({1001, 1001, 1001, 1001, R, R, R, R, V, V}),
+                row({1003, 1003, 1003, R, R, R, R, R, V, V}));
+  const Results r2 = ev2.finish();
+  CHECK(r2.stq_sq == Approx(r2.all.miou));
 }

@@ -37,8 +37,8 @@ std::string version_text() {
   return std::string("mopt ") + MOPT_VERSION + " (git " + MOPT_GIT_REVISION + ")\n" +
          "kernels: " + isa + " (this CPU: up to " + k::isa_name(k::detected_isa()) +
          "; MOPT_ISA caps it)\n" + "threads: OpenMP, idle threads spin " + spin_text() +
-         "\ncompiler: " + MOPT_COMPILER + ", C++" + std::to_string(__cplusplus / 100 % 100) +
-         ", " + MOPT_BUILD_TYPE + " build";
+         "\ncompiler: " + MOPT_COMPILER + ", C++" + std::to_string(__cplusplus / 100 % 100) + ", " +
+         MOPT_BUILD_TYPE + " build";
 }
 
 // How long an idle OpenMP thread spins before it sleeps, in libgomp's spin iterations. libgomp's
@@ -75,11 +75,12 @@ int main(int argc, char** argv) {
   // Accepted anywhere on the command line (the value was used before parsing, above).
   app.fallthrough();
   unsigned long spin_count = 0;
-  app.add_option("--spin-count", spin_count,
-                 std::string("OpenMP spin iterations of an idle thread before it sleeps (default ") +
-                     kDefaultSpinCount +
-                     "; 0 sleeps at once; GOMP_SPINCOUNT or OMP_WAIT_POLICY in the environment "
-                     "win)");
+  app.add_option(
+      "--spin-count", spin_count,
+      std::string("OpenMP spin iterations of an idle thread before it sleeps (default ") +
+          kDefaultSpinCount +
+          "; 0 sleeps at once; GOMP_SPINCOUNT or OMP_WAIT_POLICY in the environment "
+          "win)");
   app.require_subcommand(1);
   app.set_version_flag("--version", std::function<std::string()>(version_text),
                        "print the version, git revision, kernel ISA and compiler");

@@ -370,6 +370,7 @@ Results Evaluator::finish() const {
     }
   }
   r.aq = safe_div(aq_sum, static_cast<double>(tubes));
+  double miou = 0;  // over the classes with a non-empty union
   {
     double sum = 0;
     int cnt = 0;
@@ -378,7 +379,12 @@ Results Evaluator::finish() const {
         sum += cr.iou;
         ++cnt;
       }
-    r.stq_sq = safe_div(sum, cnt);
+    miou = safe_div(sum, cnt);
+    // deeplab2's SQ: predicted void on labelled pixels is one more class, with IoU 0 (its column
+    // of the confusion matrix is kept, the GT-void row is dropped).
+    int64_t void_on_labelled = 0;
+    for (int i = 0; i < n; ++i) void_on_labelled += confusion_[i * (n + 1) + n];
+    r.stq_sq = safe_div(sum, cnt + (void_on_labelled > 0 ? 1 : 0));
   }
   r.stq = std::sqrt(r.aq * r.stq_sq);
 
@@ -405,7 +411,7 @@ Results Evaluator::finish() const {
     for (int c = 0; c < n; ++c)
       r.classes[c].lstq_assoc = safe_div(cls_sum[c], static_cast<double>(r.classes[c].lstq_tubes));
     r.lstq_assoc = safe_div(sum, static_cast<double>(r.lstq_tubes));
-    r.lstq_cls = r.stq_sq;
+    r.lstq_cls = miou;
     r.lstq = std::sqrt(r.lstq_assoc * r.lstq_cls);
   }
 

@@ -100,7 +100,8 @@ struct Results {
   std::vector<ClassResult> classes;
   Summary all, things, stuff;
   double stq = 0, aq = 0, stq_sq = 0;
-  // LSTQ (Aygun et al. 2021) = sqrt(S_assoc * S_cls); S_cls is the same mIoU as stq_sq.
+  // stq_sq is deeplab2's: the mIoU with predicted void on labelled pixels as one more class of IoU
+  // 0. LSTQ (Aygun et al. 2021) = sqrt(S_assoc * S_cls); S_cls is the plain mIoU.
   double lstq = 0, lstq_assoc = 0, lstq_cls = 0;
   int64_t lstq_tubes = 0;
   std::vector<VpqResult> vpq;
