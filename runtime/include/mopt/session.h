@@ -1,5 +1,5 @@
-// Runs a Model on one frame at a time. A Session owns its arena (allocated once, reused every run) and is
-// not re-entrant: use one per thread.
+// Runs a Model on one frame at a time. A Session owns its arena (allocated once, reused every run)
+// and is not re-entrant: use one per thread.
 #pragma once
 
 #include <memory>
@@ -13,8 +13,8 @@ namespace mopt {
 
 struct SessionOptions {
   // 0 = OpenMP's default. How long idle threads spin is libgomp's, read from the environment when
-  // the program starts (GOMP_SPINCOUNT, OMP_WAIT_POLICY); on a shared machine set GOMP_SPINCOUNT=1000
-  // before starting (the `mopt` program does it itself).
+  // the program starts (GOMP_SPINCOUNT, OMP_WAIT_POLICY); on a shared machine set
+  // GOMP_SPINCOUNT=1000 before starting (the `mopt` program does it itself).
   int num_threads = 0;
 };
 
