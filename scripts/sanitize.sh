@@ -4,7 +4,8 @@
 #         install test (its example project is built without the sanitizer flags); LSan on, with
 #         tests/sanitizers/lsan.supp for third-party leaks.
 #   tsan: ThreadSanitizer (clang, LLVM's OpenMP with its Archer tool so that OpenMP's own synchronisation is
-#         understood) over the tests that run sessions, pipelines and writers concurrently, kernel threads on.
+#         understood, tests/sanitizers/tsan.supp for libomp's uninstrumented internals) over the tests that run
+#         sessions, pipelines and writers concurrently, kernel threads on.
 # usage: scripts/sanitize.sh asan|tsan|all [BUILD_ROOT] [extra ctest arguments, e.g. -R kernel]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -32,7 +33,8 @@ if [ "$what" = tsan ] || [ "$what" = all ]; then
   cmake -S . -B "$root/tsan" "${common[@]}" -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
     -DCMAKE_CXX_FLAGS="$san" -DCMAKE_C_FLAGS="$san" -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=thread" >/dev/null
   cmake --build "$root/tsan" -j "$jobs" --target test_exec_session test_io_atomic_file test_pipeline_run
-  OMP_TOOL_LIBRARIES="$archer" TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1" \
+  OMP_TOOL_LIBRARIES="$archer" \
+  TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tests/sanitizers/tsan.supp" \
     ctest --test-dir "$root/tsan" -R '^(test_exec_session|test_io_atomic_file|test_pipeline_run)' \
     -j 1 --output-on-failure "$@"
 fi

@@ -70,26 +70,31 @@ TEST_CASE("planned buffers never overlap while both are alive") {
   }
 }
 
+// With kernel threads on too (each session's OpenMP team inside its own std::thread): the case
+// scripts/sanitize.sh runs under ThreadSanitizer.
 TEST_CASE("two sessions on one model in two threads give the results of one session") {
   auto bytes = chain_net();
   auto model = Model::load_from_memory(bytes.data(), bytes.size(), "chain.mopt");
-  Session single(model, {1});
-  auto expect_a = fill_and_run(single, 0.1f);
-  auto expect_b = fill_and_run(single, 2.3f);
-  std::vector<float> got_a, got_b;
-  std::thread ta([&] {
-    Session s(model, {1});
-    for (int i = 0; i < 20; ++i) got_a = fill_and_run(s, 0.1f);
-  });
-  std::thread tb([&] {
-    Session s(model, {1});
-    for (int i = 0; i < 20; ++i) got_b = fill_and_run(s, 2.3f);
-  });
-  ta.join();
-  tb.join();
-  CHECK(got_a == expect_a);
-  CHECK(got_b == expect_b);
-  CHECK(expect_a != expect_b);
+  for (int kernel_threads : {1, 2}) {
+    INFO(kernel_threads << " kernel threads per session");
+    Session single(model, {kernel_threads});
+    auto expect_a = fill_and_run(single, 0.1f);
+    auto expect_b = fill_and_run(single, 2.3f);
+    std::vector<float> got_a, got_b;
+    std::thread ta([&] {
+      Session s(model, {kernel_threads});
+      for (int i = 0; i < 20; ++i) got_a = fill_and_run(s, 0.1f);
+    });
+    std::thread tb([&] {
+      Session s(model, {kernel_threads});
+      for (int i = 0; i < 20; ++i) got_b = fill_and_run(s, 2.3f);
+    });
+    ta.join();
+    tb.join();
+    CHECK(got_a == expect_a);
+    CHECK(got_b == expect_b);
+    CHECK(expect_a != expect_b);
+  }
 }
 
 TEST_CASE("unknown input and output names are errors that name them") {
