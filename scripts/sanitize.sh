@@ -20,8 +20,11 @@ if [ "$what" = asan ] || [ "$what" = all ]; then
   cmake -S . -B "$root/asan" "${common[@]}" -DCMAKE_CXX_FLAGS="$san" -DCMAKE_C_FLAGS="$san" \
     -DCMAKE_EXE_LINKER_FLAGS="-fsanitize=address,undefined" >/dev/null
   cmake --build "$root/asan" -j "$jobs"
-  ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 \
-  LSAN_OPTIONS="suppressions=$PWD/tests/sanitizers/lsan.supp:print_suppressions=0" \
+  # LSan needs the slow unwinder to see through the uninstrumented OpenCV frames that the suppressions name;
+  # OpenCV's GStreamer back-end leaks from plugins it loads and unloads again (no module to name), and the tests
+  # that open videos do not need it (OpenCV falls back to its other back-ends).
+  OPENCV_VIDEOIO_PRIORITY_GSTREAMER=0 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 \
+  LSAN_OPTIONS="suppressions=$PWD/tests/sanitizers/lsan.supp:print_suppressions=0:fast_unwind_on_malloc=0" \
   UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
     ctest --test-dir "$root/asan" -LE 'slow|python' -E '^install' -j "$jobs" --output-on-failure "$@"
 fi

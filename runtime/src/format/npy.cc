@@ -18,6 +18,7 @@ int64_t NpyArray::num_elements() const {
 
 std::vector<float> NpyArray::as_f32() const {
   std::vector<float> out(static_cast<size_t>(num_elements()));
+  if (out.empty()) return out;  // memcpy from an empty vector's null data() is undefined behaviour
   if (dtype == "<f4") {
     std::memcpy(out.data(), bytes.data(), out.size() * 4);
   } else {
@@ -30,6 +31,7 @@ std::vector<float> NpyArray::as_f32() const {
 
 std::vector<int32_t> NpyArray::as_i32() const {
   std::vector<int32_t> out(static_cast<size_t>(num_elements()));
+  if (out.empty()) return out;
   if (dtype == "<i4") {
     std::memcpy(out.data(), bytes.data(), out.size() * 4);
   } else {
@@ -43,7 +45,8 @@ NpyArray read_npy(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path + ": cannot open");
   char magic[8];
-  if (!in.read(magic, 8) || std::memcmp(magic, "\x93NUMPY", 6) != 0) throw Error(path + ": not a .npy file");
+  if (!in.read(magic, 8) || std::memcmp(magic, "\x93NUMPY", 6) != 0)
+    throw Error(path + ": not a .npy file");
   uint32_t header_len = 0;
   if (magic[6] == 1) {
     uint8_t b[2];
@@ -71,11 +74,13 @@ NpyArray read_npy(const std::string& path) {
   a.dtype = descr.substr(q1 + 1, q2 - q1 - 1);
   if (a.dtype != "<f4" && a.dtype != "<i4")
     throw Error(path + ": .npy dtype '" + a.dtype + "' is not float32 or int32 little-endian");
-  if (field("fortran_order").find("False") > 8) throw Error(path + ": Fortran-order .npy not supported");
+  if (field("fortran_order").find("False") > 8)
+    throw Error(path + ": Fortran-order .npy not supported");
   std::string shape = field("shape");
   auto open = shape.find('(');
   auto close = shape.find(')');
-  if (open == std::string::npos || close == std::string::npos) throw Error(path + ": bad .npy shape");
+  if (open == std::string::npos || close == std::string::npos)
+    throw Error(path + ": bad .npy shape");
   std::stringstream ss(shape.substr(open + 1, close - open - 1));
   std::string item;
   while (std::getline(ss, item, ',')) {
@@ -86,20 +91,23 @@ NpyArray read_npy(const std::string& path) {
   }
   size_t bytes = static_cast<size_t>(a.num_elements()) * 4;
   a.bytes.resize(bytes);
-  if (bytes && !in.read(reinterpret_cast<char*>(a.bytes.data()), static_cast<std::streamsize>(bytes)))
+  if (bytes &&
+      !in.read(reinterpret_cast<char*>(a.bytes.data()), static_cast<std::streamsize>(bytes)))
     throw Error(path + ": truncated .npy data (expected " + std::to_string(bytes) + " bytes)");
   return a;
 }
 
 namespace {
-void write_any(const std::string& path, const std::vector<int64_t>& shape, const void* data, const char* descr) {
+void write_any(const std::string& path, const std::vector<int64_t>& shape, const void* data,
+               const char* descr) {
   std::string dims;
   int64_t n = 1;
   for (size_t i = 0; i < shape.size(); ++i) {
     dims += std::to_string(shape[i]) + (shape.size() == 1 || i + 1 < shape.size() ? "," : "");
     n *= shape[i];
   }
-  std::string header = std::string("{'descr': '") + descr + "', 'fortran_order': False, 'shape': (" + dims + "), }";
+  std::string header =
+      std::string("{'descr': '") + descr + "', 'fortran_order': False, 'shape': (" + dims + "), }";
   size_t total = 10 + header.size() + 1;
   header.append((64 - total % 64) % 64, ' ');
   header += '\n';
