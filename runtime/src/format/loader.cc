@@ -20,25 +20,12 @@
 
 namespace mopt::format {
 
-namespace {
-
-const char* file_kind(mode_t mode) {
-  if (S_ISDIR(mode)) return "a directory";
-  if (S_ISFIFO(mode)) return "a FIFO";
-  if (S_ISCHR(mode)) return "a character device";
-  if (S_ISBLK(mode)) return "a block device";
-  if (S_ISSOCK(mode)) return "a socket";
-  return "not a regular file";
-}
-
-}  // namespace
-
 std::shared_ptr<MappedFile> MappedFile::open(const std::string& path) {
   // Checked before open(): opening a FIFO for reading blocks until a writer appears.
   struct stat st {};
   if (::stat(path.c_str(), &st) != 0) throw Error(path + ": cannot open: " + std::strerror(errno));
   if (!S_ISREG(st.st_mode))
-    throw Error(path + ": is " + file_kind(st.st_mode) + ", not a regular .mopt file");
+    throw Error(path + ": is " + util::file_kind(st.st_mode) + ", not a regular .mopt file");
   // O_NONBLOCK: should the path be swapped for a FIFO after the stat, open() still returns and the
   // fstat below refuses it. It does not affect reads or mmap of a regular file.
   int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);

@@ -23,15 +23,6 @@ std::atomic<unsigned> g_temp_counter{0};
 
 std::string errno_text(int err) { return std::strerror(err); }
 
-const char* kind_name(mode_t mode) {
-  if (S_ISDIR(mode)) return "directory";
-  if (S_ISBLK(mode)) return "block device";
-  if (S_ISSOCK(mode)) return "socket";
-  if (S_ISCHR(mode)) return "character device";
-  if (S_ISFIFO(mode)) return "FIFO";
-  return "special file";
-}
-
 // Writes all bytes (retrying short writes and EINTR); false with errno set on failure.
 bool write_all(int fd, const char* p, size_t n) {
   while (n > 0) {
@@ -71,6 +62,16 @@ void write_through(const std::string& path, bool fifo, const void* data, size_t 
 
 }  // namespace
 
+const char* file_kind(unsigned mode) {
+  if (S_ISDIR(mode)) return "a directory";
+  if (S_ISFIFO(mode)) return "a FIFO";
+  if (S_ISCHR(mode)) return "a character device";
+  if (S_ISBLK(mode)) return "a block device";
+  if (S_ISSOCK(mode)) return "a socket";
+  if (S_ISLNK(mode)) return "a symlink";
+  return "a special file";
+}
+
 OutputTarget resolve_output(const std::string& path) {
   if (path.empty()) throw Error("cannot write a file with an empty name");
   OutputTarget t;
@@ -92,7 +93,7 @@ OutputTarget resolve_output(const std::string& path) {
     return t;
   }
   if (!S_ISREG(st.st_mode))
-    throw Error(path + ": is a " + kind_name(st.st_mode) +
+    throw Error(path + ": is " + file_kind(st.st_mode) +
                 ", not a regular file; refusing to write it");
   if (link) {
     std::error_code ec;

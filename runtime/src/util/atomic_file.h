@@ -33,6 +33,9 @@ struct OutputTarget {
   unsigned mode = 0;    // st_mode of what exists (after following links)
 };
 OutputTarget resolve_output(const std::string& path);
+
+// "a directory", "a FIFO", "a character device", ... for an st_mode that is not a regular file.
+const char* file_kind(unsigned mode);
 inline void write_file_atomic(const std::string& path, const std::string& bytes) {
   write_file_atomic(path, bytes.data(), bytes.size());
 }
