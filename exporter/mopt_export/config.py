@@ -181,6 +181,7 @@ class ModelConfig:
     # Head widths. None = the defaults of the arch (full: 256/128/1024/128; tiny: 32/16/64/32).
     fpn_channels: Optional[int] = None
     semantic_channels: Optional[int] = None
+    semantic_stride: Optional[int] = None  # semantic logits' stride: 4 (paper); 2 adds a stem branch (LiDAR default)
     box_fc: Optional[int] = None
     track_hidden: Optional[int] = None
     embed_dim: int = 32
@@ -237,6 +238,10 @@ class ModelConfig:
         if self.track_hidden is None:
             self.track_hidden = 32 if tiny else 128
         modality = "lidar" if self.in_channels == 5 else "camera"
+        if self.semantic_stride is None:
+            self.semantic_stride = 2 if modality == "lidar" else 4
+        if self.semantic_stride not in (2, 4):
+            raise ExportError(f"semantic_stride {self.semantic_stride}: expected 4 or 2")
         if self.anchor_sizes is None:
             self.anchor_sizes = ANCHOR_DEFAULTS[modality][0]
         if self.anchor_ratios is None:

@@ -144,7 +144,7 @@ class Exporter:
         image = g.act("image", [1, cfg.pad_h, cfg.pad_w, cfg.in_channels])
         feats = self.emit(m.backbone, "backbone", image)
         p = self.emit(m.neck, "neck", [feats[1], feats[2], feats[4], feats["head"]])
-        sem = self.emit(m.semantic_head, "semantic_head", p, out="semantic_logits")
+        sem = self.emit(m.semantic_head, "semantic_head", p, out="semantic_logits", stem=g.index["backbone.stem"])
         props, pscores = self.emit(m.rpn_head, "rpn_head", p)
         box_feats = self.emit(m.bbox_roi, "bbox_roi", props, out="bbox.roi", feats=p)
         cls, reg = self.emit(m.bbox_head, "bbox_head", box_feats)
@@ -302,7 +302,7 @@ def _mc(e, m, path, x, out):
     return e.resize("ResizeBilinear", f"{path}.upsample", y, (2 * h, 2 * w), out)
 
 
-def _semantic(e, m, path, p, out):
+def _semantic(e, m, path, p, out, stem):
     g = e.g
     cfg = e.cfg
     p4, p8, p16, p32 = p
@@ -326,6 +326,15 @@ def _semantic(e, m, path, p, out):
     cat = g.act(f"{path}.concat", shp)
     g.node("Concat", f"{path}.concat", parts, [cat], axis=-1)
     logits = e.emit(m.conv_logits, f"{path}.conv_logits", cat)
+    if hasattr(m, "fine_logits"):
+        s2 = g.shape(stem)[1:3]
+        lat = e.emit(m.fine_lateral, f"{path}.fine_lateral", stem)
+        up = e.resize("ResizeBilinear", f"{path}.l4_up2", l4, s2, f"{path}.l4_up2")
+        fine = e.emit(m.fine_conv, f"{path}.fine_conv", e.add(f"{path}.sum2", lat, up, f"{path}.sum2"))
+        fine = e.emit(m.fine_logits, f"{path}.fine_logits", fine)
+        coarse = e.resize("ResizeBilinear", f"{path}.logits_up2", logits, s2, f"{path}.logits_up2")
+        logits = e.add(f"{path}.logits_sum", coarse, fine, f"{path}.logits_sum")
+        s4 = (s2[0] // 2, s2[1] // 2)
     full = e.resize("ResizeBilinear", f"{path}.upsample", logits, (4 * s4[0], 4 * s4[1]), f"{path}.logits_full")
     n, h, w, c = g.shape(full)
     y = g.act(out, [1, cfg.input_h, cfg.input_w, c])

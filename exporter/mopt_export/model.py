@@ -7,7 +7,7 @@ EfficientPS. The model stays trainable: InPlaceABN uses batch statistics in trai
 """
 import math
 from types import SimpleNamespace
-from typing import Dict, List, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import torch
 import torch.nn as nn
@@ -268,14 +268,22 @@ class MC(nn.Module):
 
 
 class SemanticHead(nn.Module):
-    def __init__(self, in_ch, ch, num_classes):
+    """The paper's head (logits at stride 4). With stem_ch > 0 (output stride 2, the LiDAR default) a stride-2
+    branch from the backbone stem adds its own logits to the upsampled ones: at stride 4 a pole or a sign is
+    under one cell of the 64-row range image."""
+
+    def __init__(self, in_ch, ch, num_classes, stem_ch=0):
         super().__init__()
         self.lateral_convs_ss = nn.ModuleList([DPC(in_ch, ch), DPC(in_ch, ch)])   # 0: P32, 1: P16
         self.lateral_convs_ls = nn.ModuleList([LSFE(in_ch, ch), LSFE(in_ch, ch)])  # 0: P8, 1: P4
         self.aligning_convs = nn.ModuleList([MC(ch), MC(ch)])
         self.conv_logits = nn.Conv2d(4 * ch, num_classes, 1)
+        if stem_ch:
+            self.fine_lateral = ConvModule(stem_ch, ch, 1)
+            self.fine_conv = SepConvModule(ch, ch)
+            self.fine_logits = nn.Conv2d(ch, num_classes, 1)
 
-    def forward(self, p: List[torch.Tensor], out_size: Tuple[int, int]):
+    def forward(self, p: List[torch.Tensor], out_size: Tuple[int, int], stem: Optional[torch.Tensor] = None):
         p4, p8, p16, p32 = p
         d32 = self.lateral_convs_ss[0](p32)
         d16 = self.lateral_convs_ss[1](p16)
@@ -288,7 +296,13 @@ class SemanticHead(nn.Module):
         s4 = l4.shape[-2:]
         cat = torch.cat([l4, bilinear(l8, s4), bilinear(d16, s4), bilinear(d32, s4)], 1)
         logits = self.conv_logits(cat)
-        logits = bilinear(logits, (4 * s4[0], 4 * s4[1]))
+        if hasattr(self, "fine_logits"):
+            s2 = stem.shape[-2:]
+            fine = self.fine_conv(self.fine_lateral(stem) + bilinear(l4, s2))
+            logits = bilinear(logits, s2) + self.fine_logits(fine)
+            logits = bilinear(logits, (2 * s2[0], 2 * s2[1]))
+        else:
+            logits = bilinear(logits, (4 * s4[0], 4 * s4[1]))
         # Cropped (not resized) to the unpadded size (ARCHITECTURE decision).
         return logits[:, :, : out_size[0], : out_size[1]]
 
@@ -403,7 +417,8 @@ class PanopticTrackNet(nn.Module):
         ch = cfg.fpn_channels
         self.backbone = EfficientNetBackbone(cfg.arch, cfg.in_channels)
         self.neck = TwoWayFPN(self.backbone.out_channels, ch, cfg.fpn_conv)
-        self.semantic_head = SemanticHead(ch, cfg.semantic_channels, cfg.num_classes)
+        stem_ch = self.backbone.bn1.weight.shape[0] if cfg.semantic_stride == 2 else 0
+        self.semantic_head = SemanticHead(ch, cfg.semantic_channels, cfg.num_classes, stem_ch)
         self.rpn_head = RPNHead(ch, len(cfg.anchor_ratios))
         self.bbox_roi = MultiLevelRoIAlign(7)
         self.mask_roi = MultiLevelRoIAlign(14)
@@ -432,7 +447,7 @@ class PanopticTrackNet(nn.Module):
         p = self.neck(feats)
         for s, t in zip(STRIDES, p):
             out[f"fpn.p{s}"] = t
-        out["semantic_logits"] = self.semantic_head(p, out_size)
+        out["semantic_logits"] = self.semantic_head(p, out_size, out["backbone.stem"])
         return out
 
     def proposals(self, image, p, out_size):
@@ -507,7 +522,7 @@ def init_random(model: PanopticTrackNet, seed: int, calib_size=None):
     feats = model.backbone(x)
     p = model.neck([feats["backbone.stage1"], feats["backbone.stage2"], feats["backbone.stage4"],
                     feats["backbone.head"]])
-    model.semantic_head(p, (h, w))
+    model.semantic_head(p, (h, w), feats["backbone.stem"])
     # Mask-head statistics from random RoI-sized crops of P4.
     model.mask_head(F.adaptive_avg_pool2d(p[0], 14))
     model.eval()

@@ -244,6 +244,32 @@ def test_lidar_class_set():
     assert g["params"]["u_a"] == 32 * 64 * 256 // (64 * 2048)
 
 
+def test_lidar_semantic_head_has_the_stride2_stem_branch(tiny_graph):
+    """LiDAR graphs default to semantic logits at stride 2 (a branch from the stem); camera graphs keep the
+    paper's stride 4. The branch computes what the model computes."""
+    cfg = ModelConfig(arch="tiny", classes="semantickitti", input_h=64, input_w=256)
+    assert cfg.semantic_stride == 2 and ModelConfig(arch="tiny").semantic_stride == 4
+    with pytest.raises(ExportError, match="semantic_stride 3"):
+        ModelConfig(arch="tiny", semantic_stride=3)
+    model = M.build_model(cfg, seed=4)
+    path = _tmp("fine.mopt")
+    export_graph(model, path)
+    g = read_graph(path)
+    nodes = {n["name"]: n for n in g["nodes"]}
+    tensor = lambda node, k: g["tensors"][nodes[node][k][0]]  # noqa: E731
+    assert tensor("semantic_head.fine_lateral.conv", "inputs")["name"] == "backbone.stem"
+    assert tensor("semantic_head.fine_logits", "outputs")["shape"] == [1, 32, 128, 19]
+    assert tensor("semantic_head.upsample", "outputs")["shape"] == [1, 64, 256, 19]
+    _, _, cam = tiny_graph
+    assert not any(n["name"].startswith("semantic_head.fine") for n in cam["nodes"])
+    x = torch.randn((1, 5, 64, 256), generator=torch.Generator().manual_seed(6))
+    with torch.no_grad():
+        ref = model(x)["semantic_logits"].permute(0, 2, 3, 1)
+        got = run_graph(g, x.permute(0, 2, 3, 1).contiguous(), model)["semantic_logits"]
+    assert tuple(got.shape) == (1, 64, 256, 19)
+    assert float((got - ref).abs().max()) <= 1e-4 * max(1.0, float(ref.abs().max()))
+
+
 def test_lidar_projection_knn_and_anchors_read_back(tiny_graph):
     """A 64x2048 LiDAR graph carries the range projection (format 2), the kNN parameters and the LiDAR anchors;
     a camera graph has no projection and the camera anchors."""
