@@ -101,6 +101,10 @@ function(mopt_module name)
     PRIVATE Eigen3::Eigen flatbuffers::flatbuffers nlohmann_json::nlohmann_json)
 endfunction()
 
+# Op file names and the kernels' includes follow cmake/check_layout.cmake's rules.
+include(cmake/check_layout.cmake)
+mopt_check_layout(${CMAKE_SOURCE_DIR})
+
 # Every runtime/src/ops/<file>.cc (but registry.cc) defines `void register_ops_<file>(OpTable&)`;
 # ops/registry.cc calls the list generated here.
 file(GLOB MOPT_OP_FILES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/runtime/src/ops/*.cc)
@@ -123,7 +127,7 @@ mopt_module(mopt_io DIRS runtime/src/io DEPS mopt_util)
 # libjpeg directly: OpenCV hides its warnings about corrupt JPEG data (see io/image_file.cc).
 target_link_libraries(mopt_io PRIVATE JPEG::JPEG)
 mopt_module(mopt_postops DIRS runtime/src/postops)
-mopt_module(mopt_eval DIRS runtime/src/eval DEPS mopt_io)
+mopt_module(mopt_eval DIRS runtime/src/eval DEPS mopt_io mopt_postops)
 mopt_module(mopt_pipeline DIRS runtime/src/pipeline DEPS mopt_core mopt_io mopt_postops)
 add_library(mopt INTERFACE)
 target_link_libraries(mopt INTERFACE mopt_pipeline mopt_eval mopt_postops mopt_io mopt_core)

@@ -14,7 +14,7 @@
 #include "kernels/cpu/detection_output.h"
 #include "kernels/cpu/mask_pool.h"
 #include "kernels/cpu/mask_select.h"
-#include "kernels/cpu/roi_align.h"
+#include "kernels/cpu/multi_level_roi_align.h"
 #include "kernels/isa.h"
 
 using namespace mopt;

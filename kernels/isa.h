@@ -1,5 +1,6 @@
-// Instruction-set selection for the fast kernels. One ISA is chosen at start-up from the CPU's features;
-// the environment variable MOPT_ISA (scalar | avx2 | avx512) caps it, so every path can be tested on one machine.
+// Instruction-set selection for the fast kernels. One ISA is chosen at start-up from the CPU's
+// features; the environment variable MOPT_ISA (scalar | avx2 | avx512) caps it, so every path can
+// be tested on one machine.
 #pragma once
 
 #include <string>

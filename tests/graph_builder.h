@@ -1,5 +1,5 @@
-// Builds small graphs in C++ for tests: add inputs, constants and nodes (output shapes come from each op's
-// shape inference), then serialise to .mopt bytes or a file.
+// Builds small graphs in C++ for tests: add inputs, constants and nodes (output shapes come from
+// each op's shape inference), then serialise to .mopt bytes or a file.
 #pragma once
 
 #include <random>
@@ -14,9 +14,7 @@ namespace mopt::test {
 
 class GraphBuilder {
  public:
-  explicit GraphBuilder(uint32_t seed = 1) : rng_(seed) {
-    graph.info.name = "test";
-  }
+  explicit GraphBuilder(uint32_t seed = 1) : rng_(seed) { graph.info.name = "test"; }
 
   int input(const std::string& name, std::vector<int64_t> shape) {
     TensorInfo t;
@@ -32,7 +30,8 @@ class GraphBuilder {
     return idx;
   }
 
-  int constant(const std::string& name, std::vector<int64_t> shape, float lo = -0.5f, float hi = 0.5f) {
+  int constant(const std::string& name, std::vector<int64_t> shape, float lo = -0.5f,
+               float hi = 0.5f) {
     int64_t n = 1;
     for (auto d : shape) n *= d;
     std::uniform_real_distribution<float> dist(lo, hi);
@@ -41,7 +40,8 @@ class GraphBuilder {
     return graph.add_constant(name, std::move(shape), std::move(v));
   }
 
-  // Adds a node; its outputs are named `name` (first) and `name:k`. Returns the first output's index.
+  // Adds a node; its outputs are named `name` (first) and `name:k`. Returns the first output's
+  // index.
   int node(const std::string& name, const Attributes& attrs, std::vector<int> inputs) {
     Node n;
     n.name = name;
@@ -71,8 +71,8 @@ class GraphBuilder {
   }
 
   // Conv2d with random OHWI weights and bias.
-  int conv(const std::string& name, int x, int cout, int k, int stride = 1, int groups = 1, int dilation = 1,
-           Padding pad = {-1, -1, -1, -1}, FusedActivation act = {}) {
+  int conv(const std::string& name, int x, int cout, int k, int stride = 1, int groups = 1,
+           int dilation = 1, Padding pad = {-1, -1, -1, -1}, FusedActivation act = {}) {
     int64_t cin = graph.tensors[x].shape.back();
     int w = constant(name + ".weight", {cout, k, k, cin / groups});
     int b = constant(name + ".bias", {cout});

@@ -65,7 +65,8 @@ TEST_CASE("inspect prints metadata, nodes, totals and the verification result") 
   CHECK_THAT(r.out, Catch::Contains("input: image [1,24,32,3]"));
   CHECK_THAT(r.out, Catch::Contains("class 1: car thing rgb=(255,127,80)"));
   CHECK_THAT(r.out, Catch::Contains("param u_s: 0.5"));
-  CHECK_THAT(r.out, Catch::Contains("nodes: 2"));  // BN, LeakyReLU and the Add are fused into the convs
+  CHECK_THAT(r.out,
+             Catch::Contains("nodes: 2"));  // BN, LeakyReLU and the Add are fused into the convs
   CHECK_THAT(r.out, !Catch::Contains("BatchNorm"));
   CHECK_THAT(r.out, Catch::Contains("arena_bytes: "));
   CHECK_THAT(r.out, Catch::Contains("activation_bytes: "));
@@ -122,12 +123,16 @@ TEST_CASE("inspect on a corrupt file exits non-zero with a message naming it") {
 
 TEST_CASE("bench prints stable labels and writes JSON, CSV and a Chrome trace") {
   auto path = make_graph();
-  std::string json = dir() + "/bench.json", csv = dir() + "/bench.csv", trace = dir() + "/trace.json";
-  auto r = run("bench " + path + " --threads 1 --runs 5 --min-secs 0 --warmup 1 --warmup-min-secs 0 --per-op --json " +
-               json + " --csv " + csv + " --trace " + trace);
+  std::string json = dir() + "/bench.json", csv = dir() + "/bench.csv",
+              trace = dir() + "/trace.json";
+  auto r =
+      run("bench " + path +
+          " --threads 1 --runs 5 --min-secs 0 --warmup 1 --warmup-min-secs 0 --per-op --json " +
+          json + " --csv " + csv + " --trace " + trace);
   REQUIRE(r.code == 0);
-  for (const char* label : {"load_ms: ", "first_run_ms: ", "runs: 5", "min_ms: ", "median_ms: ", "mean_ms: ",
-                            "p90_ms: ", "p99_ms: ", "max_ms: ", "std_ms: ", "summary by op type"})
+  for (const char* label :
+       {"load_ms: ", "first_run_ms: ", "runs: 5", "min_ms: ", "median_ms: ", "mean_ms: ",
+        "p90_ms: ", "p99_ms: ", "max_ms: ", "std_ms: ", "summary by op type"})
     CHECK_THAT(r.out, Catch::Contains(label));
   auto j = nlohmann::json::parse(slurp(json));
   CHECK(j["runs"] == 5);
@@ -142,7 +147,8 @@ TEST_CASE("bench prints stable labels and writes JSON, CSV and a Chrome trace") 
 
 TEST_CASE("bench reads inputs from .npy files and rejects bad ones") {
   auto path = make_graph();
-  auto bad = run("bench " + path + " --runs 1 --min-secs 0 --warmup-min-secs 0 --input image=" + dir() + "/nope.npy");
+  auto bad = run("bench " + path +
+                 " --runs 1 --min-secs 0 --warmup-min-secs 0 --input image=" + dir() + "/nope.npy");
   CHECK(bad.code != 0);
   CHECK_THAT(bad.out, Catch::Contains("nope.npy"));
   auto runs0 = run("bench " + path + " --runs 0");

@@ -16,8 +16,8 @@
 #include <vector>
 
 #include "command_util.h"
-#include "exported_graphs.h"
 #include "eval/readers.h"
+#include "exported_graphs.h"
 #include "io/scan_source.h"
 #include "io/semantickitti.h"
 #include "mopt/error.h"
@@ -38,7 +38,6 @@ Result sh(const std::string& cmd) {
 }
 
 std::string q(const fs::path& p) { return mopt::test::quote(p); }
-
 
 // A synthetic sequence, made once per process.
 fs::path lidar_data() {

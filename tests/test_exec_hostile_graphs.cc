@@ -14,7 +14,7 @@
 #include "format/loader.h"
 #include "graph_builder.h"
 #include "kernels/isa.h"
-#include "kernels/reference/roi_align.h"
+#include "kernels/reference/multi_level_roi_align.h"
 #include "mopt/error.h"
 #include "mopt/model.h"
 #include "mopt/pipeline.h"

@@ -1,4 +1,5 @@
-// Sessions: the memory plan, named inputs and outputs, and two sessions on one model in two threads.
+// Sessions: the memory plan, named inputs and outputs, and two sessions on one model in two
+// threads.
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <thread>
@@ -20,7 +21,8 @@ std::vector<uint8_t> chain_net() {
   int x = b.input("image", {1, 32, 40, 8});
   int t = x;
   for (int i = 0; i < 6; ++i) {
-    t = b.conv("conv" + std::to_string(i), t, 8, 3, 1, 1, 1, {-1, -1, -1, -1}, {Activation::LeakyRelu, 0.01f});
+    t = b.conv("conv" + std::to_string(i), t, 8, 3, 1, 1, 1, {-1, -1, -1, -1},
+               {Activation::LeakyRelu, 0.01f});
     t = b.node("relu" + std::to_string(i), ReluAttrs{}, {t});
   }
   b.output(t);
@@ -40,7 +42,8 @@ std::vector<float> fill_and_run(Session& s, float phase) {
 
 TEST_CASE("the arena reuses memory across a chain of layers") {
   auto bytes = chain_net();
-  auto model = Model::load_from_memory(bytes.data(), bytes.size(), "chain.mopt", {false, false, ""});
+  auto model =
+      Model::load_from_memory(bytes.data(), bytes.size(), "chain.mopt", {false, false, ""});
   // 13 activations of 40 KB each; a chain needs at most about 3 live at once.
   CHECK(model->activation_bytes() == 13u * 32 * 40 * 8 * 4);
   CHECK(model->arena_bytes() <= 3u * 32 * 40 * 8 * 4 + 3 * 64);
@@ -49,7 +52,8 @@ TEST_CASE("the arena reuses memory across a chain of layers") {
 
 TEST_CASE("planned buffers never overlap while both are alive") {
   auto bytes = chain_net();
-  auto model = Model::load_from_memory(bytes.data(), bytes.size(), "chain.mopt", {false, false, ""});
+  auto model =
+      Model::load_from_memory(bytes.data(), bytes.size(), "chain.mopt", {false, false, ""});
   const auto& g = model->state().graph;
   const auto& plan = model->state().plan;
   // Check pairwise: tensors read or written by the same node must not overlap unless in place.

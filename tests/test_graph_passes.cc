@@ -1,4 +1,5 @@
-// Each graph pass rewrites what it should and leaves the graph's outputs unchanged within 1e-5 relative.
+// Each graph pass rewrites what it should and leaves the graph's outputs unchanged within 1e-5
+// relative.
 #include <catch2/catch.hpp>
 #include <cmath>
 
@@ -14,7 +15,8 @@ using mopt::test::GraphBuilder;
 
 namespace {
 
-// EfficientNet-like: conv -> iABN -> LeakyReLU, depthwise -> BN(relu fused) , pointwise -> BN -> + skip.
+// EfficientNet-like: conv -> iABN -> LeakyReLU, depthwise -> BN(relu fused) , pointwise -> BN -> +
+// skip.
 GraphBuilder block_net() {
   GraphBuilder b(3);
   int x = b.input("image", {1, 13, 17, 16});

@@ -58,14 +58,7 @@ TEST_CASE(
     auto model = Model::load(dir + "/graph.mopt", variant.options);
     Session session(model);
     run_on_image(session, fx);
-    for (const auto& name : dense_names()) {
-      INFO("tensor " << name);
-      auto d = compare(session.output(name), fx.f32(name));
-      report(variant.label, name, d.max_abs_diff, d.max_abs_ref);
-      CHECK(d.shape_ok);
-      CHECK(d.max_abs_diff <= 1e-4 * d.max_abs_ref);
-    }
-    CHECK(argmax_agreement(session.output("semantic_logits"), fx.f32("semantic_logits")) >= 0.9999);
+    check_dense_outputs(session, fx, variant.label);
     CHECK(session.output("det_boxes").shape == std::vector<int64_t>{max_det, 4});
     auto rep = check_instance_outputs(session, fx, variant.label, kB5Tolerance);
     // Only rows of (near-)equal torch score may come in the other order (a pair counts twice).

@@ -25,14 +25,7 @@ TEST_CASE("parity tiny: dense outputs match PyTorch for every kernel variant") {
     auto model = Model::load(kDir + "/graph.mopt", variant.options);
     Session session(model);
     run_on_image(session, fx);
-    for (const auto& name : dense_names()) {
-      INFO("tensor " << name);
-      auto d = compare(session.output(name), fx.f32(name));
-      report(variant.label, name, d.max_abs_diff, d.max_abs_ref);
-      CHECK(d.shape_ok);
-      CHECK(d.max_abs_diff <= 1e-4 * d.max_abs_ref);
-    }
-    CHECK(argmax_agreement(session.output("semantic_logits"), fx.f32("semantic_logits")) >= 0.9999);
+    check_dense_outputs(session, fx, variant.label);
   }
 }
 

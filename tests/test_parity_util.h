@@ -131,6 +131,19 @@ inline double argmax_agreement(const TensorView& got, const std::vector<float>& 
   return n ? static_cast<double>(same) / n : 0;
 }
 
+// The dense outputs of the last run against the fixtures: each within 1e-4 of the tensor's max
+// |torch|, and the semantic argmax agreeing on 99.99 % of the pixels.
+inline void check_dense_outputs(const Session& session, Fixtures& fx, const std::string& variant) {
+  for (const auto& name : dense_names()) {
+    INFO("tensor " << name);
+    auto d = compare(session.output(name), fx.f32(name));
+    report(variant, name, d.max_abs_diff, d.max_abs_ref);
+    CHECK(d.shape_ok);
+    CHECK(d.max_abs_diff <= 1e-4 * d.max_abs_ref);
+  }
+  CHECK(argmax_agreement(session.output("semantic_logits"), fx.f32("semantic_logits")) >= 0.9999);
+}
+
 // The issue-4 bounds for the instance and tracking heads.
 struct InstanceTolerance {
   double box_px = 1e-3;    // proposals and detection boxes, absolute pixels

@@ -5,8 +5,8 @@
 
 #include <cstdint>
 
-#include "graph/attributes.h"
 #include "kernels/isa.h"
+#include "kernels/op_params.h"
 
 namespace mopt::kernels::cpu {
 

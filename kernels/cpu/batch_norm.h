@@ -6,8 +6,8 @@
 
 #include <cstdint>
 
-#include "graph/attributes.h"
 #include "kernels/isa.h"
+#include "kernels/op_params.h"
 
 namespace mopt::kernels::cpu {
 

@@ -5,7 +5,7 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "graph/attributes.h"
+#include "kernels/op_params.h"
 
 namespace mopt::kernels::cpu {
 

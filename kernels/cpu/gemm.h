@@ -11,8 +11,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "graph/attributes.h"
 #include "kernels/isa.h"
+#include "kernels/op_params.h"
 
 namespace mopt::kernels::cpu {
 

@@ -3,7 +3,7 @@
 
 #include <vector>
 
-#include "graph/attributes.h"
+#include "kernels/op_params.h"
 
 namespace mopt::kernels::reference {
 

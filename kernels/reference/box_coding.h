@@ -8,7 +8,7 @@
 #include <limits>
 #include <vector>
 
-#include "graph/attributes.h"
+#include "kernels/op_params.h"
 
 namespace mopt::kernels::reference {
 

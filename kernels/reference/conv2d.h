@@ -3,7 +3,7 @@
 
 #include <cstdint>
 
-#include "graph/attributes.h"
+#include "kernels/op_params.h"
 #include "kernels/reference/activations.h"  // activate(): the fused activation, before the residual
 
 namespace mopt::kernels::reference {

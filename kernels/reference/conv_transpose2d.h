@@ -3,7 +3,7 @@
 
 #include <cstdint>
 
-#include "graph/attributes.h"
+#include "kernels/op_params.h"
 
 namespace mopt::kernels::reference {
 

@@ -1,5 +1,5 @@
-// `mopt bench MODEL`: end-to-end latency with TFLite benchmark_model semantics, and an optional separate
-// profiled pass per node (table, CSV, JSON, Chrome trace).
+// `mopt bench MODEL`: end-to-end latency with TFLite benchmark_model semantics, and an optional
+// separate profiled pass per node (table, CSV, JSON, Chrome trace).
 #include <omp.h>
 #include <sys/resource.h>
 
@@ -79,7 +79,8 @@ void fill_inputs(mopt::Session& session, const BenchOptions& o) {
   for (const auto& spec : o.inputs) {
     auto eq = spec.find('=');
     if (eq == std::string::npos) {
-      if (info.inputs.size() != 1) throw mopt::Error("--input " + spec + ": use NAME=FILE (the graph has several inputs)");
+      if (info.inputs.size() != 1)
+        throw mopt::Error("--input " + spec + ": use NAME=FILE (the graph has several inputs)");
       files[info.inputs[0].name] = spec;
     } else {
       files[spec.substr(0, eq)] = spec.substr(eq + 1);
@@ -95,8 +96,9 @@ void fill_inputs(mopt::Session& session, const BenchOptions& o) {
       auto arr = mopt::format::read_npy(it->second);
       auto values = arr.as_f32();
       if (values.size() != count)
-        throw mopt::Error(it->second + ": " + mopt::shape_to_string(arr.shape) + " does not fit input '" + in.name +
-                          "' " + mopt::shape_to_string(in.shape));
+        throw mopt::Error(it->second + ": " + mopt::shape_to_string(arr.shape) +
+                          " does not fit input '" + in.name + "' " +
+                          mopt::shape_to_string(in.shape));
       session.set_input(in.name, values.data(), count);
       files.erase(it);
     } else {
@@ -104,7 +106,8 @@ void fill_inputs(mopt::Session& session, const BenchOptions& o) {
       for (size_t i = 0; i < count; ++i) dst[i] = dist(rng);
     }
   }
-  if (!files.empty()) throw mopt::Error("--input: the graph has no input named '" + files.begin()->first + "'");
+  if (!files.empty())
+    throw mopt::Error("--input: the graph has no input named '" + files.begin()->first + "'");
 }
 
 double peak_rss_mb() {
@@ -160,22 +163,27 @@ int run_bench(const BenchOptions& o) {
   for (double f : st.node_flops) total_flops += f;
 
   std::printf("model: %s\n", o.model.c_str());
-  std::printf("kernels: %s%s\n", mopt::kernels::isa_name(st.config.isa), st.config.reference ? " (reference)" : "");
+  std::printf("kernels: %s%s\n", mopt::kernels::isa_name(st.config.isa),
+              st.config.reference ? " (reference)" : "");
   std::printf("threads: %d\n", o.threads > 0 ? o.threads : omp_get_max_threads());
   std::printf("load_ms: %.3f\n", load_ms);
   std::printf("session_ms: %.3f\n", session_ms);
   std::printf("first_run_ms: %.3f\n", first_ms);
   std::printf("warmup_runs: %d\n", warm);
   std::printf("runs: %zu\n", times.size());
-  std::printf("min_ms: %.3f\nmedian_ms: %.3f\nmean_ms: %.3f\np90_ms: %.3f\np99_ms: %.3f\nmax_ms: %.3f\nstd_ms: %.3f\n",
-              s.min, s.median, s.mean, s.p90, s.p99, s.max, s.std);
+  std::printf(
+      "min_ms: %.3f\nmedian_ms: %.3f\nmean_ms: %.3f\np90_ms: %.3f\np99_ms: %.3f\nmax_ms: "
+      "%.3f\nstd_ms: %.3f\n",
+      s.min, s.median, s.mean, s.p90, s.p99, s.max, s.std);
   std::printf("gflops_per_run: %.3f\n", total_flops / 1e9);
   std::printf("gflops_per_s: %.2f\n", s.median > 0 ? total_flops / 1e6 / s.median : 0.0);
   std::printf("arena_bytes: %zu\n", model->arena_bytes());
   std::printf("peak_rss_mb: %.1f\n", peak_rss_mb());
   double cov = s.mean > 0 ? s.std / s.mean : 0;
   if (cov > 0.1)
-    std::printf("warning: high variation (coefficient of variation %.0f%%): the machine may be busy\n", cov * 100);
+    std::printf(
+        "warning: high variation (coefficient of variation %.0f%%): the machine may be busy\n",
+        cov * 100);
 
   nlohmann::json j;
   j["model"] = o.model;
@@ -185,7 +193,7 @@ int run_bench(const BenchOptions& o) {
   j["first_run_ms"] = first_ms;
   j["runs"] = times.size();
   j["latency_ms"] = {{"min", s.min}, {"median", s.median}, {"mean", s.mean}, {"p90", s.p90},
-                     {"p99", s.p99}, {"max", s.max}, {"std", s.std}};
+                     {"p99", s.p99}, {"max", s.max},       {"std", s.std}};
   j["gflops_per_run"] = total_flops / 1e9;
   j["arena_bytes"] = model->arena_bytes();
 
@@ -203,9 +211,10 @@ int run_bench(const BenchOptions& o) {
     double total = 0;
     for (double m : node_ms) total += m;
     std::printf("\nper-op profile (%d profiled runs, mean ms per node)\n", runs);
-    std::printf("%-5s %-44s %-18s %-22s %10s %7s %7s %9s\n", "#", "node", "op", "shape", "mean_ms", "%", "cum%",
-                "GFLOP/s");
-    std::string csv = "index,node,op,shape,mean_ms,percent,cumulative_percent,gflops,gflop_per_s,bytes\n";
+    std::printf("%-5s %-44s %-18s %-22s %10s %7s %7s %9s\n", "#", "node", "op", "shape", "mean_ms",
+                "%", "cum%", "GFLOP/s");
+    std::string csv =
+        "index,node,op,shape,mean_ms,percent,cumulative_percent,gflops,gflop_per_s,bytes\n";
     double cum = 0;
     nlohmann::json nodes = nlohmann::json::array();
     std::map<std::string, std::tuple<int, double, double>> by_op;
@@ -214,28 +223,38 @@ int run_bench(const BenchOptions& o) {
       cum += node_ms[i];
       double pct = total > 0 ? 100 * node_ms[i] / total : 0;
       double gfs = node_ms[i] > 0 ? p.flops / 1e6 / node_ms[i] : 0;
-      std::printf("%-5zu %-44s %-18s %-22s %10.3f %7.2f %7.2f %9.2f\n", i, p.name.c_str(), p.op.c_str(),
-                  p.output_shape.c_str(), node_ms[i], pct, total > 0 ? 100 * cum / total : 0, gfs);
+      std::printf("%-5zu %-44s %-18s %-22s %10.3f %7.2f %7.2f %9.2f\n", i, p.name.c_str(),
+                  p.op.c_str(), p.output_shape.c_str(), node_ms[i], pct,
+                  total > 0 ? 100 * cum / total : 0, gfs);
       char line[512];
-      std::snprintf(line, sizeof line, "%zu,%s,%s,\"%s\",%.6f,%.4f,%.4f,%.6f,%.3f,%.0f\n", i, p.name.c_str(), p.op.c_str(),
-                    p.output_shape.c_str(), node_ms[i], pct, total > 0 ? 100 * cum / total : 0, p.flops / 1e9, gfs,
-                    p.bytes);
+      std::snprintf(line, sizeof line, "%zu,%s,%s,\"%s\",%.6f,%.4f,%.4f,%.6f,%.3f,%.0f\n", i,
+                    p.name.c_str(), p.op.c_str(), p.output_shape.c_str(), node_ms[i], pct,
+                    total > 0 ? 100 * cum / total : 0, p.flops / 1e9, gfs, p.bytes);
       csv += line;
-      nodes.push_back({{"index", i}, {"name", p.name}, {"op", p.op}, {"shape", p.output_shape}, {"mean_ms", node_ms[i]},
-                       {"percent", pct}, {"gflops", p.flops / 1e9}, {"bytes", p.bytes}});
+      nodes.push_back({{"index", i},
+                       {"name", p.name},
+                       {"op", p.op},
+                       {"shape", p.output_shape},
+                       {"mean_ms", node_ms[i]},
+                       {"percent", pct},
+                       {"gflops", p.flops / 1e9},
+                       {"bytes", p.bytes}});
       auto& [count, ms, flops] = by_op[p.op];
       count++;
       ms += node_ms[i];
       flops += p.flops;
     }
-    std::printf("\nsummary by op type\n%-18s %6s %10s %7s %9s\n", "op", "count", "total_ms", "%", "GFLOP/s");
-    std::vector<std::pair<std::string, std::tuple<int, double, double>>> ops(by_op.begin(), by_op.end());
-    std::sort(ops.begin(), ops.end(), [](auto& a, auto& b) { return std::get<1>(a.second) > std::get<1>(b.second); });
+    std::printf("\nsummary by op type\n%-18s %6s %10s %7s %9s\n", "op", "count", "total_ms", "%",
+                "GFLOP/s");
+    std::vector<std::pair<std::string, std::tuple<int, double, double>>> ops(by_op.begin(),
+                                                                             by_op.end());
+    std::sort(ops.begin(), ops.end(),
+              [](auto& a, auto& b) { return std::get<1>(a.second) > std::get<1>(b.second); });
     nlohmann::json summary = nlohmann::json::array();
     for (const auto& [op, v] : ops) {
       auto [count, ms, flops] = v;
-      std::printf("%-18s %6d %10.3f %7.2f %9.2f\n", op.c_str(), count, ms, total > 0 ? 100 * ms / total : 0,
-                  ms > 0 ? flops / 1e6 / ms : 0);
+      std::printf("%-18s %6d %10.3f %7.2f %9.2f\n", op.c_str(), count, ms,
+                  total > 0 ? 100 * ms / total : 0, ms > 0 ? flops / 1e6 / ms : 0);
       summary.push_back({{"op", op}, {"count", count}, {"total_ms", ms}, {"gflops", flops / 1e9}});
     }
     std::printf("profiled_total_ms: %.3f\n", total);
@@ -245,9 +264,16 @@ int run_bench(const BenchOptions& o) {
     if (!o.trace.empty()) {
       nlohmann::json events = nlohmann::json::array();
       for (const auto& p : last)
-        events.push_back({{"name", p.name}, {"cat", p.op}, {"ph", "X"}, {"ts", p.start_ms * 1000}, {"dur", p.ms * 1000},
-                          {"pid", 1}, {"tid", 1}, {"args", {{"op", p.op}, {"shape", p.output_shape}, {"flops", p.flops}}}});
-      write_atomic(o.trace, nlohmann::json({{"traceEvents", events}, {"displayTimeUnit", "ms"}}).dump());
+        events.push_back({{"name", p.name},
+                          {"cat", p.op},
+                          {"ph", "X"},
+                          {"ts", p.start_ms * 1000},
+                          {"dur", p.ms * 1000},
+                          {"pid", 1},
+                          {"tid", 1},
+                          {"args", {{"op", p.op}, {"shape", p.output_shape}, {"flops", p.flops}}}});
+      write_atomic(o.trace,
+                   nlohmann::json({{"traceEvents", events}, {"displayTimeUnit", "ms"}}).dump());
     }
   } else if (!o.csv.empty() || !o.trace.empty()) {
     throw mopt::Error("--csv and --trace need --per-op");
@@ -257,23 +283,31 @@ int run_bench(const BenchOptions& o) {
 }
 
 std::function<int()> setup(CLI::App& app) {
-  auto* cmd = app.add_subcommand("bench", "Benchmark a graph end to end, and op by op with --per-op");
+  auto* cmd =
+      app.add_subcommand("bench", "Benchmark a graph end to end, and op by op with --per-op");
   auto o = std::make_shared<BenchOptions>();
   cmd->add_option("model", o->model, "the .mopt graph file")->required();
   cmd->add_option("--threads", o->threads, "threads per run (0 = all cores)");
   cmd->add_option("--warmup", o->warmup_runs, "warm-up runs (at least)")->capture_default_str();
-  cmd->add_option("--warmup-min-secs", o->warmup_min_secs, "warm up for at least this long")->capture_default_str();
-  cmd->add_option("--runs", o->runs, "timed runs (at least; see --min-secs and --max-secs)")->capture_default_str();
-  cmd->add_option("--min-secs", o->min_secs, "keep running until this many seconds have passed")->capture_default_str();
-  cmd->add_option("--max-secs", o->max_secs, "stop after this many seconds even if --runs is not reached (0 = no cap)")
+  cmd->add_option("--warmup-min-secs", o->warmup_min_secs, "warm up for at least this long")
+      ->capture_default_str();
+  cmd->add_option("--runs", o->runs, "timed runs (at least; see --min-secs and --max-secs)")
+      ->capture_default_str();
+  cmd->add_option("--min-secs", o->min_secs, "keep running until this many seconds have passed")
+      ->capture_default_str();
+  cmd->add_option("--max-secs", o->max_secs,
+                  "stop after this many seconds even if --runs is not reached (0 = no cap)")
       ->capture_default_str();
   cmd->add_option("--seed", o->seed, "seed of the random inputs")->capture_default_str();
-  cmd->add_option("--input", o->inputs, "NAME=FILE.npy (or FILE.npy for a single-input graph) instead of random data");
+  cmd->add_option("--input", o->inputs,
+                  "NAME=FILE.npy (or FILE.npy for a single-input graph) instead of random data");
   cmd->add_flag("--per-op", o->per_op, "run a separate profiled pass and print per-node timings");
-  cmd->add_option("--per-op-runs", o->per_op_runs, "profiled runs to average")->capture_default_str();
+  cmd->add_option("--per-op-runs", o->per_op_runs, "profiled runs to average")
+      ->capture_default_str();
   cmd->add_option("--csv", o->csv, "write the per-op table as CSV");
   cmd->add_option("--json", o->json, "write every number as JSON");
-  cmd->add_option("--trace", o->trace, "write a Chrome-trace JSON of one profiled run (opens in Perfetto)");
+  cmd->add_option("--trace", o->trace,
+                  "write a Chrome-trace JSON of one profiled run (opens in Perfetto)");
   cmd->add_option("--isa", o->isa, "cap the kernel ISA: scalar, avx2 or avx512");
   cmd->add_flag("--no-optimize", o->no_optimize, "skip the load-time graph passes");
   cmd->add_flag("--reference", o->reference, "use the reference kernels");

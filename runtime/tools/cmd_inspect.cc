@@ -12,12 +12,17 @@
 
 namespace {
 
-const char* modality_name(mopt::Modality m) { return m == mopt::Modality::Lidar ? "lidar" : "camera"; }
+const char* modality_name(mopt::Modality m) {
+  return m == mopt::Modality::Lidar ? "lidar" : "camera";
+}
 const char* order_name(mopt::ChannelOrder o) {
   switch (o) {
-    case mopt::ChannelOrder::RGB: return "RGB";
-    case mopt::ChannelOrder::BGR: return "BGR";
-    case mopt::ChannelOrder::Lidar5: return "range,x,y,z,remission";
+    case mopt::ChannelOrder::RGB:
+      return "RGB";
+    case mopt::ChannelOrder::BGR:
+      return "BGR";
+    case mopt::ChannelOrder::Lidar5:
+      return "range,x,y,z,remission";
   }
   return "?";
 }
@@ -114,12 +119,9 @@ int print_json(const std::string& path, const mopt::Model& model) {
   j["kernels"] = mopt::kernels::isa_name(st.config.isa);
   j["reference_kernels"] = st.config.reference;
   const auto& w = st.weights;
-  j["weights"] = {{"buffers", w.buffers},
-                  {"verified", w.verified},
-                  {"bytes", w.bytes},
-                  {"skipped", w.skipped},
-                  {"ms", w.ms},
-                  {"checksum", "crc32"}};
+  j["weights"] = {{"buffers", w.buffers}, {"verified", w.verified},
+                  {"bytes", w.bytes},     {"skipped", w.skipped},
+                  {"ms", w.ms},           {"checksum", "crc32"}};
   j["verification"] = "OK";
   j["mopt_version"] = std::string(MOPT_VERSION) + " (git " + MOPT_GIT_REVISION + ")";
   std::printf("%s\n", j.dump(1).c_str());
@@ -127,7 +129,8 @@ int print_json(const std::string& path, const mopt::Model& model) {
 }
 
 std::function<int()> setup(CLI::App& app) {
-  auto* cmd = app.add_subcommand("inspect", "Print a graph's metadata, nodes, totals and verification result");
+  auto* cmd = app.add_subcommand("inspect",
+                                 "Print a graph's metadata, nodes, totals and verification result");
   auto path = std::make_shared<std::string>();
   auto raw = std::make_shared<bool>(false);
   auto no_verify = std::make_shared<bool>(false);
@@ -162,11 +165,13 @@ std::function<int()> setup(CLI::App& app) {
     for (const auto& out : info.outputs)
       std::printf("output: %s %s%s%s\n", out.name.c_str(), mopt::dtype_name(out.dtype),
                   mopt::shape_to_string(out.shape).c_str(),
-                  out.variable_dim >= 0 ? (" (dim " + std::to_string(out.variable_dim) + " variable)").c_str() : "");
+                  out.variable_dim >= 0
+                      ? (" (dim " + std::to_string(out.variable_dim) + " variable)").c_str()
+                      : "");
     for (size_t c = 0; c < info.classes.size(); ++c) {
       const auto& k = info.classes[c];
-      std::printf("class %zu: %s %s rgb=(%d,%d,%d)\n", c, k.name.c_str(), k.is_thing ? "thing" : "stuff", k.r, k.g,
-                  k.b);
+      std::printf("class %zu: %s %s rgb=(%d,%d,%d)\n", c, k.name.c_str(),
+                  k.is_thing ? "thing" : "stuff", k.r, k.g, k.b);
     }
     for (const auto& [key, value] : info.params) {
       if (auto* d = std::get_if<double>(&value))
@@ -176,7 +181,8 @@ std::function<int()> setup(CLI::App& app) {
       else
         std::printf("param %s: %s\n", key.c_str(), std::get<std::string>(value).c_str());
     }
-    std::printf("\n%-5s %-44s %-18s %-22s %12s %12s\n", "#", "node", "op", "output", "params", "MFLOPs");
+    std::printf("\n%-5s %-44s %-18s %-22s %12s %12s\n", "#", "node", "op", "output", "params",
+                "MFLOPs");
     int64_t total_params = 0;
     double total_flops = 0;
     for (size_t i = 0; i < g.nodes.size(); ++i) {
@@ -186,8 +192,9 @@ std::function<int()> setup(CLI::App& app) {
         if (t >= 0 && g.tensors[t].is_constant()) params += g.tensors[t].num_elements();
       const auto& out = g.tensors[n.outputs[0]];
       std::string shape = mopt::shape_to_string(out.shape) + (out.variable_dim >= 0 ? "*" : "");
-      std::printf("%-5zu %-44s %-18s %-22s %12lld %12.2f\n", i, n.name.c_str(), mopt::op_type_name(n.op),
-                  shape.c_str(), static_cast<long long>(params), st.node_flops[i] / 1e6);
+      std::printf("%-5zu %-44s %-18s %-22s %12lld %12.2f\n", i, n.name.c_str(),
+                  mopt::op_type_name(n.op), shape.c_str(), static_cast<long long>(params),
+                  st.node_flops[i] / 1e6);
       total_flops += st.node_flops[i];
     }
     // Parameters are counted once per constant tensor (weights shared between nodes count once).
@@ -204,7 +211,8 @@ std::function<int()> setup(CLI::App& app) {
     std::printf("arena_bytes: %zu\n", model->arena_bytes());
     std::printf("activation_bytes: %zu\n", model->activation_bytes());
     std::printf("in_place_outputs: %d\n", st.plan.in_place);
-    std::printf("kernels: %s%s\n", mopt::kernels::isa_name(st.config.isa), st.config.reference ? " (reference)" : "");
+    std::printf("kernels: %s%s\n", mopt::kernels::isa_name(st.config.isa),
+                st.config.reference ? " (reference)" : "");
     const auto& w = st.weights;
     if (w.skipped)
       std::printf("weights: %lld constant buffers, checksums not verified (--no-verify-weights)\n",

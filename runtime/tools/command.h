@@ -1,4 +1,5 @@
-// Sub-commands of the `mopt` program. Each cmd_*.cc file registers itself with MOPT_REGISTER_COMMAND.
+// Sub-commands of the `mopt` program. Each cmd_*.cc file registers itself with
+// MOPT_REGISTER_COMMAND.
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -18,7 +19,9 @@ struct CommandRegistry {
 };
 
 struct CommandRegistrar {
-  explicit CommandRegistrar(CommandSetup setup) { CommandRegistry::all().push_back(std::move(setup)); }
+  explicit CommandRegistrar(CommandSetup setup) {
+    CommandRegistry::all().push_back(std::move(setup));
+  }
 };
 
 }  // namespace mopt::cli

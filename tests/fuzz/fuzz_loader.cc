@@ -1,5 +1,6 @@
-// libFuzzer target: any byte string either loads as a graph or throws mopt::Error. Crashes, hangs, leaks and
-// sanitizer reports are bugs. Built with -DMOPT_FUZZ=ON and clang (scripts/fuzz_loader.sh).
+// libFuzzer target: any byte string either loads as a graph or throws mopt::Error. Crashes, hangs,
+// leaks and sanitizer reports are bugs. Built with -DMOPT_FUZZ=ON and clang
+// (scripts/fuzz_loader.sh).
 #include <cstddef>
 #include <cstdint>
 

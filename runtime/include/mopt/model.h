@@ -29,8 +29,8 @@ struct InputInfo {
   std::string name;
   std::vector<int64_t> shape;  // NHWC, padded size
   ChannelOrder channel_order = ChannelOrder::RGB;
-  std::vector<float> mean, std;  // per channel, on the 0..255 scale for images
-  int image_h = 0, image_w = 0;  // unpadded size the graph was built for
+  std::vector<float> mean, std;    // per channel, on the 0..255 scale for images
+  int image_h = 0, image_w = 0;    // unpadded size the graph was built for
   RangeProjectionInfo projection;  // LiDAR graphs (channel order Lidar5) only
 };
 
@@ -64,9 +64,9 @@ struct ModelInfo {
 };
 
 struct LoadOptions {
-  bool optimize = true;        // run the graph passes (BN folding, activation and residual fusion)
+  bool optimize = true;  // run the graph passes (BN folding, activation and residual fusion)
   bool reference_kernels = false;  // use the plain reference kernels (the test oracle)
-  std::string isa;             // "", "scalar", "avx2", "avx512": cap the kernel ISA ("" = best, or MOPT_ISA)
+  std::string isa;  // "", "scalar", "avx2", "avx512": cap the kernel ISA ("" = best, or MOPT_ISA)
   // Check every constant buffer's CRC-32 (Buffer.crc32) against its bytes; a mismatch is an error
   // naming the tensor. Buffers without a checksum (older files) load unverified either way.
   bool verify_weights = true;
@@ -77,9 +77,10 @@ struct ModelState;
 
 class Model {
  public:
-  // Memory-maps `path`, verifies and validates it, infers shapes, optimises and plans. Throws mopt::Error
-  // naming the file, node and problem.
-  static std::shared_ptr<const Model> load(const std::string& path, const LoadOptions& options = {});
+  // Memory-maps `path`, verifies and validates it, infers shapes, optimises and plans. Throws
+  // mopt::Error naming the file, node and problem.
+  static std::shared_ptr<const Model> load(const std::string& path,
+                                           const LoadOptions& options = {});
   // Same, from bytes in memory (copied). `name` is used in error messages.
   static std::shared_ptr<const Model> load_from_memory(const void* data, size_t size,
                                                        const std::string& name,

@@ -13,8 +13,8 @@ enum class DType : uint8_t { F32 = 0, BF16 = 1, I8 = 2, I32 = 3 };
 size_t dtype_size(DType dtype);
 const char* dtype_name(DType dtype);
 
-// A view of a tensor owned by a Session. shape is the actual shape of the last run (a variable dimension,
-// such as the detection count, holds the count of that run). Activations are NHWC.
+// A view of a tensor owned by a Session. shape is the actual shape of the last run (a variable
+// dimension, such as the detection count, holds the count of that run). Activations are NHWC.
 struct TensorView {
   std::string name;
   DType dtype = DType::F32;

@@ -23,7 +23,8 @@ namespace {
 // The whole B5 graph at 384x1248 needs 1.6e11 (mopt inspect: 157.7 GFLOPs).
 constexpr double kMaxNodeFlops = 1e14;
 
-std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model, std::shared_ptr<format::MappedFile> file,
+std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model,
+                                         std::shared_ptr<format::MappedFile> file,
                                          const std::string& name, const LoadOptions& options,
                                          std::chrono::steady_clock::time_point start);
 
@@ -36,7 +37,8 @@ std::shared_ptr<const Model> Model::load(const std::string& path, const LoadOpti
   return finish_load(std::shared_ptr<Model>(new Model()), std::move(file), path, options, start);
 }
 
-std::shared_ptr<const Model> Model::load_from_memory(const void* data, size_t size, const std::string& name,
+std::shared_ptr<const Model> Model::load_from_memory(const void* data, size_t size,
+                                                     const std::string& name,
                                                      const LoadOptions& options) {
   auto start = std::chrono::steady_clock::now();
   auto file = format::MappedFile::copy_of(data, size);
@@ -45,7 +47,8 @@ std::shared_ptr<const Model> Model::load_from_memory(const void* data, size_t si
 
 namespace {
 
-std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model, std::shared_ptr<format::MappedFile> file,
+std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model,
+                                         std::shared_ptr<format::MappedFile> file,
                                          const std::string& name, const LoadOptions& options,
                                          std::chrono::steady_clock::time_point start) {
   auto& st = const_cast<ModelState&>(model->state());
@@ -85,7 +88,8 @@ std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model, std::shar
     st.scratch_bytes = std::max(st.scratch_bytes, st.kernels.back()->scratch_bytes());
   }
   st.plan = plan_memory(st.graph, in_place);
-  st.load_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  st.load_ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   return model;
 }
 

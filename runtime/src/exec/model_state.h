@@ -1,4 +1,5 @@
-// What a loaded Model holds: the mapped file, the optimised graph, the memory plan and one kernel per node.
+// What a loaded Model holds: the mapped file, the optimised graph, the memory plan and one kernel
+// per node.
 #pragma once
 
 #include <memory>

@@ -1,6 +1,6 @@
-// The memory plan: one arena for all activations. Lifetimes come from the node order; buffers are placed
-// greedily, largest first, at the lowest offset free for their whole lifetime; elementwise ops write in place
-// when their input dies at that node.
+// The memory plan: one arena for all activations. Lifetimes come from the node order; buffers are
+// placed greedily, largest first, at the lowest offset free for their whole lifetime; elementwise
+// ops write in place when their input dies at that node.
 #pragma once
 
 #include <cstddef>

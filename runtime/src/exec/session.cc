@@ -45,7 +45,8 @@ struct Session::Impl {
 
   int tensor_index(const std::string& name, const char* what) const {
     int t = state->graph.find_tensor(name);
-    if (t < 0) throw Error(state->graph.info.path + ": no " + std::string(what) + " named '" + name + "'");
+    if (t < 0)
+      throw Error(state->graph.info.path + ": no " + std::string(what) + " named '" + name + "'");
     return t;
   }
 };
@@ -111,8 +112,9 @@ void Session::set_input(const std::string& name, const float* data, size_t count
   int t = impl_->tensor_index(name, "input");
   size_t want = static_cast<size_t>(impl_->state->graph.tensors[t].num_elements());
   if (count != want)
-    throw Error(impl_->state->graph.info.path + ": input '" + name + "' takes " + std::to_string(want) +
-                " values " + shape_to_string(impl_->state->graph.tensors[t].shape) + ", got " +
+    throw Error(impl_->state->graph.info.path + ": input '" + name + "' takes " +
+                std::to_string(want) + " values " +
+                shape_to_string(impl_->state->graph.tensors[t].shape) + ", got " +
                 std::to_string(count));
   std::memcpy(dst, data, count * sizeof(float));
 }

@@ -1,5 +1,6 @@
-// Reading and writing .mopt files (graphs/README.md). Reading verifies the FlatBuffers structure and converts it
-// to the in-memory Graph, checking indices, dtypes, dimensions and buffer sizes; graph/validate.h checks the rest.
+// Reading and writing .mopt files (graphs/README.md). Reading verifies the FlatBuffers structure
+// and converts it to the in-memory Graph, checking indices, dtypes, dimensions and buffer sizes;
+// graph/validate.h checks the rest.
 #pragma once
 
 #include <cstddef>
@@ -15,7 +16,8 @@ namespace mopt::format {
 // Version 2 added GraphInput.projection; version 1 files still load.
 constexpr uint32_t kFormatVersion = 2;
 constexpr uint32_t kOldestFormatVersion = 1;
-// Dimensions and element counts above these are rejected as corrupt (and can't overflow size_t products).
+// Dimensions and element counts above these are rejected as corrupt (and can't overflow size_t
+// products).
 constexpr int64_t kMaxDim = int64_t{1} << 31;
 constexpr int64_t kMaxElements = int64_t{1} << 36;
 constexpr int kMaxRank = 8;

@@ -1,5 +1,5 @@
-// Minimal .npy (NumPy format 1.0/2.0) reading and writing for float32 and int32 little-endian C-order arrays:
-// golden fixtures and bench inputs.
+// Minimal .npy (NumPy format 1.0/2.0) reading and writing for float32 and int32 little-endian
+// C-order arrays: golden fixtures and bench inputs.
 #pragma once
 
 #include <cstdint>

@@ -7,12 +7,27 @@
 namespace mopt {
 
 namespace {
-constexpr const char* kOpNames[] = {
-    "Conv2d",      "ConvTranspose2d", "BatchNorm",       "Relu",       "LeakyRelu",
-    "Sigmoid",     "Add",             "Concat",          "ResizeNearest",
-    "ResizeBilinear", "MaxPool2d",    "Linear",          "Softmax",    "ArgMax",
-    "Slice",       "AnchorProposals", "MultiLevelRoIAlign", "DetectionOutput", "MaskSelect",
-    "MaskPool",    "ClassSlice"};
+constexpr const char* kOpNames[] = {"Conv2d",
+                                    "ConvTranspose2d",
+                                    "BatchNorm",
+                                    "Relu",
+                                    "LeakyRelu",
+                                    "Sigmoid",
+                                    "Add",
+                                    "Concat",
+                                    "ResizeNearest",
+                                    "ResizeBilinear",
+                                    "MaxPool2d",
+                                    "Linear",
+                                    "Softmax",
+                                    "ArgMax",
+                                    "Slice",
+                                    "AnchorProposals",
+                                    "MultiLevelRoIAlign",
+                                    "DetectionOutput",
+                                    "MaskSelect",
+                                    "MaskPool",
+                                    "ClassSlice"};
 static_assert(sizeof(kOpNames) / sizeof(kOpNames[0]) == static_cast<size_t>(OpType::Count));
 }  // namespace
 
@@ -23,20 +38,28 @@ const char* op_type_name(OpType type) {
 
 size_t dtype_size(DType dtype) {
   switch (dtype) {
-    case DType::F32: return 4;
-    case DType::BF16: return 2;
-    case DType::I8: return 1;
-    case DType::I32: return 4;
+    case DType::F32:
+      return 4;
+    case DType::BF16:
+      return 2;
+    case DType::I8:
+      return 1;
+    case DType::I32:
+      return 4;
   }
   return 0;
 }
 
 const char* dtype_name(DType dtype) {
   switch (dtype) {
-    case DType::F32: return "f32";
-    case DType::BF16: return "bf16";
-    case DType::I8: return "i8";
-    case DType::I32: return "i32";
+    case DType::F32:
+      return "f32";
+    case DType::BF16:
+      return "bf16";
+    case DType::I8:
+      return "i8";
+    case DType::I32:
+      return "i32";
   }
   return "unknown";
 }
@@ -56,9 +79,12 @@ int64_t TensorInfo::num_elements() const {
   return n;
 }
 
-size_t TensorInfo::num_bytes() const { return static_cast<size_t>(num_elements()) * dtype_size(dtype); }
+size_t TensorInfo::num_bytes() const {
+  return static_cast<size_t>(num_elements()) * dtype_size(dtype);
+}
 
-int Graph::add_constant(const std::string& name, std::vector<int64_t> shape, std::vector<float> values) {
+int Graph::add_constant(const std::string& name, std::vector<int64_t> shape,
+                        std::vector<float> values) {
   TensorInfo t;
   t.name = name;
   t.dtype = DType::F32;

@@ -1,5 +1,5 @@
-// The in-memory graph (IR): tensors, nodes in execution order, and metadata. Built from a verified file by
-// format/loader, checked by graph/validate, rewritten by the passes in graph/passes/.
+// The in-memory graph (IR): tensors, nodes in execution order, and metadata. Built from a verified
+// file by format/loader, checked by graph/validate, rewritten by the passes in graph/passes/.
 #pragma once
 
 #include <cstdint>
@@ -18,7 +18,8 @@ struct TensorInfo {
   DType dtype = DType::F32;
   std::vector<int64_t> shape;  // maximum shape for a variable dimension
   int variable_dim = -1;
-  // Constant data: points into the mapped file or into `owned` (after a pass rewrote it). nullptr for activations.
+  // Constant data: points into the mapped file or into `owned` (after a pass rewrote it). nullptr
+  // for activations.
   const void* data = nullptr;
   std::shared_ptr<std::vector<float>> owned;
 
@@ -32,7 +33,7 @@ struct Node {
   std::string name;
   OpType op = OpType::Relu;
   Attributes attrs;
-  std::vector<int> inputs;   // tensor indices; -1 = an absent optional input
+  std::vector<int> inputs;  // tensor indices; -1 = an absent optional input
   std::vector<int> outputs;
 };
 

@@ -10,7 +10,9 @@ namespace mopt {
 
 namespace {
 
-std::string prefix(const Graph& g) { return g.info.path.empty() ? std::string("graph") : g.info.path; }
+std::string prefix(const Graph& g) {
+  return g.info.path.empty() ? std::string("graph") : g.info.path;
+}
 
 void topological_sort(Graph& graph) {
   const size_t num_nodes = graph.nodes.size();
@@ -19,8 +21,8 @@ void topological_sort(Graph& graph) {
     for (int o : graph.nodes[i].outputs) {
       const auto& t = graph.tensors[o];
       if (t.is_constant())
-        throw Error(prefix(graph) + ": " + graph.describe(graph.nodes[i]) + ": writes constant tensor '" +
-                    t.name + "'");
+        throw Error(prefix(graph) + ": " + graph.describe(graph.nodes[i]) +
+                    ": writes constant tensor '" + t.name + "'");
       if (producer[o] >= 0)
         throw Error(prefix(graph) + ": " + graph.describe(graph.nodes[i]) + ": tensor '" + t.name +
                     "' is already produced by node '" + graph.nodes[producer[o]].name + "'");
@@ -30,8 +32,8 @@ void topological_sort(Graph& graph) {
   std::vector<bool> is_input(graph.tensors.size(), false);
   for (int t : graph.input_tensors) {
     if (producer[t] >= 0)
-      throw Error(prefix(graph) + ": graph input '" + graph.tensors[t].name + "' is produced by node '" +
-                  graph.nodes[producer[t]].name + "'");
+      throw Error(prefix(graph) + ": graph input '" + graph.tensors[t].name +
+                  "' is produced by node '" + graph.nodes[producer[t]].name + "'");
     if (graph.tensors[t].is_constant())
       throw Error(prefix(graph) + ": graph input '" + graph.tensors[t].name + "' is a constant");
     is_input[t] = true;
@@ -52,7 +54,8 @@ void topological_sort(Graph& graph) {
       }
     }
   }
-  // Kahn's algorithm; a min-heap on the file order keeps the order stable when the file is already sorted.
+  // Kahn's algorithm; a min-heap on the file order keeps the order stable when the file is already
+  // sorted.
   std::priority_queue<int, std::vector<int>, std::greater<int>> ready;
   for (size_t i = 0; i < num_nodes; ++i)
     if (pending[i] == 0) ready.push(static_cast<int>(i));
@@ -67,7 +70,8 @@ void topological_sort(Graph& graph) {
   if (order.size() != num_nodes) {
     for (size_t i = 0; i < num_nodes; ++i)
       if (pending[i] > 0)
-        throw Error(prefix(graph) + ": the graph has a cycle through " + graph.describe(graph.nodes[i]));
+        throw Error(prefix(graph) + ": the graph has a cycle through " +
+                    graph.describe(graph.nodes[i]));
   }
   std::vector<Node> sorted;
   sorted.reserve(num_nodes);
@@ -76,7 +80,8 @@ void topological_sort(Graph& graph) {
 
   for (int o : graph.output_tensors) {
     if (producer[o] < 0 && !is_input[o])
-      throw Error(prefix(graph) + ": graph output '" + graph.tensors[o].name + "' is not produced by any node");
+      throw Error(prefix(graph) + ": graph output '" + graph.tensors[o].name +
+                  "' is not produced by any node");
   }
 }
 
@@ -106,15 +111,20 @@ void check_shapes(const Graph& graph) {
       throw Error(where + ": " + e.what());
     }
     if (outs.size() != n.outputs.size())
-      throw Error(where + ": has " + std::to_string(n.outputs.size()) + " outputs, the op produces " +
-                  std::to_string(outs.size()));
+      throw Error(where + ": has " + std::to_string(n.outputs.size()) +
+                  " outputs, the op produces " + std::to_string(outs.size()));
     for (size_t k = 0; k < outs.size(); ++k) {
       const auto& t = graph.tensors[n.outputs[k]];
-      if (t.shape != outs[k].shape || t.dtype != outs[k].dtype || t.variable_dim != outs[k].variable_dim)
-        throw Error(where + ": output '" + t.name + "' is declared " + dtype_name(t.dtype) +
-                    shape_to_string(t.shape) + (t.variable_dim >= 0 ? " (variable dim " + std::to_string(t.variable_dim) + ")" : "") +
-                    " but the op produces " + dtype_name(outs[k].dtype) + shape_to_string(outs[k].shape) +
-                    (outs[k].variable_dim >= 0 ? " (variable dim " + std::to_string(outs[k].variable_dim) + ")" : ""));
+      if (t.shape != outs[k].shape || t.dtype != outs[k].dtype ||
+          t.variable_dim != outs[k].variable_dim)
+        throw Error(
+            where + ": output '" + t.name + "' is declared " + dtype_name(t.dtype) +
+            shape_to_string(t.shape) +
+            (t.variable_dim >= 0 ? " (variable dim " + std::to_string(t.variable_dim) + ")" : "") +
+            " but the op produces " + dtype_name(outs[k].dtype) + shape_to_string(outs[k].shape) +
+            (outs[k].variable_dim >= 0
+                 ? " (variable dim " + std::to_string(outs[k].variable_dim) + ")"
+                 : ""));
     }
   }
 }
@@ -132,17 +142,21 @@ void validate_graph(Graph& graph) {
   }
   for (size_t i = 0; i < graph.input_tensors.size(); ++i) {
     const auto& t = graph.tensors[graph.input_tensors[i]];
-    if (t.dtype != DType::F32) throw Error(prefix(graph) + ": graph input '" + t.name + "' must be f32");
+    if (t.dtype != DType::F32)
+      throw Error(prefix(graph) + ": graph input '" + t.name + "' must be f32");
     if (t.variable_dim >= 0)
-      throw Error(prefix(graph) + ": graph input '" + t.name + "' cannot have a variable dimension");
+      throw Error(prefix(graph) + ": graph input '" + t.name +
+                  "' cannot have a variable dimension");
     auto& in = graph.info.inputs[i];
     size_t channels = t.shape.empty() ? 0 : static_cast<size_t>(t.shape.back());
     if (!in.mean.empty() && in.mean.size() != channels)
-      throw Error(prefix(graph) + ": graph input '" + t.name + "': " + std::to_string(in.mean.size()) +
-                  " mean values for " + std::to_string(channels) + " channels");
+      throw Error(prefix(graph) + ": graph input '" + t.name +
+                  "': " + std::to_string(in.mean.size()) + " mean values for " +
+                  std::to_string(channels) + " channels");
     if (!in.std.empty() && in.std.size() != channels)
-      throw Error(prefix(graph) + ": graph input '" + t.name + "': " + std::to_string(in.std.size()) +
-                  " std values for " + std::to_string(channels) + " channels");
+      throw Error(prefix(graph) + ": graph input '" + t.name +
+                  "': " + std::to_string(in.std.size()) + " std values for " +
+                  std::to_string(channels) + " channels");
     for (float s : in.std)
       if (!(s > 0)) throw Error(prefix(graph) + ": graph input '" + t.name + "': std must be > 0");
   }

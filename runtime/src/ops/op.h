@@ -19,7 +19,8 @@ struct TensorDesc {
   int variable_dim = -1;
 };
 
-// A tensor during run(): data in the arena (activations) or in the model (constants), and its actual shape.
+// A tensor during run(): data in the arena (activations) or in the model (constants), and its
+// actual shape.
 struct TensorData {
   void* data = nullptr;
   DType dtype = DType::F32;
@@ -48,8 +49,9 @@ struct RunContext {
 class OpKernel {
  public:
   virtual ~OpKernel() = default;
-  // inputs[i] is nullptr for an absent optional input. Must set the actual shape of outputs with a variable
-  // dimension (the session pre-fills outputs with the shape implied by the inputs' actual leading dims).
+  // inputs[i] is nullptr for an absent optional input. Must set the actual shape of outputs with a
+  // variable dimension (the session pre-fills outputs with the shape implied by the inputs' actual
+  // leading dims).
   virtual void run(const RunContext& ctx, const std::vector<const TensorData*>& inputs,
                    const std::vector<TensorData*>& outputs) const = 0;
   // Scratch memory needed by run(), planned once per session.
@@ -58,14 +60,15 @@ class OpKernel {
 
 struct OpDef {
   OpType type;
-  // Validates the node's attributes against its input descs and returns the output descs. Throws mopt::Error
-  // with a message that describes the problem (the caller prefixes the file and node).
+  // Validates the node's attributes against its input descs and returns the output descs. Throws
+  // mopt::Error with a message that describes the problem (the caller prefixes the file and node).
   std::vector<TensorDesc> (*infer)(const Node& node, const Graph& graph,
                                    const std::vector<const TensorDesc*>& inputs);
   // Multiply-adds count as 2 FLOPs. Uses the maximum shapes.
   double (*flops)(const Node& node, const Graph& graph);
   // Creates the kernel (packs weights once). Constant inputs can be read from graph.tensors.
-  std::unique_ptr<OpKernel> (*create)(const Node& node, const Graph& graph, const KernelConfig& config);
+  std::unique_ptr<OpKernel> (*create)(const Node& node, const Graph& graph,
+                                      const KernelConfig& config);
   // Index of the input whose buffer the output may reuse (elementwise ops), or -1.
   int inplace_input;
 };

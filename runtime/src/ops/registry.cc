@@ -30,7 +30,8 @@ void OpTable::add(const OpDef& def) { defs[static_cast<size_t>(def.type)] = &def
 
 const OpDef& op_def(OpType type) {
   const OpDef* def = table().defs.at(static_cast<size_t>(type));
-  if (def == nullptr) throw Error(std::string("op type ") + op_type_name(type) + " has no implementation");
+  if (def == nullptr)
+    throw Error(std::string("op type ") + op_type_name(type) + " has no implementation");
   return *def;
 }
 

@@ -1,5 +1,5 @@
-// Input checks shared by the ops with constant weights (Conv2d, ConvTranspose2d, Linear): x, weight, optional
-// bias and (Conv2d only) residual.
+// Input checks shared by the ops with constant weights (Conv2d, ConvTranspose2d, Linear): x,
+// weight, optional bias and (Conv2d only) residual.
 #pragma once
 
 #include <string>
@@ -10,7 +10,8 @@
 
 namespace mopt::weighted_inputs {
 
-// 2..max_inputs inputs named by `names`, x and weight present, all f32, weight constant, x variable only in dim 0.
+// 2..max_inputs inputs named by `names`, x and weight present, all f32, weight constant, x variable
+// only in dim 0.
 inline void check(const Node& node, const Graph& graph, const std::vector<const TensorDesc*>& in,
                   size_t max_inputs, const char* names) {
   if (in.size() < 2 || in.size() > max_inputs)
@@ -26,8 +27,8 @@ inline void check(const Node& node, const Graph& graph, const std::vector<const 
 }
 
 // The optional bias (input 2) is a constant of shape [channels].
-inline void check_bias(const Node& node, const Graph& graph, const std::vector<const TensorDesc*>& in,
-                       int64_t channels) {
+inline void check_bias(const Node& node, const Graph& graph,
+                       const std::vector<const TensorDesc*>& in, int64_t channels) {
   if (in.size() <= 2 || !in[2]) return;
   if (in[2]->shape != std::vector<int64_t>{channels})
     throw Error("bias must have shape [" + std::to_string(channels) + "], got " +

@@ -21,9 +21,11 @@ int fold_batch_norm(Graph& graph) {
     const auto& ba = std::get<BatchNormAttrs>(bn.attrs);
     const TensorInfo& w = graph.tensors[conv.inputs[1]];
     bool constant_params = w.is_constant() && w.dtype == DType::F32;
-    for (size_t k = 1; k < 5; ++k) constant_params = constant_params && graph.tensors[bn.inputs[k]].is_constant();
+    for (size_t k = 1; k < 5; ++k)
+      constant_params = constant_params && graph.tensors[bn.inputs[k]].is_constant();
     const int bias_index = conv.inputs.size() > 2 ? conv.inputs[2] : -1;
-    if (bias_index >= 0) constant_params = constant_params && graph.tensors[bias_index].is_constant();
+    if (bias_index >= 0)
+      constant_params = constant_params && graph.tensors[bias_index].is_constant();
     if (!constant_params) continue;
 
     const int64_t cout = w.shape[0];
@@ -36,8 +38,10 @@ int fold_batch_norm(Graph& graph) {
     std::vector<float> weights(w.f32(), w.f32() + w.num_elements());
     std::vector<float> bias(cout);
     for (int64_t c = 0; c < cout; ++c) {
-      // The same float arithmetic as the BatchNorm kernels, so folding changes results only by rounding.
-      const float g = ba.mode == BatchNormMode::InPlaceABN ? std::fabs(gamma[c]) + ba.epsilon : gamma[c];
+      // The same float arithmetic as the BatchNorm kernels, so folding changes results only by
+      // rounding.
+      const float g =
+          ba.mode == BatchNormMode::InPlaceABN ? std::fabs(gamma[c]) + ba.epsilon : gamma[c];
       const float scale = g / std::sqrt(var[c] + ba.epsilon);
       const float shift = beta[c] - mean[c] * scale;
       for (int64_t k = 0; k < per_out; ++k) weights[c * per_out + k] *= scale;
@@ -47,7 +51,8 @@ int fold_batch_norm(Graph& graph) {
     std::vector<int64_t> wshape = w.shape;
     int new_w = graph.add_constant(base + ".folded_weight", wshape, std::move(weights));
     int new_b = graph.add_constant(base + ".folded_bias", {cout}, std::move(bias));
-    Node& conv_ref = graph.nodes[i];  // add_constant does not touch nodes, but keep the reference fresh
+    Node& conv_ref =
+        graph.nodes[i];  // add_constant does not touch nodes, but keep the reference fresh
     conv_ref.inputs.resize(3);
     conv_ref.inputs[1] = new_w;
     conv_ref.inputs[2] = new_b;

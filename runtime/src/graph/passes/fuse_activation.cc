@@ -9,21 +9,34 @@ FusedActivation* activation_slot(Node& node) {
   switch (node.op) {
     case OpType::Conv2d:
       // With a residual the activation sits before the add; a later activation can't join it.
-      return node.inputs.size() > 3 && node.inputs[3] >= 0 ? nullptr : &std::get<Conv2dAttrs>(node.attrs).act;
-    case OpType::ConvTranspose2d: return &std::get<ConvTranspose2dAttrs>(node.attrs).act;
-    case OpType::Linear: return &std::get<LinearAttrs>(node.attrs).act;
-    case OpType::Add: return &std::get<AddAttrs>(node.attrs).act;
-    case OpType::BatchNorm: return &std::get<BatchNormAttrs>(node.attrs).act;
-    default: return nullptr;
+      return node.inputs.size() > 3 && node.inputs[3] >= 0 ? nullptr
+                                                           : &std::get<Conv2dAttrs>(node.attrs).act;
+    case OpType::ConvTranspose2d:
+      return &std::get<ConvTranspose2dAttrs>(node.attrs).act;
+    case OpType::Linear:
+      return &std::get<LinearAttrs>(node.attrs).act;
+    case OpType::Add:
+      return &std::get<AddAttrs>(node.attrs).act;
+    case OpType::BatchNorm:
+      return &std::get<BatchNormAttrs>(node.attrs).act;
+    default:
+      return nullptr;
   }
 }
 
 bool as_activation(const Node& node, FusedActivation& out) {
   switch (node.op) {
-    case OpType::Relu: out = {Activation::Relu, 0.f}; return true;
-    case OpType::LeakyRelu: out = {Activation::LeakyRelu, std::get<LeakyReluAttrs>(node.attrs).slope}; return true;
-    case OpType::Sigmoid: out = {Activation::Sigmoid, 0.f}; return true;
-    default: return false;
+    case OpType::Relu:
+      out = {Activation::Relu, 0.f};
+      return true;
+    case OpType::LeakyRelu:
+      out = {Activation::LeakyRelu, std::get<LeakyReluAttrs>(node.attrs).slope};
+      return true;
+    case OpType::Sigmoid:
+      out = {Activation::Sigmoid, 0.f};
+      return true;
+    default:
+      return false;
   }
 }
 

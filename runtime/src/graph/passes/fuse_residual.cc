@@ -11,7 +11,8 @@ int fuse_residual(Graph& graph) {
   int rewrites = 0;
   for (size_t a = 0; a < graph.nodes.size(); ++a) {
     Node& add = graph.nodes[a];
-    if (add.op != OpType::Add || std::get<AddAttrs>(add.attrs).act.kind != Activation::None) continue;
+    if (add.op != OpType::Add || std::get<AddAttrs>(add.attrs).act.kind != Activation::None)
+      continue;
     for (int side = 0; side < 2; ++side) {
       const int summand = add.inputs[side];
       const int other = add.inputs[1 - side];

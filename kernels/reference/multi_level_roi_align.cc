@@ -1,4 +1,4 @@
-#include "kernels/reference/roi_align.h"
+#include "kernels/reference/multi_level_roi_align.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,6 +1,6 @@
-#include "kernels/cpu/roi_align.h"
+#include "kernels/cpu/multi_level_roi_align.h"
 
-#include "kernels/cpu/roi_align_impl.h"
+#include "kernels/cpu/multi_level_roi_align_impl.h"
 
 namespace mopt::kernels::cpu {
 

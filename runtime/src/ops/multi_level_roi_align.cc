@@ -1,12 +1,12 @@
 // MultiLevelRoIAlign: FPN level assignment per box, then RoIAlign on that level (NHWC features).
-#include "kernels/cpu/roi_align.h"
+#include "kernels/cpu/multi_level_roi_align.h"
 
 #include <cmath>
 #include <cstdio>
 #include <memory>
 #include <string>
 
-#include "kernels/reference/roi_align.h"
+#include "kernels/reference/multi_level_roi_align.h"
 #include "mopt/error.h"
 #include "ops/op_table.h"
 
@@ -128,6 +128,6 @@ const OpDef kRoIAlign{OpType::MultiLevelRoIAlign, infer_roi_align, flops_roi_ali
 
 }  // namespace
 
-void register_ops_roi_align(OpTable& table) { table.add(kRoIAlign); }
+void register_ops_multi_level_roi_align(OpTable& table) { table.add(kRoIAlign); }
 
 }  // namespace mopt

@@ -1,6 +1,6 @@
 // AVX2+FMA build of the RoIAlign row (compiled with -mavx2 -mfma).
-#include "kernels/cpu/roi_align.h"
-#include "kernels/cpu/roi_align_impl.h"
+#include "kernels/cpu/multi_level_roi_align.h"
+#include "kernels/cpu/multi_level_roi_align_impl.h"
 
 namespace mopt::kernels::cpu {
 

@@ -1,11 +1,11 @@
-// The body of one RoIAlign output row, included once per ISA translation unit (roi_align.cc,
-// roi_align_avx2.cc, roi_align_avx512.cc) inside an anonymous namespace, so nothing compiled with
-// AVX flags is shared with baseline code.
+// The body of one RoIAlign output row, included once per ISA translation unit
+// (multi_level_roi_align.cc, multi_level_roi_align_avx2.cc, multi_level_roi_align_avx512.cc) inside
+// an anonymous namespace, so nothing compiled with AVX flags is shared with baseline code.
 #pragma once
 
 #include <cstdint>
 
-#include "kernels/reference/roi_align.h"
+#include "kernels/reference/multi_level_roi_align.h"
 
 namespace {
 

@@ -5,9 +5,9 @@
 
 #include <cstdint>
 
-#include "graph/attributes.h"
 #include "kernels/isa.h"
-#include "kernels/reference/roi_align.h"
+#include "kernels/op_params.h"
+#include "kernels/reference/multi_level_roi_align.h"
 
 namespace mopt::kernels::cpu {
 
@@ -16,7 +16,8 @@ void multi_level_roi_align(Isa isa, const MultiLevelRoIAlignAttrs& attrs,
                            const reference::RoIFeatureLevel* levels, int num_levels, int channels,
                            const float* boxes, int64_t num_boxes, float* output, int num_threads);
 
-// One output row (ph) of one RoI: OW bins of C channels. Defined once per ISA (roi_align_impl.h).
+// One output row (ph) of one RoI: OW bins of C channels. Defined once per ISA
+// (multi_level_roi_align_impl.h).
 using RoIRowFn = void (*)(const reference::RoIFeatureLevel& f, int channels,
                           const reference::RoIGeometry& g, int ph, int out_w, float* out);
 void roi_align_row_scalar(const reference::RoIFeatureLevel& f, int channels,
