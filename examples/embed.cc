@@ -12,7 +12,7 @@ int main(int argc, char** argv) {
   }
   try {
     mopt::PipelineOptions options;
-    options.size_policy = mopt::SizePolicy::Resize;  // any image size
+    options.size_policy = mopt::SizePolicy::Letterbox;  // any image size, aspect kept
     mopt::Pipeline pipeline(mopt::Model::load(argv[1]), options);
     for (int i = 2; i < argc; ++i) {
       const cv::Mat bgr = cv::imread(argv[i]);

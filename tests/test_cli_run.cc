@@ -10,12 +10,14 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
+#include <set>
 #include <sstream>
 
 #include "command_util.h"
-#include "exported_graphs.h"
 #include "eval/readers.h"
+#include "exported_graphs.h"
 #include "graph_builder.h"
+#include "io/frame_source.h"
 #include "mopt/pipeline.h"
 
 namespace fs = std::filesystem;
@@ -35,7 +37,6 @@ Result sh(const std::string& cmd) {
 }
 
 std::string q(const fs::path& p) { return mopt::test::quote(p); }
-
 
 nlohmann::json read_json(const fs::path& p) {
   std::ifstream in(p);
@@ -64,7 +65,7 @@ TEST_CASE("mopt run on a synthetic scene: files agree with the Pipeline's frames
   // The same frames in memory.
   auto model = Model::load(graph);
   PipelineOptions po;
-  po.size_policy = SizePolicy::Resize;
+  po.size_policy = SizePolicy::Letterbox;  // as mopt run
   Pipeline p(model, po);
   std::vector<std::string> names;
   for (const auto& c : model->info().classes) names.push_back(c.name);
@@ -184,7 +185,7 @@ TEST_CASE("mopt run: errors before any work, and a LiDAR graph on camera images"
   CHECK_THAT(r.out, Catch::Contains("nothing: no such file or folder"));
   CHECK_FALSE(fs::exists(kWork / "err_out"));  // a failed run leaves no empty folder behind
   r = sh(std::string(MOPT_CLI) + " run " + q(tiny_graph()) + " --input " + q(in) + " --output " +
-         q(kWork / "err_out") + " --size-mismatch error");
+         q(kWork / "err_out") + " --resize error");
   if (tiny_graph().find("fixtures") == std::string::npos) {
     CHECK(r.code == 0);  // 128x64 frames fit the 64x128 graph
   } else {
@@ -209,4 +210,107 @@ TEST_CASE("mopt run: errors before any work, and a LiDAR graph on camera images"
          q(kWork / "err_out") + " --overwrite");
   CHECK(r.code == 1);
   CHECK_THAT(r.out, Catch::Contains("LiDAR graph") && Catch::Contains("cannot take"));
+}
+
+TEST_CASE("mopt run: --sequence-per-image starts the tracker again on every image") {
+  const std::string graph = tiny_graph();
+  const fs::path ds = kWork / "spi_ds", in = kWork / "spi_in";
+  fs::remove_all(ds);
+  fs::remove_all(in);
+  fs::create_directories(in);
+  const auto model = Model::load(graph);
+  const std::string size = std::to_string(model->info().inputs[0].image_w) + "x" +
+                           std::to_string(model->info().inputs[0].image_h);
+  // The e2e case's frames (seed 3, PNG), on which the random-weight graph detects things.
+  REQUIRE(sh(std::string(MOPT_CLI) + " synth --out " + q(ds) +
+             " --frames 4 --png --seed 3 --size " + size)
+              .code == 0);
+  // Each synthetic frame twice in a row (f1 = f2, f3 = f4, ...): tracked, a copy keeps the ids of
+  // the photo before it; with --sequence-per-image every photo starts new tracks.
+  int k = 0;
+  for (const auto& f : mopt::io::list_images((ds / "Scene01/clone/frames/rgb/Camera_0").string()))
+    for (int copy = 0; copy < 2; ++copy)
+      fs::copy_file(f, in / ("f" + std::to_string(++k) + fs::path(f).extension().string()));
+  auto ids = [](const fs::path& json) {
+    std::set<int> out;
+    const nlohmann::json j =
+        read_json(json);  // kept: a range-for over a temporary's member dangles
+    for (const auto& s : j["segments"])
+      if (s["is_thing"].get<bool>()) out.insert(s["track_id"].get<int>());
+    return out;
+  };
+  for (bool per_image : {false, true}) {
+    const fs::path out = kWork / (per_image ? "spi_out_per_image" : "spi_out_tracked");
+    fs::remove_all(out);
+    const Result r =
+        sh(std::string(MOPT_CLI) + " run " + q(graph) + " --input " + q(in) + " --output " +
+           q(out) + " --progress none --no-overlay" + (per_image ? " --sequence-per-image" : ""));
+    INFO(r.out);
+    REQUIRE(r.code == 0);
+    int pairs_with_things = 0;
+    for (int i = 1; i < k; i += 2) {
+      const auto a = ids(out / "segments" / ("f" + std::to_string(i) + ".json"));
+      const auto b = ids(out / "segments" / ("f" + std::to_string(i + 1) + ".json"));
+      if (a.empty()) continue;
+      ++pairs_with_things;
+      REQUIRE(b.size() == a.size());
+      if (per_image)
+        CHECK(*b.begin() > *a.rbegin());  // all new tracks
+      else
+        CHECK(b == a);
+    }
+    CHECK(pairs_with_things > 0);
+  }
+}
+
+TEST_CASE("mopt run: a camera index that cannot be opened is a clear error") {
+  const fs::path out = kWork / "camera_out";
+  fs::remove_all(out);
+  const Result r = sh(std::string(MOPT_CLI) + " run " + q(tiny_graph()) + " --input 9 --output " +
+                      q(out) + " --progress none");
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("camera 9: cannot open the camera"));
+  CHECK_FALSE(fs::exists(out));
+}
+
+TEST_CASE("mopt run: a folder of sequences runs each one on its own, and mopt eval scores them") {
+  const std::string graph = tiny_graph();
+  const fs::path ds = kWork / "multi_ds", out = kWork / "multi_out";
+  fs::remove_all(ds);
+  fs::remove_all(out);
+  const auto model = Model::load(graph);
+  const std::string size = std::to_string(model->info().inputs[0].image_w) + "x" +
+                           std::to_string(model->info().inputs[0].image_h);
+  REQUIRE(sh(std::string(MOPT_CLI) + " synth --out " + q(ds) + " --sequences 2 --frames 2 --size " +
+             size)
+              .code == 0);
+  // A Virtual KITTI 2 root: Scene01/clone and Scene02/clone.
+  Result r = sh(std::string(MOPT_CLI) + " run " + q(graph) + " --input " + q(ds) + " --output " +
+                q(out) + " --progress none --no-overlay");
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("holds 2 sequences"));
+  for (const char* seq : {"Scene01/clone", "Scene02/clone"}) {
+    CHECK(fs::exists(out / seq / "000000.png"));
+    CHECK(fs::exists(out / seq / "000001.png"));
+  }
+  // The tracker starts again for the second sequence: its ids are new.
+  int max_first = 0, min_second = 1 << 30;
+  const nlohmann::json first = read_json(out / "Scene01/clone/segments/000001.json");
+  const nlohmann::json second = read_json(out / "Scene02/clone/segments/000000.json");
+  for (const auto& s : first["segments"])
+    if (s["is_thing"].get<bool>()) max_first = std::max(max_first, s["track_id"].get<int>());
+  for (const auto& s : second["segments"])
+    if (s["is_thing"].get<bool>()) min_second = std::min(min_second, s["track_id"].get<int>());
+  if (max_first > 0 && min_second < (1 << 30)) CHECK(min_second > max_first);
+  r = sh(std::string(MOPT_CLI) + " eval --gt " + q(ds) + " --pred " + q(out) +
+         " --quiet --no-per-class --json " + q(kWork / "multi_eval.json"));
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK(read_json(kWork / "multi_eval.json")["sequences"] == 2);
+  // --video takes one sequence.
+  r = sh(std::string(MOPT_CLI) + " run " + q(graph) + " --input " + q(ds) + " --output " +
+         q(kWork / "multi_out2") + " --video " + q(kWork / "multi.avi"));
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("--video writes one sequence"));
 }

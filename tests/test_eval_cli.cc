@@ -215,8 +215,8 @@ TEST_CASE("mopt eval: SemanticKITTI sequences of .label files, format detected")
   // LSTQ: car 1 splits 20 + 10 between ids 7 and 10: (1/30)(20·20/30 + 10·10/30) = 5/9; the
   // truck and car 2 tubes are 1. S_assoc = (5/9 + 1 + 1) / 3 = 23/27; S_cls = 1.
   auto check = [&](const std::string& g, const std::string& p) {
-    const auto r =
-        run("--gt " + g + " --pred " + p + " --lstq-min-points 5 --min-points 0 --json " + json.string());
+    const auto r = run("--gt " + g + " --pred " + p +
+                       " --lstq-min-points 5 --min-points 0 --json " + json.string());
     INFO(r.output);
     REQUIRE(r.code == 0);
     CHECK(r.output.find("--gt-format semantickitti") != std::string::npos);
@@ -237,6 +237,14 @@ TEST_CASE("mopt eval: SemanticKITTI sequences of .label files, format detected")
     CHECK(j["LSTQ"]["S_cls"].get<double>() == Approx(1.0));
     CHECK(j["LSTQ"]["LSTQ"].get<double>() == Approx(std::sqrt(23.0 / 27)));
     CHECK(j["classes"][11]["LSTQ_S_assoc"].get<double>() == Approx((5.0 / 9 + 1) / 2));
+    // HOTA (every IoU 1, DetA 1): car AssA = (2 * 2/3 + 1 * 1/3 + 3 * 1) / 6 = 7/9. IDF1: car
+    // IDTP 2 + 3 of 6 on each side: 5/6; truck 1; the class mean 11/12.
+    CHECK(j["classes"][11]["tracking"]["HOTA"].get<double>() == Approx(std::sqrt(7.0 / 9)));
+    CHECK(j["classes"][11]["tracking"]["IDF1"].get<double>() == Approx(5.0 / 6));
+    CHECK(j["classes"][14]["tracking"]["IDF1"].get<double>() == Approx(1.0));
+    CHECK(j["tracking"]["IDF1"].get<double>() == Approx(11.0 / 12));
+    CHECK(j["tracking"]["num_classes"] == 2);
+    CHECK(r.output.find("IDF1") != std::string::npos);
   };
   check(gt.string(), out.string());                    // sequences/NN
   check((gt / "08").string(), (out / "08").string());  // one sequence
@@ -260,4 +268,74 @@ TEST_CASE("mopt eval: SemanticKITTI sequences of .label files, format detected")
   CHECK(r.code != 0);
   CHECK(r.output.find("no prediction for 1 GT frame(s): '08' frame 1 (") != std::string::npos);
   CHECK(r.output.find("08/labels/000001.label)") != std::string::npos);
+}
+
+namespace {
+
+// The report without "info" (which names the inputs), as text.
+std::string metrics_text(const fs::path& json) {
+  std::ifstream in(json);
+  nlohmann::json j = nlohmann::json::parse(in);
+  j.erase("info");
+  return j.dump();
+}
+
+}  // namespace
+
+TEST_CASE("mopt eval: shards written with --partial merge to the same report, bit for bit") {
+  const fs::path d = fs::path(MOPT_BINARY_DIR) / "test_eval_cli_merge";
+  fs::remove_all(d);
+  const fs::path gt = d / "data/sequences", out = d / "out/sequences";
+  char name[32];
+  // Four sequences of 6 scans with switches, a lost track and a truck that changes id.
+  for (int s = 0; s < 4; ++s) {
+    const std::string seq = "0" + std::to_string(s);
+    for (int t = 0; t < 6; ++t) {
+      std::snprintf(name, sizeof(name), "%06d.label", t);
+      write_label(gt / seq / "labels" / name, scan(1, 1, 2));
+      const uint32_t a = t < 2 + s ? 7 : 10 + s, b = t == 3 ? 0 : 8, c = 9 + (t * s) % 3;
+      write_label(out / seq / "predictions" / name, scan(a, b, c));
+    }
+  }
+  const std::string common = " --min-points 0 --lstq-min-points 5 --vpq-stride 1 --quiet";
+  const std::string io = " --gt " + gt.string() + " --pred " + out.string() + common;
+  auto ok = [](const RunResult& r) {
+    INFO(r.output);
+    REQUIRE(r.code == 0);
+  };
+  ok(run(io + " --json " + (d / "whole.json").string()));
+  ok(run(io + " --sequences 00,01 --partial " + (d / "a.json").string()));
+  ok(run(io + " --sequences 02,03 --partial " + (d / "b.json").string()));
+  for (int s = 0; s < 4; ++s)
+    ok(run(io + " --sequences 0" + std::to_string(s) + " --partial " +
+           (d / ("s" + std::to_string(s) + ".json")).string()));
+  const auto merge2 = run("--merge " + (d / "a.json").string() + " " + (d / "b.json").string() +
+                          " --json " + (d / "m2.json").string());
+  ok(merge2);
+  CHECK(merge2.output.find("HOTA") != std::string::npos);
+  std::string four;
+  for (int s = 0; s < 4; ++s) four += " " + (d / ("s" + std::to_string(s) + ".json")).string();
+  ok(run("--merge" + four + " --json " + (d / "m4.json").string()));
+  const std::string whole = metrics_text(d / "whole.json");
+  CHECK(whole.find("\"sequences\":4") != std::string::npos);
+  CHECK(metrics_text(d / "m2.json") == whole);
+  CHECK(metrics_text(d / "m4.json") == whole);
+
+  // Overlapping shards, other options, a file that is not a partial, and --merge with --gt.
+  auto r = run("--merge " + (d / "a.json").string() + " " + (d / "s1.json").string());
+  CHECK(r.code != 0);
+  CHECK_THAT(r.output, Catch::Contains("s1.json") && Catch::Contains("sequence '01'"));
+  ok(run(io + " --sequences 00 --iou-inclusive --partial " + (d / "incl.json").string()));
+  r = run("--merge " + (d / "s1.json").string() + " " + (d / "incl.json").string());
+  CHECK(r.code != 0);
+  CHECK_THAT(r.output, Catch::Contains("incl.json") && Catch::Contains("other options"));
+  r = run("--merge " + (d / "whole.json").string());
+  CHECK(r.code != 0);
+  CHECK_THAT(r.output,
+             Catch::Contains("whole.json") && Catch::Contains("not a `mopt eval --partial`"));
+  r = run("--merge " + (d / "a.json").string() + " --gt " + gt.string());
+  CHECK(r.code != 0);
+  r = run(io + " --sequences 07");
+  CHECK(r.code != 0);
+  CHECK_THAT(r.output, Catch::Contains("'07' is not a sequence"));
 }

@@ -445,3 +445,170 @@ TEST_CASE("eval: STQ's SQ counts predicted void on labelled pixels as a class wi
   const Results r2 = ev2.finish();
   CHECK(r2.stq_sq == Approx(r2.all.miou));
 }
+
+// HOTA and IDF1 (TrackEval's definitions, docs/eval.md). Every case has one GT car track of 4
+// pixels per frame; the expected numbers are worked out in the comments.
+TEST_CASE("eval: HOTA and IDF1 with one ID switch") {
+  // Predicted id 5 on frames 0-1 and id 7 on frames 2-3, each exactly on the GT: IoU 1.
+  // gt count 4, pred counts 2 and 2; every frame matches, TP 4, FN 0, FP 0 at every alpha: DetA 1.
+  // AssA = (2 * 2/(4+2-2) + 2 * 2/(4+2-2)) / 4 = 0.5, HOTA = sqrt(0.5), LocA 1.
+  // IDF1: the best id pairing shares 2 frames: IDTP 2, IDFN 2, IDFP 2, IDF1 = 2 / 4 = 0.5.
+  Evaluator ev(test_classes(), opts());
+  const auto gt = row({1001, 1001, 1001, 1001, R, R});
+  for (int t = 0; t < 4; ++t) {
+    const int id = t < 2 ? 1005 : 1007;
+    ev.add_frame("s", t, gt, row({id, id, id, id, R, R}));
+  }
+  const Results r = ev.finish();
+  const auto& car = r.classes[1];
+  CHECK(car.tracking.deta == Approx(1.0));
+  CHECK(car.tracking.assa == Approx(0.5));
+  CHECK(car.tracking.hota == Approx(std::sqrt(0.5)));
+  CHECK(car.tracking.loca == Approx(1.0));
+  CHECK(car.hota_stats.idtp == 2);
+  CHECK(car.hota_stats.idfn == 2);
+  CHECK(car.hota_stats.idfp == 2);
+  CHECK(car.tracking.idf1 == Approx(0.5));
+  CHECK(car.tracking.idr == Approx(0.5));
+  CHECK(car.tracking.idp == Approx(0.5));
+  CHECK(r.tracking_classes == 1);  // van has no detection: left out of the class mean
+  CHECK(r.tracking.hota == Approx(std::sqrt(0.5)));
+  CHECK(r.classes[0].tracking.hota == 0);  // stuff: no HOTA
+}
+
+TEST_CASE("eval: HOTA and IDF1 with a fragmented track and an FP on void") {
+  // Id 5 on frames 0, 1 and 3; nothing on frame 2. Frame 0 also has id 9 lying wholly on GT void:
+  // it is left out (not an FP), as TrackEval drops unmatched detections in ignore regions.
+  // gt count 4, pred count 3; TP 3, FN 1: DetA 3/4. AssA = 3 * 3/(4+3-3) / 3 = 0.75. HOTA 0.75.
+  // IDF1: IDTP 3, IDFN 1, IDFP 0: 3 / (3 + 0.5) = 6/7.
+  Evaluator ev(test_classes(), opts());
+  const auto gt = row({1001, 1001, 1001, 1001, V, V});
+  ev.add_frame("s", 0, gt, row({1005, 1005, 1005, 1005, 1009, 1009}));
+  ev.add_frame("s", 1, gt, row({1005, 1005, 1005, 1005, R, R}));
+  ev.add_frame("s", 2, gt, row({R, R, R, R, R, R}));
+  ev.add_frame("s", 3, gt, row({1005, 1005, 1005, 1005, R, R}));
+  const Results r = ev.finish();
+  const auto& car = r.classes[1];
+  CHECK(car.hota_stats.tp[0] == 3);
+  CHECK(car.hota_stats.fn[0] == 1);
+  CHECK(car.hota_stats.fp[0] == 0);
+  CHECK(car.tracking.deta == Approx(0.75));
+  CHECK(car.tracking.assa == Approx(0.75));
+  CHECK(car.tracking.hota == Approx(0.75));
+  CHECK(car.tracking.idf1 == Approx(6.0 / 7.0));
+  CHECK(car.hota_stats.idfp == 0);
+}
+
+TEST_CASE("eval: HOTA counts a match only at the alphas its IoU reaches, LocA averages them") {
+  // One frame: GT car 8 pixels, predicted car on 5 of them: IoU 5/8 = 0.625, matched for alpha
+  // 0.05 .. 0.60 (12 of 19), unmatched (FN + FP) for 0.65 .. 0.95. HOTA, DetA and AssA are 1 at
+  // the 12 and 0 at the 7: 12/19. LocA is 0.625 at the 12 and TrackEval's 1 at TP 0:
+  // (12 * 0.625 + 7) / 19. IDF1 1 (IoU >= 0.5).
+  Evaluator ev(test_classes(), opts());
+  ev.add_frame("s", 0, row({1001, 1001, 1001, 1001, 1001, 1001, 1001, 1001}),
+               row({1003, 1003, 1003, 1003, 1003, R, R, R}));
+  const Results r = ev.finish();
+  const auto& t = r.classes[1].tracking;
+  CHECK(r.classes[1].hota_stats.tp[11] == 1);
+  CHECK(r.classes[1].hota_stats.tp[12] == 0);
+  CHECK(t.hota == Approx(12.0 / 19));
+  CHECK(t.deta == Approx(12.0 / 19));
+  CHECK(t.assa == Approx(12.0 / 19));
+  CHECK(t.loca == Approx((12 * 0.625 + 7) / 19));
+  CHECK(t.idf1 == Approx(1.0));
+}
+
+TEST_CASE("eval: HOTA and IDF1 combine sequences as TrackEval does") {
+  // The two sequences above in one run: TP 4 + 3, FN 0 + 1: DetA 7/8; AssA weighted by TP:
+  // (0.5 * 4 + 0.75 * 3) / 7; HOTA = sqrt(DetA * AssA). IDF1 from the summed counts: IDTP 2 + 3,
+  // IDFN 2 + 1, IDFP 2 + 0: 5 / (5 + 1 + 1.5).
+  Evaluator ev(test_classes(), opts());
+  const auto gt = row({1001, 1001, 1001, 1001, R, R});
+  for (int t = 0; t < 4; ++t) {
+    const int id = t < 2 ? 1005 : 1007;
+    ev.add_frame("a", t, gt, row({id, id, id, id, R, R}));
+  }
+  ev.add_frame("b", 0, gt, row({1005, 1005, 1005, 1005, R, R}));
+  ev.add_frame("b", 1, gt, row({1005, 1005, 1005, 1005, R, R}));
+  ev.add_frame("b", 2, gt, row({R, R, R, R, R, R}));
+  ev.add_frame("b", 3, gt, row({1005, 1005, 1005, 1005, R, R}));
+  const Results r = ev.finish();
+  const auto& t = r.classes[1].tracking;
+  const double assa = (0.5 * 4 + 0.75 * 3) / 7;
+  CHECK(t.deta == Approx(7.0 / 8));
+  CHECK(t.assa == Approx(assa));
+  CHECK(t.hota == Approx(std::sqrt(7.0 / 8 * assa)));
+  CHECK(t.idf1 == Approx(5.0 / 7.5));
+}
+
+TEST_CASE("eval: HOTA with two tracks and one partial match") {
+  // Two GT cars A (pixels 0-3) and B (4-7) over 3 frames, followed by ids 5 and 6; in frame 2 id 5
+  // covers 3 of A's 4 pixels (IoU 3/4). TP 6 up to alpha 0.70, 5 from 0.80 on (A missed in frame 2:
+  // one FN and one FP there). IDF1 1: both IoUs are >= 0.5 in every frame.
+  Evaluator ev(test_classes(), opts());
+  const auto gt = row({1001, 1001, 1001, 1001, 1002, 1002, 1002, 1002});
+  ev.add_frame("s", 0, gt, row({1005, 1005, 1005, 1005, 1006, 1006, 1006, 1006}));
+  ev.add_frame("s", 1, gt, row({1005, 1005, 1005, 1005, 1006, 1006, 1006, 1006}));
+  ev.add_frame("s", 2, gt, row({1005, 1005, 1005, R, 1006, 1006, 1006, 1006}));
+  const Results r = ev.finish();
+  const auto& s = r.classes[1].hota_stats;
+  CHECK(s.tp[0] == 6);
+  CHECK(s.tp[13] == 6);  // alpha 0.70
+  CHECK(s.tp[15] == 5);  // alpha 0.80
+  CHECK(s.fn[15] == 1);
+  CHECK(s.fp[15] == 1);
+  CHECK(r.classes[1].tracking.idf1 == Approx(1.0));
+}
+
+TEST_CASE("eval: --mots-rules kitti keeps a prediction's void pixels in the IoU union") {
+  // Frame 0: GT car on pixels 0-3, pixels 4-5 void; the predicted car covers 0-5. MOPT: IoU
+  // 4 / (6 - 2 + 4 - 4) = 1. KITTI-MOTS (TrackEval): 4 / (4 + 6 - 4) = 2/3.
+  // Frame 1: the prediction covers pixel 3 and the void pixels: IoU 1/6 (KITTI) or 1/4 (MOPT),
+  // unmatched, and 2 of its 3 pixels are void: removed / not an FP under both rules; the GT is FN.
+  // TP 1, FN 1, FP 0: MOTSA 1/2 both; sMOTSA 2/3 / 2 (KITTI) or 1/2 (MOPT); MOTSP 2/3 or 1.
+  const auto gt = row({1001, 1001, 1001, 1001, V, V});
+  const auto p0 = row({1005, 1005, 1005, 1005, 1005, 1005});
+  const auto p1 = row({R, R, R, 1006, 1006, 1006});
+  Options kitti = opts();
+  kitti.mots_rules = MotsRules::kKitti;
+  Evaluator ek(test_classes(), kitti), em(test_classes(), opts());
+  for (Evaluator* ev : {&ek, &em}) {
+    ev->add_frame("s", 0, gt, p0);
+    ev->add_frame("s", 1, gt, p1);
+  }
+  const Results rk = ek.finish(), rm = em.finish();
+  const auto &k = rk.classes[1], &m = rm.classes[1];
+  CHECK(k.mots_stats.tp == 1);
+  CHECK(k.mots_stats.fn == 1);
+  CHECK(k.mots_stats.fp == 0);
+  CHECK(k.motsa == Approx(0.5));
+  CHECK(k.smotsa == Approx(1.0 / 3));
+  CHECK(k.motsp == Approx(2.0 / 3));
+  CHECK(m.motsa == Approx(0.5));
+  CHECK(m.smotsa == Approx(0.5));
+  CHECK(m.motsp == Approx(1.0));
+  // The PQ family keeps MOPT's rules under both.
+  CHECK(k.pq == Approx(m.pq));
+  // HOTA follows the MOTS rules: the frame-0 match holds up to alpha 0.65 with IoU 2/3 (KITTI) and
+  // at every alpha with IoU 1 (MOPT).
+  CHECK(k.hota_stats.tp[12] == 1);
+  CHECK(k.hota_stats.tp[13] == 0);
+  CHECK(m.hota_stats.tp[18] == 1);
+  CHECK(k.hota_stats.fp[0] == 0);
+}
+
+TEST_CASE("eval: --mots-rules kitti counts an ID switch across a gap, as TrackEval's CLEAR") {
+  // GT car over 3 frames, exactly predicted by id 5, missing in frame 1, then id 7: one IDSW.
+  Options kitti = opts();
+  kitti.mots_rules = MotsRules::kKitti;
+  Evaluator ev(test_classes(), kitti);
+  const auto gt = row({1001, 1001, 1001, 1001, R, R});
+  ev.add_frame("s", 0, gt, row({1005, 1005, 1005, 1005, R, R}));
+  ev.add_frame("s", 1, gt, row({R, R, R, R, R, R}));
+  ev.add_frame("s", 2, gt, row({1007, 1007, 1007, 1007, R, R}));
+  const auto& car = ev.finish().classes[1];
+  CHECK(car.mots_stats.tp == 2);
+  CHECK(car.mots_stats.fn == 1);
+  CHECK(car.mots_stats.ids == 1);
+  CHECK(car.motsa == Approx((2.0 - 0 - 1) / 3));
+}

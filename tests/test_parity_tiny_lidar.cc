@@ -39,14 +39,7 @@ TEST_CASE("parity tiny lidar: the stride-2 semantic head and the instance heads 
     auto model = Model::load(dir + "/graph.mopt", variant.options);
     Session session(model);
     run_on_image(session, fx);
-    for (const auto& name : dense_names()) {
-      INFO("tensor " << name);
-      auto d = compare(session.output(name), fx.f32(name));
-      report(variant.label, name, d.max_abs_diff, d.max_abs_ref);
-      CHECK(d.shape_ok);
-      CHECK(d.max_abs_diff <= 1e-4 * d.max_abs_ref);
-    }
-    CHECK(argmax_agreement(session.output("semantic_logits"), fx.f32("semantic_logits")) >= 0.9999);
+    check_dense_outputs(session, fx, variant.label);
     auto rep = check_instance_outputs(session, fx, variant.label);
     CHECK(rep.proposals_swapped <= 2 * near_equal_pairs(fx.f32("rpn.scores"), 1e-5));
     CHECK(rep.detections_swapped <= 2 * near_equal_pairs(fx.f32("det_scores"), 1e-5));

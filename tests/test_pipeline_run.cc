@@ -7,6 +7,7 @@
 #include "io/synth.h"
 #include "mopt/error.h"
 #include "mopt/pipeline.h"
+#include "mopt/session.h"
 #include "pipeline/preprocess.h"
 
 using namespace mopt;
@@ -155,7 +156,7 @@ TEST_CASE("Pipeline: image size policy, bad images, bad options") {
   CHECK_THROWS_WITH(strict.step(cv::Mat(60, 120, CV_32FC3)), Catch::Contains("8-bit"));
 
   PipelineOptions o;
-  o.size_policy = SizePolicy::Resize;
+  o.size_policy = SizePolicy::Stretch;
   Pipeline loose(model, o);
   const PanopticFrame f = loose.step(big);
   REQUIRE(f.class_map.size() == cv::Size(240, 120));
@@ -179,4 +180,53 @@ TEST_CASE("Pipeline: image size policy, bad images, bad options") {
   m.tracker = TrackerKind::MaskIou;
   Pipeline iou(model, m);
   check_consistent(iou.step(imgs[0]));
+}
+
+TEST_CASE("Pipeline: letterbox and crop keep a 4:3 image's aspect and map the result back") {
+  auto model = Model::load(kTiny);  // 120x60 (2:1)
+  const auto imgs = frames(1);
+  cv::Mat img43;
+  cv::resize(imgs[0], img43, cv::Size(96, 72), 0, 0, cv::INTER_LINEAR);  // 4:3
+  const int C = 3;
+
+  // Letterbox: scale min(120/96, 60/72) = 5/6 -> 80x60 at the left; columns 80..119 are padding
+  // (exactly 0 after normalisation), the result is 96x72.
+  PipelineOptions lo;
+  lo.size_policy = SizePolicy::Letterbox;
+  Pipeline lb(model, lo);
+  const PanopticFrame f = lb.step(img43);
+  REQUIRE(f.class_map.size() == cv::Size(96, 72));
+  check_consistent(f);
+  const TensorView in = lb.session().input("image");
+  const int64_t W = in.shape[2];
+  const float* x = static_cast<const float*>(in.data);
+  double inside = 0, padding = 0;
+  for (int y = 0; y < 60; ++y)
+    for (int c = 0; c < W; ++c)
+      for (int k = 0; k < C; ++k) {
+        const double v = std::abs(x[(y * W + c) * C + k]);
+        (c < 80 ? inside : padding) += v;
+      }
+  CHECK(padding == 0.0);
+  CHECK(inside > 0.0);
+  for (const auto& s : f.segments) {
+    CHECK(s.area > 0);
+    CHECK(s.box.x >= 0);
+    CHECK(s.box.br().x <= 96.0f + 1e-3f);
+  }
+
+  // Crop: scale max(120/96, 60/72) = 5/4 -> 120x90, the centre 120x60 (rows 15..74) is the input;
+  // image rows 0..11 and 60..71 are outside the cut: void in the result.
+  PipelineOptions co;
+  co.size_policy = SizePolicy::Crop;
+  Pipeline cr(model, co);
+  const PanopticFrame g = cr.step(img43);
+  REQUIRE(g.class_map.size() == cv::Size(96, 72));
+  check_consistent(g);
+  for (int y : {0, 11, 60, 71}) CHECK(cv::countNonZero(g.class_map.row(y) != kVoidClass) == 0);
+  CHECK(cv::countNonZero(g.class_map.rowRange(12, 60) != kVoidClass) > 0);
+
+  CHECK(parse_size_policy("letterbox") == SizePolicy::Letterbox);
+  CHECK(parse_size_policy("stretch") == SizePolicy::Stretch);
+  CHECK_THROWS_WITH(parse_size_policy("fit"), Catch::Contains("letterbox, crop, stretch or error"));
 }

@@ -2,14 +2,18 @@
 #include <malloc.h>
 #include <omp.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <set>
+#include <sstream>
 
 #include "command.h"
 #include "eval/metrics.h"
+#include "eval/partial.h"
 #include "eval/readers.h"
 #include "eval/report.h"
 #include "mopt/error.h"
@@ -21,8 +25,9 @@ using namespace mopt::eval;
 namespace {
 
 struct EvalArgs {
-  std::string gt, pred, gt_format, pred_format, classes, label_map, json;
-  std::string missing = "error", ids = "last-matched";
+  std::string gt, pred, gt_format, pred_format, classes, label_map, json, partial, sequences;
+  std::vector<std::string> merge;
+  std::string missing = "error", ids = "last-matched", mots_rules = "mopt";
   int camera = 0, threads = 0, vpq_stride = 5, lstq_min_points = 30, min_points = -1;
   double iou = 0.5;
   bool iou_inclusive = false, absent_as_zero = false, no_vpq = false, no_per_class = false;
@@ -74,8 +79,7 @@ class Side {
         return read_kitti_mots_png(r.path);
       case Format::kKittiMotsTxt:
         return txt_.at(r.path)->frame(r.frame, rows, cols);
-      case Format::kSemanticKitti:
-      {
+      case Format::kSemanticKitti: {
         // GT tracks become (class, instance): SemanticKITTI instance ids repeat across classes.
         mopt::PanopticFrame f =
             read_semantickitti_label(r.path, *label_map_, ground_truth_ ? &classes_ : nullptr);
@@ -97,7 +101,61 @@ class Side {
   std::map<std::string, std::unique_ptr<KittiMotsTxt>> txt_;
 };
 
+// --sequences: keeps the GT frames of the listed sequences (and the predictions of the same
+// names); a listed sequence the GT does not have is an error.
+void keep_sequences(const std::string& list, const std::string& gt_root, std::vector<FrameRef>& gt,
+                    std::vector<FrameRef>& pred) {
+  std::set<std::string> want, have;
+  std::stringstream ss(list);
+  for (std::string s; std::getline(ss, s, ',');)
+    if (!s.empty()) want.insert(s);
+  for (const auto& r : gt) have.insert(r.sequence);
+  for (const auto& s : want)
+    if (!have.count(s)) {
+      std::string names;
+      for (const auto& h : have) names += (names.empty() ? "" : ", ") + h;
+      throw mopt::Error("--sequences: '" + s + "' is not a sequence of " + gt_root +
+                        " (it has: " + names + ")");
+    }
+  auto drop = [&](std::vector<FrameRef>& v) {
+    v.erase(std::remove_if(v.begin(), v.end(),
+                           [&](const FrameRef& r) { return !want.count(r.sequence); }),
+            v.end());
+  };
+  drop(gt);
+  drop(pred);
+}
+
+// --merge: the report of several --partial files, as one run over all of their sequences.
+int run_merge(const EvalArgs& a) {
+  Partial all;
+  for (const auto& path : a.merge) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw mopt::Error(path + ": cannot read the partial results file");
+    std::stringstream text;
+    text << in.rdbuf();
+    merge_partial(all, parse_partial(text.str(), path), path);
+  }
+  const Results r = results(all);
+  std::printf("%s", results_table(r, !a.no_per_class).c_str());
+  if (!a.partial.empty()) mopt::util::write_file_atomic(a.partial, partial_json(all));
+  if (!a.json.empty()) {
+    std::string files;
+    for (const auto& p : a.merge) files += (files.empty() ? "" : ", ") + p;
+    mopt::util::write_file_atomic(
+        a.json, results_json(r, {{"merged", files}, {"classes", all.classes.name()}}));
+  }
+  return 0;
+}
+
 int run_eval(const EvalArgs& a) {
+  if (!a.merge.empty()) {
+    if (!a.gt.empty() || !a.pred.empty())
+      throw mopt::Error("--merge takes partial results files, not --gt/--pred");
+    return run_merge(a);
+  }
+  if (a.gt.empty() || a.pred.empty())
+    throw mopt::Error("--gt and --pred are required (or --merge with partial results files)");
   // Every frame decodes a few MB of images: keep freed blocks in the heap instead of returning them
   // to the kernel, so each frame does not pay for fresh page faults (about a third of the run time
   // otherwise).
@@ -133,13 +191,17 @@ int run_eval(const EvalArgs& a) {
     opt.ids_mode = IdsMode::kConsecutive;
   else
     throw mopt::Error("--ids must be last-matched or consecutive, not '" + a.ids + "'");
+  if (a.mots_rules != "mopt" && a.mots_rules != "kitti")
+    throw mopt::Error("--mots-rules must be mopt or kitti, not '" + a.mots_rules + "'");
+  opt.mots_rules = a.mots_rules == "kitti" ? MotsRules::kKitti : MotsRules::kMopt;
   if (a.missing != "error" && a.missing != "empty")
     throw mopt::Error("--missing must be error or empty, not '" + a.missing + "'");
   if (a.threads > 0) omp_set_num_threads(a.threads);
 
-  const std::vector<FrameRef> gt = list_frames(gf, a.gt, a.camera);
+  std::vector<FrameRef> gt = list_frames(gf, a.gt, a.camera);
   if (gt.empty()) throw mopt::Error(a.gt + ": no ground-truth frames found");
   std::vector<FrameRef> pred = list_frames(pf, a.pred, a.camera);
+  if (!a.sequences.empty()) keep_sequences(a.sequences, a.gt, gt, pred);
   if (pf == Format::kKittiMotsTxt) {
     // A sequence's txt file lists only frames with objects: the other frames are empty, not
     // missing.
@@ -219,7 +281,9 @@ int run_eval(const EvalArgs& a) {
     }
     begin = end;
   }
-  const Results r = ev.finish();
+  const Partial part = ev.partial();
+  if (!a.partial.empty()) mopt::util::write_file_atomic(a.partial, partial_json(part));
+  const Results r = results(part);
   std::printf("%s", results_table(r, !a.no_per_class).c_str());
   if (!a.json.empty()) {
     std::map<std::string, std::string> info = {
@@ -243,11 +307,12 @@ std::function<int()> setup_eval(CLI::App& app) {
   auto* cmd = app.add_subcommand(
       "eval",
       "Evaluate panoptic-tracking predictions against ground truth: sPTQ, PTQ, PQ/SQ/RQ, IDS, "
-      "MOTSA/sMOTSA/MOTSP, mIoU, STQ, LSTQ and VPQ (formulas and conventions: docs/eval.md). "
+      "MOTSA/sMOTSA/MOTSP, mIoU, STQ, LSTQ, HOTA, IDF1 and VPQ (formulas and conventions: "
+      "docs/eval.md). "
       "Frames are "
       "paired by (sequence, frame number), never by position.");
-  cmd->add_option("--gt", a->gt, "ground-truth folder")->required();
-  cmd->add_option("--pred", a->pred, "prediction folder")->required();
+  cmd->add_option("--gt", a->gt, "ground-truth folder");
+  cmd->add_option("--pred", a->pred, "prediction folder");
   cmd->add_option("--gt-format", a->gt_format,
                   "vkitti2 (<scene>/<variation>/frames/classSegmentation/Camera_N/"
                   "classgt_*.png + instanceSegmentation, colors.txt), mopt, kitti-mots-png, "
@@ -275,6 +340,10 @@ std::function<int()> setup_eval(CLI::App& app) {
                   "ID switches: 'last-matched' (paper and official script: compare with the last "
                   "matched predicted id, across gaps; default) or 'consecutive' (nuScenes: only "
                   "when the GT track was matched in the previous frame too)");
+  cmd->add_option("--mots-rules", a->mots_rules,
+                  "rules of the MOTS rows and HOTA/IDF1: 'mopt' (GT void out of the IoU union, as "
+                  "for PQ; default) or 'kitti' (the KITTI-MOTS benchmark as TrackEval computes it: "
+                  "plain mask IoU, unmatched predictions mostly on void removed, CLEAR matching)");
   cmd->add_option("--vpq-stride", a->vpq_stride,
                   "VPQ windows hold frames this many frame numbers apart; k = 0, s, 2s, 3s "
                   "(default 5: k = 0, 5, 10, 15 as in Cityscapes-VPS)");
@@ -287,6 +356,15 @@ std::function<int()> setup_eval(CLI::App& app) {
                   "keep all)");
   cmd->add_flag("--no-vpq", a->no_vpq, "skip VPQ (it keeps per-frame pair counts in memory)");
   cmd->add_option("--json", a->json, "write every number (fractions, not percent) to this file");
+  cmd->add_option("--sequences", a->sequences,
+                  "evaluate only these GT sequences (comma-separated names, as the report's "
+                  "partial file lists them): one shard of a dataset");
+  cmd->add_option("--partial", a->partial,
+                  "also write this shard's per-sequence statistics to this file, for --merge");
+  cmd->add_option("--merge", a->merge,
+                  "print (and with --json write) the report of these --partial files as one run "
+                  "over all their sequences; they must not share a sequence")
+      ->expected(1, -1);
   cmd->add_flag("--no-per-class", a->no_per_class, "print only the summary table");
   cmd->add_option("--threads", a->threads, "OpenMP threads (default: all cores)");
   cmd->add_flag("--quiet", a->quiet, "no notes on stderr");

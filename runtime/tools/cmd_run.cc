@@ -49,6 +49,9 @@ OverlayFormat overlay_format(const std::string& name) {
   throw mopt::Error("--overlay-format must be jpg or png, not '" + name + "'");
 }
 
+int run_camera(const RunArgs& a, const mopt::Model& model, mopt::Pipeline& pipeline,
+               mopt::io::FrameSource& source, OutputDirs& dirs);
+
 int run_run(const RunArgs& a) {
   StopSignals signals;
   // Declared first, so destroyed last: the folders this run made go again if they stay empty.
@@ -64,9 +67,10 @@ int run_run(const RunArgs& a) {
   if (model->info().modality == mopt::Modality::Lidar) {
     if (!mopt::io::is_scan_input(a.input)) {
       auto source = mopt::io::open_source(a.input, a.camera);
-      throw mopt::Error(a.model + " is a LiDAR graph (5-channel range-image input); " + a.input +
-                        " is a " + mopt::io::source_kind_name(source->kind()) +
-                        " of camera images, which it cannot take (it takes LiDAR scans: .bin files)");
+      throw mopt::Error(
+          a.model + " is a LiDAR graph (5-channel range-image input); " + a.input + " is a " +
+          mopt::io::source_kind_name(source->kind()) +
+          " of camera images, which it cannot take (it takes LiDAR scans: .bin files)");
     }
     return mopt::tools::run_lidar(a, model, dirs);
   }
@@ -78,23 +82,62 @@ int run_run(const RunArgs& a) {
     throw mopt::Error("--format must be mopt, kitti-mots or all, not '" + a.format + "'");
   if (a.on_error != "stop" && a.on_error != "skip")
     throw mopt::Error("--on-error must be stop or skip, not '" + a.on_error + "'");
-  if (a.size_mismatch != "resize" && a.size_mismatch != "error")
-    throw mopt::Error("--size-mismatch must be resize or error, not '" + a.size_mismatch + "'");
+  const mopt::SizePolicy size_policy = mopt::parse_size_policy(a.resize);
+  overlay_format(a.overlay_format);  // checked before any work
+  if (!a.video.empty()) {
+    std::string ext = fs::path(a.video).extension().string();
+    for (auto& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    if (ext != ".avi" && ext != ".mp4")
+      throw mopt::Error(a.video + ": --video must end in .avi (MJPG) or .mp4 (mp4v)");
+  }
+  const mopt::TrackerKind tracker = mopt::parse_tracker_kind(a.tracker);
+
+  mopt::PipelineOptions po;
+  po.num_threads = a.threads;
+  po.tracker = tracker;
+  po.overrides = a.params;
+  po.size_policy = size_policy;
+  mopt::Pipeline pipeline(model, po);
+
+  // A folder of sequences (sub-folders of images or Virtual KITTI 2 scenes): each one its own
+  // sequence for the tracker, written to OUT/<sequence>/.
+  const auto sequences = mopt::io::list_sequences(a.input, a.camera);
+  if (sequences.empty()) {
+    auto source = mopt::io::open_source(a.input, a.camera);
+    return run_camera(a, *model, pipeline, *source, dirs);
+  }
+  if (!a.video.empty())
+    throw mopt::Error("--video writes one sequence, and " + a.input + " holds " +
+                      std::to_string(sequences.size()) +
+                      " (sequence folders): run each sequence on its own for a video");
+  std::fprintf(stderr, "mopt run: %s holds %zu sequences; each is written to %s/<sequence>/\n",
+               a.input.c_str(), sequences.size(), a.output.c_str());
+  for (const auto& seq : sequences) {
+    RunArgs sub = a;
+    sub.input = seq.path;
+    sub.output = (fs::path(a.output) / seq.name).string();
+    dirs.make(sub.output);
+    pipeline.reset();
+    auto source = mopt::io::open_source(seq.path, a.camera);
+    const int rc = run_camera(sub, *model, pipeline, *source, dirs);
+    if (rc != 0) return rc;
+  }
+  return 0;
+}
+
+// One camera sequence: `source`'s frames through `pipeline`, outputs under a.output.
+int run_camera(const RunArgs& a, const mopt::Model& model, mopt::Pipeline& pipeline,
+               mopt::io::FrameSource& source_ref, OutputDirs& dirs) {
+  const mopt::SizePolicy size_policy = mopt::parse_size_policy(a.resize);
   const OverlayFormat ov = overlay_format(a.overlay_format);
   int video_fourcc = 0;
   if (!a.video.empty()) {
     std::string ext = fs::path(a.video).extension().string();
     for (auto& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    if (ext == ".avi")
-      video_fourcc = cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
-    else if (ext == ".mp4")
-      video_fourcc = cv::VideoWriter::fourcc('m', 'p', '4', 'v');
-    else
-      throw mopt::Error(a.video + ": --video must end in .avi (MJPG) or .mp4 (mp4v)");
+    video_fourcc = ext == ".avi" ? cv::VideoWriter::fourcc('M', 'J', 'P', 'G')
+                                 : cv::VideoWriter::fourcc('m', 'p', '4', 'v');
   }
-  const mopt::TrackerKind tracker = mopt::parse_tracker_kind(a.tracker);
   const bool write_mopt = a.format != "kitti-mots", write_kitti = a.format != "mopt";
-
   // Output folders first: a folder that cannot be written is an error before any work.
   const fs::path out(a.output);
   if (!a.no_overlay) dirs.make((out / "overlay").string());
@@ -105,15 +148,9 @@ int run_run(const RunArgs& a) {
     dirs.make(vdir.empty() ? "." : vdir.string());
   }
 
-  auto source = mopt::io::open_source(a.input, a.camera);
+  mopt::io::FrameSource* source = &source_ref;
   const mopt::io::SourceKind kind = source->kind();
-  const mopt::ModelInfo& info = model->info();
-  mopt::PipelineOptions po;
-  po.num_threads = a.threads;
-  po.tracker = tracker;
-  po.overrides = a.params;
-  po.size_policy = a.size_mismatch == "resize" ? mopt::SizePolicy::Resize : mopt::SizePolicy::Error;
-  mopt::Pipeline pipeline(model, po);
+  const mopt::ModelInfo& info = model.info();
 
   std::vector<std::string> names;
   std::vector<bool> things;
@@ -130,12 +167,7 @@ int run_run(const RunArgs& a) {
   if (seq_file.empty()) seq_file = "sequence";
   if (write_kitti) dirs.make((out / "kitti-mots" / seq_file).string());
 
-  double video_fps = 10;
-  if (kind == mopt::io::SourceKind::Video) {
-    cv::VideoCapture probe(a.input);
-    const double f = probe.get(cv::CAP_PROP_FPS);
-    if (f > 0 && f < 1000) video_fps = f;
-  }
+  const double video_fps = source->fps() > 0 ? source->fps() : 10;
   RunWriter writer;
   if (write_kitti) writer.set_txt((out / "kitti-mots" / (seq_file + ".txt")).string());
   if (video_fourcc) writer.set_video(a.video, video_fourcc, video_fps);
@@ -173,7 +205,7 @@ int run_run(const RunArgs& a) {
                mopt::io::source_kind_name(kind), a.input.c_str(),
                total >= 0 ? std::to_string(total).c_str() : "?", a.tracker.c_str(),
                a.output.c_str());
-  const std::string video_stem = fs::path(a.input).stem().string();
+  const std::string video_stem = source->sequence();
   Progress progress(a.progress, total);
   int64_t done = 0, skipped = 0;
   int stopped_by = 0;
@@ -195,18 +227,26 @@ int run_run(const RunArgs& a) {
         continue;
       }
       if (!warned_size && (sf.bgr.rows != pipeline.height() || sf.bgr.cols != pipeline.width())) {
-        if (a.size_mismatch == "error")
+        if (size_policy == mopt::SizePolicy::Error)
           throw mopt::Error(sf.name + ": " + std::to_string(sf.bgr.cols) + "x" +
                             std::to_string(sf.bgr.rows) + " is not the model's input size " +
                             std::to_string(pipeline.width()) + "x" +
-                            std::to_string(pipeline.height()));
-        progress.message(
-            "mopt run: warning: " + sf.name + " is " + std::to_string(sf.bgr.cols) + "x" +
-            std::to_string(sf.bgr.rows) + ", not the model's " + std::to_string(pipeline.width()) +
-            "x" + std::to_string(pipeline.height()) +
-            ": frames of another size are resized to it, and the outputs back to the frame's size");
+                            std::to_string(pipeline.height()) + " (--resize error)");
+        const char* how =
+            size_policy == mopt::SizePolicy::Letterbox
+                ? "scaled to fit, keeping their aspect, and padded (--resize letterbox)"
+            : size_policy == mopt::SizePolicy::Crop
+                ? "scaled to cover it, keeping their aspect, and cut to it (--resize crop)"
+                : "stretched to it (--resize stretch)";
+        progress.message("mopt run: note: " + sf.name + " is " + std::to_string(sf.bgr.cols) + "x" +
+                         std::to_string(sf.bgr.rows) + ", not the model's " +
+                         std::to_string(pipeline.width()) + "x" +
+                         std::to_string(pipeline.height()) + ": frames of another size are " + how +
+                         ", and the outputs mapped back to the frame's size");
         warned_size = true;
       }
+      // Unrelated photos: each one its own sequence (new tracks; ids keep counting up).
+      if (a.sequence_per_image && done > 0) pipeline.reset();
       const mopt::PanopticFrame frame = pipeline.step(sf.bgr);
       const mopt::StepTimings& t = pipeline.last_timings();
       sum_pre += t.preprocess_ms;
@@ -318,9 +358,10 @@ std::function<int()> setup_run(CLI::App& app) {
   cmd->add_option("--threads", a->threads, "kernel threads (default: all cores)");
   cmd->add_option("--on-error", a->on_error, "an unreadable frame: stop or skip")
       ->capture_default_str();
-  cmd->add_option("--size-mismatch", a->size_mismatch,
-                  "a frame not of the model's size: resize (to the model's size, with a warning) "
-                  "or error")
+  cmd->add_option("--resize", a->resize,
+                  "a frame not of the model's size: letterbox (scale to fit, keep the aspect, pad; "
+                  "the default), crop (scale to cover, keep the aspect, cut the centre), stretch, "
+                  "or error; the outputs are always at the frame's size")
       ->capture_default_str();
   cmd->add_option("--camera", a->camera, "Virtual KITTI 2 camera (default 0)");
   cmd->add_option("--max-frames", a->max_frames, "stop after this many frames");
@@ -335,6 +376,9 @@ std::function<int()> setup_run(CLI::App& app) {
   cmd->add_flag("--no-overlay", a->no_overlay,
                 "do not write overlays (LiDAR: nor bird's-eye views)");
   cmd->add_flag("--no-segments", a->no_segments, "do not write segment JSON files");
+  cmd->add_flag("--sequence-per-image", a->sequence_per_image,
+                "each frame is its own sequence: the tracker starts again on every image (a "
+                "folder of unrelated photos); track ids still count up, so they stay unique");
   cmd->add_flag("--reference-kernels", a->reference, "use the reference kernels (slow; testing)");
   cmd->add_flag("--no-verify-weights", a->no_verify_weights,
                 "skip the weight checksums at load (Buffer.crc32)");

@@ -14,13 +14,13 @@ namespace mopt::tools {
 
 struct RunArgs {
   std::string model, input, output, video, format = "mopt", tracker = "embedding";
-  std::string on_error = "stop", size_mismatch = "resize", progress = "auto";
+  std::string on_error = "stop", resize = "letterbox", progress = "auto";
   std::string overlay_format = "auto";
   std::vector<std::string> params;
   int threads = 0, camera = 0;
   int64_t max_frames = -1;
   bool no_overlay = false, no_segments = false, reference = false, overwrite = false;
-  bool no_verify_weights = false;
+  bool no_verify_weights = false, sequence_per_image = false;
 };
 
 // Runs the already loaded LiDAR `model` over the scans of a.input. Returns the exit code (128 +

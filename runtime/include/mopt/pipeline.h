@@ -28,12 +28,19 @@ enum class TrackerKind { Embedding, MaskIou };
 TrackerKind parse_tracker_kind(const std::string& name);
 const char* tracker_kind_name(TrackerKind kind);
 
-// What step() does with an image whose size is not the model's (metadata image_h x image_w).
+// What step() does with an image whose size is not the model's (metadata image_h x image_w). The
+// returned frame always has the image's size: the segments are mapped back with nearest neighbour,
+// areas recounted, boxes moved and scaled (and clipped to the image).
 enum class SizePolicy {
-  Error,   // throw mopt::Error naming both sizes
-  Resize,  // bilinear resize to the model's size; the frame is scaled back to the image's size
-           // (nearest neighbour on the segments; areas recounted, boxes scaled)
+  Error,      // throw mopt::Error naming both sizes
+  Letterbox,  // scale to fit inside the model's size, keeping the aspect; the rest of the input is
+              // zero (the mean colour), on the right and at the bottom as the graph's own padding
+  Crop,       // scale to cover the model's size, keeping the aspect, and cut the centre; the
+              // image's parts outside the cut are void in the result
+  Stretch,    // bilinear resize to the model's size, changing the aspect
 };
+// "letterbox", "crop", "stretch" or "error"; throws mopt::Error otherwise.
+SizePolicy parse_size_policy(const std::string& name);
 
 struct PipelineOptions {
   int num_threads = 0;  // kernel threads; 0 = OpenMP's default
@@ -113,7 +120,9 @@ class Pipeline {
 
  private:
   PanopticFrame run_network_and_postops();
-  void resize_back(PanopticFrame& frame, cv::Size size);
+  // Maps a frame of the model's size back to an image of `size`: model pixels `roi` show the
+  // image's pixels `area` (the rest of the image is void).
+  void map_back(PanopticFrame& frame, cv::Size size, cv::Rect roi, cv::Rect area);
 
   std::shared_ptr<const Model> model_;
   PipelineOptions options_;

@@ -7,6 +7,7 @@
 #include <map>
 #include <unordered_set>
 
+#include "eval/kitti_rules.h"
 #include "mopt/error.h"
 
 namespace mopt::eval {
@@ -127,30 +128,46 @@ void drop_small_things(PanopticFrame& f, const ClassSet& classes, int min_points
   }
 }
 
-void match_segments(const std::vector<PairCount>& pairs, const Options& opt,
-                    std::vector<ClassStats>& stats, std::vector<Match>* matches) {
-  std::unordered_map<SegKey, int64_t> gt_area, pred_area, pred_void;
+SegmentOverlaps segment_overlaps(const std::vector<PairCount>& pairs) {
+  SegmentOverlaps o;
   std::unordered_map<uint64_t, int64_t> inter;
   for (const auto& pc : pairs) {
     const bool gvoid = pc.gt == kVoidKey;
     const bool pvoid = key_class(pc.pred) == kVoidClass;
-    if (!gvoid) gt_area[pc.gt] += pc.pixels;
+    if (!gvoid) o.gt_area[pc.gt] += pc.pixels;
     if (!pvoid) {
-      pred_area[pc.pred] += pc.pixels;
-      if (gvoid) pred_void[pc.pred] += pc.pixels;
+      o.pred_area[pc.pred] += pc.pixels;
+      if (gvoid) o.pred_void[pc.pred] += pc.pixels;
     }
     if (!gvoid && !pvoid && key_class(pc.gt) == key_class(pc.pred))
       inter[pair_key(pc.gt, pc.pred)] += pc.pixels;
   }
-  std::vector<Match> cand;
+  o.pairs.reserve(inter.size());
   for (const auto& [k, i] : inter) {
     const SegKey g = static_cast<SegKey>(k >> 32), p = static_cast<SegKey>(k & 0xFFFFFFFFu);
     // GT void does not count against the prediction.
-    const double uni = static_cast<double>(pred_area[p] - pred_void[p] + gt_area[g] - i);
-    const double iou = static_cast<double>(i) / uni;
-    if (opt.iou_inclusive ? iou >= opt.iou_threshold : iou > opt.iou_threshold)
-      cand.push_back({g, p, iou});
+    const double uni = static_cast<double>(o.pred_area[p] - o.pred_void[p] + o.gt_area[g] - i);
+    o.pairs.push_back({g, p, static_cast<double>(i) / uni});
   }
+  return o;
+}
+
+bool mostly_on_void(const SegmentOverlaps& o, SegKey pred) {
+  auto it = o.pred_void.find(pred);
+  return it != o.pred_void.end() && 2 * it->second > o.pred_area.at(pred);
+}
+
+void match_segments(const std::vector<PairCount>& pairs, const Options& opt,
+                    std::vector<ClassStats>& stats, std::vector<Match>* matches) {
+  match_overlaps(segment_overlaps(pairs), opt, stats, matches);
+}
+
+void match_overlaps(const SegmentOverlaps& o, const Options& opt, std::vector<ClassStats>& stats,
+                    std::vector<Match>* matches) {
+  std::vector<Match> cand;
+  for (const auto& m : o.pairs)
+    if (opt.iou_inclusive ? m.iou >= opt.iou_threshold : m.iou > opt.iou_threshold)
+      cand.push_back(m);
   // With IoU > 0.5 matches are unique; greedy by IoU keeps them one-to-one for lower thresholds.
   std::sort(cand.begin(), cand.end(), [](const Match& a, const Match& b) {
     if (a.iou != b.iou) return a.iou > b.iou;
@@ -167,14 +184,11 @@ void match_segments(const std::vector<PairCount>& pairs, const Options& opt,
     s.iou_sum += m.iou;
     kept.push_back(m);
   }
-  for (const auto& [g, area] : gt_area)
+  for (const auto& [g, area] : o.gt_area)
     if (!gm.count(g)) stats[key_class(g)].fn += 1;
-  for (const auto& [p, area] : pred_area) {
-    if (pm.count(p)) continue;
-    auto it = pred_void.find(p);
-    const int64_t on_void = it == pred_void.end() ? 0 : it->second;
+  for (const auto& [p, area] : o.pred_area) {
     // A prediction lying mostly on void is not an FP.
-    if (2 * on_void > area) continue;
+    if (pm.count(p) || mostly_on_void(o, p)) continue;
     stats[key_class(p)].fp += 1;
   }
   if (matches) {
@@ -196,9 +210,6 @@ Evaluator::Evaluator(ClassSet classes, Options options)
       throw Error("eval: VPQ k=" + std::to_string(k) +
                   " is not a non-negative multiple of the stride " +
                   std::to_string(opt_.vpq_stride));
-  stats_.resize(classes_.size());
-  const size_t n1 = classes_.size() + 1;
-  confusion_.assign(n1 * n1, 0);
 }
 
 void Evaluator::add_frame(const std::string& sequence, int64_t frame, const PanopticFrame& gt,
@@ -207,9 +218,39 @@ void Evaluator::add_frame(const std::string& sequence, int64_t frame, const Pano
   add_pairs(sequence, frame, count_pairs(gt, pred, classes_, where));
 }
 
+TrackingFrame Evaluator::tracking_frame(const SegmentOverlaps& o,
+                                        const std::vector<Match>& matches) const {
+  // Unmatched predictions mostly on void are left out, as TrackEval removes unmatched tracker
+  // detections inside ignore regions.
+  std::unordered_set<SegKey> matched;
+  for (const auto& m : matches) matched.insert(m.pred);
+  auto is_thing = [&](SegKey k) { return classes_.is_thing(static_cast<int>(key_class(k))); };
+  TrackingFrame f;
+  for (const auto& [g, area] : o.gt_area)
+    if (is_thing(g)) f.gt.push_back(g);
+  for (const auto& [p, area] : o.pred_area)
+    if (is_thing(p) && (matched.count(p) || !mostly_on_void(o, p))) f.pred.push_back(p);
+  std::sort(f.gt.begin(), f.gt.end());
+  std::sort(f.pred.begin(), f.pred.end());
+  for (const auto& m : o.pairs) {
+    if (!is_thing(m.gt)) continue;
+    auto gi = std::lower_bound(f.gt.begin(), f.gt.end(), m.gt);
+    auto pi = std::lower_bound(f.pred.begin(), f.pred.end(), m.pred);
+    if (pi == f.pred.end() || *pi != m.pred) continue;
+    f.pairs.push_back(
+        {static_cast<int>(gi - f.gt.begin()), static_cast<int>(pi - f.pred.begin()), m.iou});
+  }
+  return f;
+}
+
 void Evaluator::add_pairs(const std::string& sequence, int64_t frame,
                           std::vector<PairCount> pairs) {
   Sequence& seq = seqs_[sequence];
+  if (seq.stats.empty()) {
+    seq.stats.resize(classes_.size());
+    const size_t n1 = classes_.size() + 1;
+    seq.confusion.assign(n1 * n1, 0);
+  }
   if (seq.count > 0 && frame <= seq.last_frame)
     throw Error("eval: sequence '" + sequence + "': frame " + std::to_string(frame) +
                 " comes after frame " + std::to_string(seq.last_frame) +
@@ -232,7 +273,7 @@ void Evaluator::add_pairs(const std::string& sequence, int64_t frame,
         (pcl >= static_cast<uint32_t>(n) && pcl != kVoidClass))
       throw Error("eval: sequence '" + sequence + "' frame " + std::to_string(frame) +
                   ": class id outside the class set");
-    confusion_[index(gc) * (n + 1) + index(pcl)] += pc.pixels;
+    seq.confusion[index(gc) * (n + 1) + index(pcl)] += pc.pixels;
     const bool gthing = gc != kVoidClass && classes_.is_thing(gc);
     const bool crowd = gthing && key_track(pc.gt) == 0;
     const bool pthing = pcl != kVoidClass && classes_.is_thing(pcl);
@@ -254,8 +295,17 @@ void Evaluator::add_pairs(const std::string& sequence, int64_t frame,
     // Segment metrics: a thing pixel without a GT track id (crowd) is void.
     norm.push_back({crowd ? kVoidKey : pc.gt, pc.pred, pc.pixels});
   }
+  const SegmentOverlaps overlaps = segment_overlaps(norm);
   std::vector<Match> matches;
-  match_segments(norm, opt_, stats_, &matches);
+  match_overlaps(overlaps, opt_, seq.stats, &matches);
+  if (opt_.mots_rules == MotsRules::kKitti) {
+    if (seq.mots.empty()) seq.mots.resize(n);
+    TrackingFrame kf = kitti_tracking_frame(norm, classes_);
+    clear_frame(kf, seq.clear, seq.mots);
+    seq.tracking.push_back(std::move(kf));
+  } else {
+    seq.tracking.push_back(tracking_frame(overlaps, matches));
+  }
   for (const auto& m : matches) {
     const uint32_t c = key_class(m.gt);
     if (!classes_.is_thing(c)) continue;
@@ -263,8 +313,8 @@ void Evaluator::add_pairs(const std::string& sequence, int64_t frame,
     const int64_t pid = key_track(m.pred);
     if (st.last_pred >= 0 && pid != st.last_pred &&
         (opt_.ids_mode == IdsMode::kLastMatched || st.last_pos == pos - 1)) {
-      stats_[c].ids += 1;
-      stats_[c].sids += m.iou;
+      seq.stats[c].ids += 1;
+      seq.stats[c].sids += m.iou;
     }
     st.last_pred = pid;
     st.last_pos = pos;
@@ -272,7 +322,6 @@ void Evaluator::add_pairs(const std::string& sequence, int64_t frame,
   if (opt_.compute_vpq) seq.frames[frame] = std::move(norm);
   seq.count += 1;
   seq.last_frame = frame;
-  frames_ += 1;
 }
 
 namespace {
@@ -281,21 +330,148 @@ double safe_div(double a, double b) { return b > 0 ? a / b : 0.0; }
 
 }  // namespace
 
-Results Evaluator::finish() const {
-  Results r;
-  r.options = opt_;
-  r.frames = frames_;
-  r.sequences = static_cast<int64_t>(seqs_.size());
+SequenceStats Evaluator::sequence_stats(const Sequence& seq) const {
   const int n = classes_.size();
+  SequenceStats st;
+  st.frames = seq.count;
+  st.classes = seq.stats;
+  st.confusion = seq.confusion;
+  // STQ's association term (deeplab2).
+  st.stq_tubes = static_cast<int64_t>(seq.gt_tube.size());
+  for (const auto& [k, tpa] : seq.tube_inter) {
+    const SegKey g = static_cast<SegKey>(k >> 32), p = static_cast<SegKey>(k & 0xFFFFFFFFu);
+    const double gs = static_cast<double>(seq.gt_tube.at(g));
+    const double ps = static_cast<double>(seq.pred_tube.at(p));
+    const double t = static_cast<double>(tpa);
+    st.stq_aq_sum += (1.0 / gs) * t * (t / (ps + gs - t));
+  }
+  // LSTQ: per GT tube t, (1/|t|) sum_p TPA * IoU(p, t), IoU = TPA / (|p| + |t| - TPA).
+  st.lstq_assoc_sum.assign(n, 0.0);
+  st.lstq_tubes.assign(n, 0);
+  for (const auto& [g, size] : seq.lgt_tube) st.lstq_tubes[key_class(g)] += 1;
+  for (const auto& [k, tpa] : seq.linter) {
+    const SegKey g = static_cast<SegKey>(k >> 32);
+    const double gs = static_cast<double>(seq.lgt_tube.at(g));
+    const double ps = static_cast<double>(seq.lpred_tube.at(static_cast<uint32_t>(k)));
+    const double t = static_cast<double>(tpa);
+    st.lstq_assoc_sum[key_class(g)] += t * (t / (ps + gs - t)) / gs;
+  }
+  if (opt_.mots_rules == MotsRules::kKitti)
+    st.mots = seq.mots.empty() ? std::vector<ClassStats>(n) : seq.mots;
+  st.hota.assign(n, HotaStats{});
+  add_tracking_sequence(seq.tracking, st.hota);
+  if (opt_.compute_vpq) {
+    for (int k : opt_.vpq_k) {
+      SequenceStats::Vpq v;
+      v.classes.assign(n, ClassStats{});
+      const int nwin = k / opt_.vpq_stride + 1;
+      for (const auto& [t, first] : seq.frames) {
+        std::unordered_map<uint64_t, int64_t> acc;
+        bool complete = true;
+        for (int j = 0; j < nwin && complete; ++j) {
+          auto it = seq.frames.find(t + static_cast<int64_t>(j) * opt_.vpq_stride);
+          if (it == seq.frames.end()) {
+            complete = false;
+            break;
+          }
+          for (const auto& pc : it->second) acc[pair_key(pc.gt, pc.pred)] += pc.pixels;
+        }
+        if (!complete) {
+          // Only windows that end past the sequence's last frame are expected to be incomplete.
+          if (t + static_cast<int64_t>(nwin - 1) * opt_.vpq_stride <= seq.last_frame)
+            v.windows_skipped += 1;
+          continue;
+        }
+        std::vector<PairCount> window;
+        window.reserve(acc.size());
+        for (const auto& [key, cnt] : acc)
+          window.push_back(
+              {static_cast<SegKey>(key >> 32), static_cast<SegKey>(key & 0xFFFFFFFFu), cnt});
+        std::sort(window.begin(), window.end(), [](const PairCount& l, const PairCount& r) {
+          return pair_key(l.gt, l.pred) < pair_key(r.gt, r.pred);
+        });
+        match_segments(window, opt_, v.classes, nullptr);
+        v.windows += 1;
+      }
+      st.vpq.push_back(std::move(v));
+    }
+  }
+  return st;
+}
+
+Partial Evaluator::partial() const {
+  Partial p;
+  p.classes = classes_;
+  p.options = opt_;
+  for (const auto& [name, seq] : seqs_) p.sequences[name] = sequence_stats(seq);
+  return p;
+}
+
+Results Evaluator::finish() const { return results(partial()); }
+
+namespace {
+
+void add_stats(ClassStats& a, const ClassStats& b) {
+  a.tp += b.tp, a.fp += b.fp, a.fn += b.fn, a.iou_sum += b.iou_sum, a.ids += b.ids;
+  a.sids += b.sids;
+}
+
+void add_hota(HotaStats& a, const HotaStats& b) {
+  for (int i = 0; i < kHotaAlphas; ++i) {
+    a.tp[i] += b.tp[i], a.fn[i] += b.fn[i], a.fp[i] += b.fp[i];
+    a.assa_tp[i] += b.assa_tp[i], a.loca_tp[i] += b.loca_tp[i];
+  }
+  a.idtp += b.idtp, a.idfn += b.idfn, a.idfp += b.idfp;
+}
+
+}  // namespace
+
+Results results(const Partial& part) {
+  const ClassSet& classes = part.classes;
+  const Options& opt = part.options;
+  const int n = classes.size();
+  // Sums over the sequences, in name order (the map's), so that shards merge to the same bits.
+  std::vector<ClassStats> stats(n);
+  std::vector<int64_t> confusion(static_cast<size_t>(n + 1) * (n + 1), 0);
+  std::vector<HotaStats> hota(n);
+  const bool kitti = opt.mots_rules == MotsRules::kKitti;
+  std::vector<ClassStats> mots(kitti ? n : 0);
+  std::vector<double> lstq_sum(n, 0.0);
+  std::vector<int64_t> lstq_tubes(n, 0);
+  double aq_sum = 0;
+  int64_t tubes = 0;
+  std::vector<SequenceStats::Vpq> vpq(opt.compute_vpq ? opt.vpq_k.size() : 0);
+  for (auto& v : vpq) v.classes.assign(n, ClassStats{});
+  Results r;
+  r.options = opt;
+  r.sequences = static_cast<int64_t>(part.sequences.size());
+  for (const auto& [name, st] : part.sequences) {
+    r.frames += st.frames;
+    for (int c = 0; c < n; ++c) {
+      add_stats(stats[c], st.classes[c]);
+      add_hota(hota[c], st.hota[c]);
+      if (kitti) add_stats(mots[c], st.mots[c]);
+      lstq_sum[c] += st.lstq_assoc_sum[c];
+      lstq_tubes[c] += st.lstq_tubes[c];
+    }
+    for (size_t i = 0; i < confusion.size(); ++i) confusion[i] += st.confusion[i];
+    aq_sum += st.stq_aq_sum;
+    tubes += st.stq_tubes;
+    for (size_t k = 0; k < vpq.size(); ++k) {
+      vpq[k].windows += st.vpq[k].windows;
+      vpq[k].windows_skipped += st.vpq[k].windows_skipped;
+      for (int c = 0; c < n; ++c) add_stats(vpq[k].classes[c], st.vpq[k].classes[c]);
+    }
+  }
   for (int c = 0; c < n; ++c) {
     ClassResult cr;
-    cr.info = classes_[c];
-    cr.stats = stats_[c];
+    cr.info = classes[c];
+    cr.stats = stats[c];
     ClassStats& s = cr.stats;
     int64_t row = 0, col = 0;
-    for (int j = 0; j <= n; ++j) row += confusion_[c * (n + 1) + j];
-    for (int i = 0; i < n; ++i) col += confusion_[i * (n + 1) + c];  // GT void row left out
-    s.sem_tp = confusion_[c * (n + 1) + c];
+    for (int j = 0; j <= n; ++j) row += confusion[c * (n + 1) + j];
+    for (int i = 0; i < n; ++i) col += confusion[i * (n + 1) + c];  // GT void row left out
+    s.sem_tp = confusion[c * (n + 1) + c];
     s.sem_fn = row - s.sem_tp;
     s.sem_fp = col - s.sem_tp;
     const double den = s.tp + 0.5 * s.fp + 0.5 * s.fn;
@@ -306,7 +482,16 @@ Results Evaluator::finish() const {
     cr.rq = safe_div(static_cast<double>(s.tp), den);
     cr.ptq = safe_div(s.iou_sum - s.ids, den);
     cr.sptq = safe_div(s.iou_sum - s.sids, den);
-    if (cr.info.is_thing) {
+    if (cr.info.is_thing && kitti) {
+      // TrackEval's CLEAR final fields (max(1, .) denominators).
+      const ClassStats& m = mots[c];
+      const double gts = std::max<double>(1.0, static_cast<double>(m.tp + m.fn));
+      cr.motsa = static_cast<double>(m.tp - m.fp - m.ids) / gts;
+      cr.smotsa = (m.iou_sum - m.fp - m.ids) / gts;
+      cr.motsp = m.iou_sum / std::max<double>(1.0, static_cast<double>(m.tp));
+      cr.mots_stats = m;
+      cr.has_gt = m.tp + m.fn > 0;
+    } else if (cr.info.is_thing) {
       const double gts = static_cast<double>(s.tp + s.fn);
       cr.motsa = safe_div(static_cast<double>(s.tp - s.fp - s.ids), gts);
       cr.smotsa = safe_div(s.iou_sum - s.fp - s.ids, gts);
@@ -327,7 +512,7 @@ Results Evaluator::finish() const {
       sm.fn += cr.stats.fn;
       sm.ids += cr.stats.ids;
       sm.sids += cr.stats.sids;
-      if (cr.present || opt_.absent_as_zero) {
+      if (cr.present || opt.absent_as_zero) {
         ++n_pq;
         sm.pq += cr.pq;
         sm.sq += cr.sq;
@@ -335,13 +520,13 @@ Results Evaluator::finish() const {
         sm.ptq += cr.ptq;
         sm.sptq += cr.sptq;
       }
-      if (cr.info.is_thing && (cr.has_gt || opt_.absent_as_zero)) {
+      if (cr.info.is_thing && (cr.has_gt || opt.absent_as_zero)) {
         ++n_mots;
         sm.motsa += cr.motsa;
         sm.smotsa += cr.smotsa;
         sm.motsp += cr.motsp;
       }
-      if (cr.has_pixels || opt_.absent_as_zero) {
+      if (cr.has_pixels || opt.absent_as_zero) {
         ++n_iou;
         sm.miou += cr.iou;
       }
@@ -352,23 +537,31 @@ Results Evaluator::finish() const {
     sm.miou = safe_div(sm.miou, n_iou);
     return sm;
   };
+  {
+    const std::vector<HotaStats>& hs = hota;
+    int used = 0;
+    for (int c = 0; c < n; ++c) {
+      ClassResult& cr = r.classes[c];
+      if (!cr.info.is_thing) continue;
+      cr.hota_stats = hs[c];
+      cr.tracking = hota_scores(hs[c]);
+      if (hs[c].empty() && !opt.absent_as_zero) continue;
+      ++used;
+      const HotaScores& t = cr.tracking;
+      HotaScores& m = r.tracking;
+      m.hota += t.hota, m.deta += t.deta, m.assa += t.assa, m.loca += t.loca;
+      m.idf1 += t.idf1, m.idr += t.idr, m.idp += t.idp;
+    }
+    HotaScores& m = r.tracking;
+    for (double* v : {&m.hota, &m.deta, &m.assa, &m.loca, &m.idf1, &m.idr, &m.idp})
+      *v = safe_div(*v, used);
+    r.tracking_classes = used;
+  }
   r.all = summarise(0);
   r.things = summarise(1);
   r.stuff = summarise(2);
 
   // STQ = sqrt(AQ * SQ), deeplab2 definition.
-  double aq_sum = 0;
-  int64_t tubes = 0;
-  for (const auto& [name, seq] : seqs_) {
-    tubes += static_cast<int64_t>(seq.gt_tube.size());
-    for (const auto& [k, tpa] : seq.tube_inter) {
-      const SegKey g = static_cast<SegKey>(k >> 32), p = static_cast<SegKey>(k & 0xFFFFFFFFu);
-      const double gs = static_cast<double>(seq.gt_tube.at(g));
-      const double ps = static_cast<double>(seq.pred_tube.at(p));
-      const double t = static_cast<double>(tpa);
-      aq_sum += (1.0 / gs) * t * (t / (ps + gs - t));
-    }
-  }
   r.aq = safe_div(aq_sum, static_cast<double>(tubes));
   double miou = 0;  // over the classes with a non-empty union
   {
@@ -383,73 +576,34 @@ Results Evaluator::finish() const {
     // deeplab2's SQ: predicted void on labelled pixels is one more class, with IoU 0 (its column
     // of the confusion matrix is kept, the GT-void row is dropped).
     int64_t void_on_labelled = 0;
-    for (int i = 0; i < n; ++i) void_on_labelled += confusion_[i * (n + 1) + n];
+    for (int i = 0; i < n; ++i) void_on_labelled += confusion[i * (n + 1) + n];
     r.stq_sq = safe_div(sum, cnt + (void_on_labelled > 0 ? 1 : 0));
   }
   r.stq = std::sqrt(r.aq * r.stq_sq);
 
-  // LSTQ: S_assoc = sum over sequences and GT tubes t of (1/|t|) sum_p TPA * IoU(p, t), divided by
-  // the number of GT tubes of all sequences; IoU = TPA / (|p| + |t| - TPA).
+  // LSTQ: S_assoc = the per-tube sums of all sequences over the number of GT tubes.
   {
-    std::vector<double> cls_sum(n, 0.0);
     double sum = 0;
-    for (const auto& [name, seq] : seqs_) {
-      for (const auto& [g, size] : seq.lgt_tube) {
-        r.classes[key_class(g)].lstq_tubes += 1;
-        r.lstq_tubes += 1;
-      }
-      for (const auto& [k, tpa] : seq.linter) {
-        const SegKey g = static_cast<SegKey>(k >> 32);
-        const double gs = static_cast<double>(seq.lgt_tube.at(g));
-        const double ps = static_cast<double>(seq.lpred_tube.at(static_cast<uint32_t>(k)));
-        const double t = static_cast<double>(tpa);
-        const double v = t * (t / (ps + gs - t)) / gs;
-        sum += v;
-        cls_sum[key_class(g)] += v;
-      }
+    for (int c = 0; c < n; ++c) {
+      r.classes[c].lstq_tubes = lstq_tubes[c];
+      r.lstq_tubes += lstq_tubes[c];
+      r.classes[c].lstq_assoc = safe_div(lstq_sum[c], static_cast<double>(lstq_tubes[c]));
+      sum += lstq_sum[c];
     }
-    for (int c = 0; c < n; ++c)
-      r.classes[c].lstq_assoc = safe_div(cls_sum[c], static_cast<double>(r.classes[c].lstq_tubes));
     r.lstq_assoc = safe_div(sum, static_cast<double>(r.lstq_tubes));
     r.lstq_cls = miou;
     r.lstq = std::sqrt(r.lstq_assoc * r.lstq_cls);
   }
 
-  if (opt_.compute_vpq) {
+  if (opt.compute_vpq) {
     double vsum = 0;
     int vcount = 0;
-    for (int k : opt_.vpq_k) {
+    for (size_t ki = 0; ki < vpq.size(); ++ki) {
       VpqResult v;
-      v.k = k;
-      std::vector<ClassStats> vs(n);
-      const int nwin = k / opt_.vpq_stride + 1;
-      for (const auto& [name, seq] : seqs_) {
-        for (const auto& [t, first] : seq.frames) {
-          std::unordered_map<uint64_t, int64_t> acc;
-          bool complete = true;
-          for (int j = 0; j < nwin && complete; ++j) {
-            auto it = seq.frames.find(t + static_cast<int64_t>(j) * opt_.vpq_stride);
-            if (it == seq.frames.end()) {
-              complete = false;
-              break;
-            }
-            for (const auto& pc : it->second) acc[pair_key(pc.gt, pc.pred)] += pc.pixels;
-          }
-          if (!complete) {
-            // Only windows that end past the sequence's last frame are expected to be incomplete.
-            if (t + static_cast<int64_t>(nwin - 1) * opt_.vpq_stride <= seq.last_frame)
-              v.windows_skipped += 1;
-            continue;
-          }
-          std::vector<PairCount> window;
-          window.reserve(acc.size());
-          for (const auto& [key, cnt] : acc)
-            window.push_back(
-                {static_cast<SegKey>(key >> 32), static_cast<SegKey>(key & 0xFFFFFFFFu), cnt});
-          match_segments(window, opt_, vs, nullptr);
-          v.windows += 1;
-        }
-      }
+      v.k = opt.vpq_k[ki];
+      v.windows = vpq[ki].windows;
+      v.windows_skipped = vpq[ki].windows_skipped;
+      const std::vector<ClassStats>& vs = vpq[ki].classes;
       double sums[3] = {0, 0, 0};
       int cnts[3] = {0, 0, 0};
       for (int c = 0; c < n; ++c) {
@@ -457,8 +611,8 @@ Results Evaluator::finish() const {
         const double den = s.tp + 0.5 * s.fp + 0.5 * s.fn;
         const double pq = safe_div(s.iou_sum, den);
         v.per_class.push_back(pq);
-        if (den > 0 || opt_.absent_as_zero) {
-          const int grp = classes_.is_thing(c) ? 1 : 2;
+        if (den > 0 || opt.absent_as_zero) {
+          const int grp = classes.is_thing(c) ? 1 : 2;
           sums[0] += pq;
           cnts[0] += 1;
           sums[grp] += pq;

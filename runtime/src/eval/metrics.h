@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "eval/classes.h"
+#include "eval/hota.h"
 #include "mopt/panoptic.h"
 
 namespace mopt::eval {
@@ -20,8 +21,13 @@ enum class IdsMode {
   kConsecutive,  // nuScenes: count only when the GT track was also matched in the previous frame
 };
 
+// Which rules produce the MOTS rows and HOTA/IDF1: MOPT's (GT void out of the union, as for PQ) or
+// the KITTI-MOTS benchmark's as TrackEval applies them (eval/kitti_rules.h).
+enum class MotsRules { kMopt, kKitti };
+
 struct Options {
   double iou_threshold = 0.5;
+  MotsRules mots_rules = MotsRules::kMopt;
   bool iou_inclusive =
       false;  // IoU >= threshold (TrackEval) instead of the paper's IoU > threshold
   IdsMode ids_mode = IdsMode::kLastMatched;
@@ -77,6 +83,9 @@ struct ClassResult {
   double iou = 0;
   double lstq_assoc = 0;   // things: LSTQ's S_assoc over this class's GT tubes
   int64_t lstq_tubes = 0;  // things: GT tubes in LSTQ
+  HotaStats hota_stats;    // things: HOTA and identity counts over all sequences
+  ClassStats mots_stats;   // things, MotsRules::kKitti: CLEAR's counts (the MOTS rows' source)
+  HotaScores tracking;     // things: HOTA, DetA, AssA, LocA, IDF1, IDR, IDP
 };
 
 struct Summary {
@@ -104,12 +113,74 @@ struct Results {
   // 0. LSTQ (Aygun et al. 2021) = sqrt(S_assoc * S_cls); S_cls is the plain mIoU.
   double lstq = 0, lstq_assoc = 0, lstq_cls = 0;
   int64_t lstq_tubes = 0;
+  // HOTA family and IDF1: means over the thing classes with a detection on either side
+  // (TrackEval's class average with empty classes ignored).
+  HotaScores tracking;
+  int tracking_classes = 0;
   std::vector<VpqResult> vpq;
   double vpq_mean = 0;  // over the k values that had at least one window
   int64_t frames = 0;
   int64_t sequences = 0;
   Options options;
 };
+
+// Matches segments of one frame (or one VPQ window) and adds TP/FP/FN/IoU to `stats`.
+// GT keys must already have crowd mapped to void. When `matches` is given, it receives (gt, pred,
+// IoU).
+struct Match {
+  SegKey gt, pred;
+  double iou;
+};
+void match_segments(const std::vector<PairCount>& pairs, const Options& opt,
+                    std::vector<ClassStats>& stats, std::vector<Match>* matches);
+
+// The segment areas of one frame and the IoU of every same-class (GT, prediction) pair that
+// overlaps. GT void is left out of the union (MOPT's convention); pred_void counts each
+// prediction's pixels on GT void.
+struct SegmentOverlaps {
+  std::unordered_map<SegKey, int64_t> gt_area, pred_area, pred_void;
+  std::vector<Match> pairs;
+};
+SegmentOverlaps segment_overlaps(const std::vector<PairCount>& pairs);
+// More than half of the prediction's pixels are on GT void: unmatched, it is not an FP.
+bool mostly_on_void(const SegmentOverlaps& overlaps, SegKey pred);
+// match_segments on overlaps already computed.
+void match_overlaps(const SegmentOverlaps& overlaps, const Options& opt,
+                    std::vector<ClassStats>& stats, std::vector<Match>* matches);
+
+// MotsRules::kKitti: TrackEval's CLEAR state of one sequence: per GT id the last matched prediction
+// (for ID switches) and, per class, the previous frame's matches (for matching).
+struct ClearState {
+  std::unordered_map<SegKey, SegKey> last_match;
+  std::unordered_map<uint32_t, std::unordered_map<SegKey, SegKey>> prev_frame;
+};
+
+// One sequence's additive statistics: everything the results are computed from. `mopt eval
+// --partial` writes them and `--merge` sums them; results() sums sequences in name order, so that
+// shards of a dataset merge to the same bits as one run over it.
+struct SequenceStats {
+  int64_t frames = 0;
+  std::vector<ClassStats> classes;  // per class (the pixel counts come from `confusion`)
+  std::vector<int64_t> confusion;   // (N+1)^2, GT rows x predicted columns, index N = void
+  double stq_aq_sum = 0;            // STQ: sum over GT tubes of their association terms
+  int64_t stq_tubes = 0;
+  std::vector<double> lstq_assoc_sum;  // LSTQ, per class
+  std::vector<int64_t> lstq_tubes;
+  std::vector<HotaStats> hota;  // per class (things)
+  std::vector<ClassStats>
+      mots;  // per class, with MotsRules::kKitti: CLEAR's TP/FP/FN/MOTP_sum/IDSW
+  struct Vpq {
+    int64_t windows = 0, windows_skipped = 0;
+    std::vector<ClassStats> classes;
+  };
+  std::vector<Vpq> vpq;  // per k of Options::vpq_k
+};
+struct Partial {
+  ClassSet classes;
+  Options options;
+  std::map<std::string, SequenceStats> sequences;
+};
+Results results(const Partial& partial);
 
 // Takes frames one at a time, in (sequence, frame number) order within each sequence.
 class Evaluator {
@@ -123,7 +194,8 @@ class Evaluator {
   // The same with pairs already counted (count_pairs can run in parallel for several frames).
   void add_pairs(const std::string& sequence, int64_t frame, std::vector<PairCount> pairs);
 
-  Results finish() const;
+  Results finish() const;  // results(partial())
+  Partial partial() const;
   const ClassSet& classes() const { return classes_; }
 
  private:
@@ -134,6 +206,8 @@ class Evaluator {
   struct Sequence {
     int64_t last_frame = 0;
     int64_t count = 0;  // frames so far
+    std::vector<ClassStats> stats;
+    std::vector<int64_t> confusion;
     std::unordered_map<SegKey, TrackState> tracks;
     // STQ tubes over the whole sequence (things only).
     std::unordered_map<SegKey, int64_t> gt_tube, pred_tube;
@@ -145,24 +219,20 @@ class Evaluator {
     std::unordered_map<uint64_t, int64_t> linter;
     // VPQ: the pairs of every frame (crowd already mapped to void), by frame number.
     std::map<int64_t, std::vector<PairCount>> frames;
+    // HOTA and IDF1: each frame's thing segments and their IoUs.
+    std::vector<TrackingFrame> tracking;
+    // MotsRules::kKitti: TrackEval's CLEAR state and counts.
+    ClearState clear;
+    std::vector<ClassStats> mots;
   };
+
+  TrackingFrame tracking_frame(const SegmentOverlaps& overlaps,
+                               const std::vector<Match>& matches) const;
+  SequenceStats sequence_stats(const Sequence& seq) const;
 
   ClassSet classes_;
   Options opt_;
-  std::vector<ClassStats> stats_;
-  std::vector<int64_t> confusion_;  // (N+1)^2, GT rows x predicted columns, index N = void
   std::map<std::string, Sequence> seqs_;
-  int64_t frames_ = 0;
 };
-
-// Matches segments of one frame (or one VPQ window) and adds TP/FP/FN/IoU to `stats`.
-// GT keys must already have crowd mapped to void. When `matches` is given, it receives (gt, pred,
-// IoU).
-struct Match {
-  SegKey gt, pred;
-  double iou;
-};
-void match_segments(const std::vector<PairCount>& pairs, const Options& opt,
-                    std::vector<ClassStats>& stats, std::vector<Match>* matches);
 
 }  // namespace mopt::eval

@@ -4,6 +4,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 
+#include "eval/partial.h"
 #include "mopt/error.h"
 
 namespace mopt::eval {
@@ -17,6 +18,11 @@ std::string fmt(const char* f, double v) {
 }
 
 std::string pct(double v) { return fmt("%7.2f", 100.0 * v); }
+
+nlohmann::json tracking_json(const HotaScores& t) {
+  return {{"HOTA", t.hota}, {"DetA", t.deta}, {"AssA", t.assa}, {"LocA", t.loca},
+          {"IDF1", t.idf1}, {"IDR", t.idr},   {"IDP", t.idp}};
+}
 
 nlohmann::json summary_json(const Summary& s) {
   return {{"sPTQ", s.sptq},   {"PTQ", s.ptq},     {"PQ", s.pq},
@@ -45,6 +51,9 @@ std::string results_table(const Results& r, bool per_class) {
   out += "\nSTQ " + pct(r.stq) + "   AQ " + pct(r.aq) + "   SQ " + pct(r.stq_sq) + "\n";
   out += "LSTQ" + pct(r.lstq) + "   S_assoc " + pct(r.lstq_assoc) + "   S_cls " + pct(r.lstq_cls) +
          "   (GT tubes " + std::to_string(r.lstq_tubes) + ")\n";
+  out += "HOTA" + pct(r.tracking.hota) + "   DetA " + pct(r.tracking.deta) + "   AssA " +
+         pct(r.tracking.assa) + "   LocA " + pct(r.tracking.loca) + "   IDF1 " +
+         pct(r.tracking.idf1) + "   (thing classes " + std::to_string(r.tracking_classes) + ")\n";
   if (!r.vpq.empty()) {
     out += "VPQ";
     for (const auto& v : r.vpq)
@@ -52,11 +61,14 @@ std::string results_table(const Results& r, bool per_class) {
     out += "   mean" + pct(r.vpq_mean) + "\n";
   }
   out += "frames " + std::to_string(r.frames) + ", sequences " + std::to_string(r.sequences) +
-         ", classes in the means " + std::to_string(r.all.num_classes) + "\n";
+         ", classes in the means " + std::to_string(r.all.num_classes) + ", MOTS and HOTA rules " +
+         (r.options.mots_rules == MotsRules::kKitti ? "kitti (KITTI-MOTS, TrackEval)"
+                                                    : "mopt (GT void out of the union)") +
+         "\n";
   if (per_class) {
     out +=
         "\nClass            T/S   sPTQ    PTQ     PQ     SQ     RQ    IoU  sMOTSA  MOTSA  MOTSP"
-        "      TP      FP      FN    IDS\n";
+        "      TP      FP      FN    IDS   HOTA   IDF1\n";
     for (const auto& c : r.classes) {
       char name[32];
       std::snprintf(name, sizeof(name), "%-16.16s", c.info.name.c_str());
@@ -71,6 +83,7 @@ std::string results_table(const Results& r, bool per_class) {
                     static_cast<long long>(c.stats.tp), static_cast<long long>(c.stats.fp),
                     static_cast<long long>(c.stats.fn), static_cast<long long>(c.stats.ids));
       line += counts;
+      if (c.info.is_thing) line += pct(c.tracking.hota) + pct(c.tracking.idf1);
       if (!c.present) line += "  (absent)";
       out += line + "\n";
     }
@@ -100,6 +113,8 @@ std::string results_json(const Results& r, const std::map<std::string, std::stri
                    {"windows_skipped", v.windows_skipped},
                    {"per_class", v.per_class}});
   j["VPQ"] = {{"windows", vpq}, {"mean", r.vpq_mean}};
+  j["tracking"] = tracking_json(r.tracking);
+  j["tracking"]["num_classes"] = r.tracking_classes;
   nlohmann::json classes = nlohmann::json::array();
   for (const auto& c : r.classes) {
     nlohmann::json e = {{"id", c.info.id},
@@ -125,8 +140,18 @@ std::string results_json(const Results& r, const std::map<std::string, std::stri
       e["MOTSA"] = c.motsa;
       e["sMOTSA"] = c.smotsa;
       e["MOTSP"] = c.motsp;
+      if (r.options.mots_rules == MotsRules::kKitti) {
+        e["MOTS_TP"] = c.mots_stats.tp;
+        e["MOTS_FP"] = c.mots_stats.fp;
+        e["MOTS_FN"] = c.mots_stats.fn;
+        e["MOTS_IDSW"] = c.mots_stats.ids;
+      }
       e["LSTQ_S_assoc"] = c.lstq_assoc;
       e["LSTQ_gt_tubes"] = c.lstq_tubes;
+      e["tracking"] = tracking_json(c.tracking);
+      e["tracking"]["IDTP"] = c.hota_stats.idtp;
+      e["tracking"]["IDFN"] = c.hota_stats.idfn;
+      e["tracking"]["IDFP"] = c.hota_stats.idfp;
     }
     classes.push_back(e);
   }
@@ -134,13 +159,7 @@ std::string results_json(const Results& r, const std::map<std::string, std::stri
   j["frames"] = r.frames;
   j["sequences"] = r.sequences;
   const Options& o = r.options;
-  j["options"] = {{"iou_threshold", o.iou_threshold},
-                  {"iou_inclusive", o.iou_inclusive},
-                  {"ids", o.ids_mode == IdsMode::kLastMatched ? "last-matched" : "consecutive"},
-                  {"absent_as_zero", o.absent_as_zero},
-                  {"vpq_k", o.vpq_k},
-                  {"vpq_stride", o.vpq_stride},
-                  {"lstq_min_points", o.lstq_min_points}};
+  j["options"] = options_to_json(r.options);
   nlohmann::json inf = nlohmann::json::object();
   for (const auto& [k, v] : info) inf[k] = v;
   j["info"] = inf;

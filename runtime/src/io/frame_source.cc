@@ -26,7 +26,6 @@ int64_t number_in_name(const std::string& path) {
   return last_number(fs::path(path).stem().string());
 }
 
-
 // A gap in a Virtual KITTI 2 scene's frame numbers is a missing frame: its expected name
 // (rgb_%05d and the others' extension) joins the list, so reading it reports the file as missing
 // and `--on-error` decides, instead of the sequence silently closing up.
@@ -99,17 +98,34 @@ class ImageListSource : public FrameSource {
   size_t pos_ = 0;
 };
 
+// A video file, a stream URL (anything with "://" that OpenCV's VideoCapture opens) or a camera
+// (camera >= 0: its index).
 class VideoSource : public FrameSource {
  public:
-  explicit VideoSource(const std::string& path) : path_(path) {
+  explicit VideoSource(const std::string& path, int camera = -1)
+      : path_(camera >= 0 ? "camera " + path : path) {
+    const bool url = path.find("://") != std::string::npos;
+    sequence_ = camera >= 0 ? "camera" + path : fs::path(path).stem().string();
+    if (sequence_.empty()) sequence_ = "stream";
     bool opened = false;
     try {
-      opened = cap_.open(path);
+      opened = camera >= 0 ? cap_.open(camera) : cap_.open(path);
     } catch (const cv::Exception& e) {
-      throw Error(path + ": cannot open the video: OpenCV: " + e.what());
+      throw Error(path_ + ": cannot open the " +
+                  (camera >= 0 ? "camera"
+                   : url       ? "stream"
+                               : "video") +
+                  ": OpenCV: " + e.what());
     }
     if (!opened)
-      throw Error(path + ": not an image (by its extension) and not a video OpenCV can open");
+      throw Error(camera >= 0 ? path_ + ": cannot open the camera (OpenCV VideoCapture(" + path +
+                                    ") failed: no such device, or it is busy)"
+                  : url ? path + ": cannot open the stream (OpenCV VideoCapture failed)"
+                        : path +
+                              ": not an image (by its extension) and not a video OpenCV "
+                              "can open");
+    const double f = cap_.get(cv::CAP_PROP_FPS);
+    fps_ = f > 0 && f < 1000 ? f : 0;
     const double n = cap_.get(cv::CAP_PROP_FRAME_COUNT);
     size_ = n > 0 ? static_cast<int64_t>(n) : -1;
     // The frame size the container announces, checked before the first frame is decoded.
@@ -118,7 +134,8 @@ class VideoSource : public FrameSource {
   }
   SourceKind kind() const override { return SourceKind::Video; }
   int64_t size() const override { return size_; }
-  std::string sequence() const override { return fs::path(path_).stem().string(); }
+  std::string sequence() const override { return sequence_; }
+  double fps() const override { return fps_; }
   bool next(SourceFrame& frame) override {
     if (done_) return false;
     frame.index = frame.number = pos_;
@@ -161,14 +178,63 @@ class VideoSource : public FrameSource {
   }
 
  private:
-  std::string path_;
+  std::string path_, sequence_;
   cv::VideoCapture cap_;
+  double fps_ = 0;
   int64_t size_ = -1;
   int64_t pos_ = 0;
   bool done_ = false;
 };
 
+// The rgb/Camera_N folder of a Virtual KITTI 2 variation folder, its frames/ folder, or that folder
+// itself; empty when `p` is none of them.
+fs::path vkitti_camera_folder(const fs::path& p, int camera) {
+  std::error_code ec;
+  const std::string cam = "Camera_" + std::to_string(camera);
+  for (const fs::path& c : {p / "frames" / "rgb" / cam, p / "rgb" / cam})
+    if (fs::is_directory(c, ec)) return c;
+  if (p.filename() == cam && p.parent_path().filename() == "rgb") return p;
+  return {};
+}
+
+// A folder open_source takes as one sequence: a Virtual KITTI 2 variation or a folder with images.
+bool is_sequence_folder(const fs::path& p, int camera) {
+  return !vkitti_camera_folder(p, camera).empty() || !list_images(p.string()).empty();
+}
+
+std::vector<fs::path> sub_folders(const fs::path& p) {
+  std::vector<fs::path> out;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(p, ec)) {
+    std::error_code ec2;
+    if (e.is_directory(ec2)) out.push_back(e.path());
+  }
+  std::sort(out.begin(), out.end(), [](const fs::path& a, const fs::path& b) {
+    return natural_less(a.filename().string(), b.filename().string());
+  });
+  return out;
+}
+
 }  // namespace
+
+std::vector<SequenceFolder> list_sequences(const std::string& path, int camera) {
+  std::error_code ec;
+  const fs::path p(path);
+  if (!fs::is_directory(p, ec) || is_sequence_folder(p, camera)) return {};
+  std::vector<SequenceFolder> out;
+  for (const auto& d : sub_folders(p)) {
+    const std::string name = d.filename().string();
+    if (is_sequence_folder(d, camera)) {
+      out.push_back({name, d.string()});
+      continue;
+    }
+    // <scene>/<variation>/, as a Virtual KITTI 2 dataset root holds them.
+    for (const auto& v : sub_folders(d))
+      if (is_sequence_folder(v, camera))
+        out.push_back({name + "/" + v.filename().string(), v.string()});
+  }
+  return out;
+}
 
 bool natural_less(const std::string& a, const std::string& b) {
   size_t i = 0, j = 0;
@@ -235,19 +301,20 @@ std::vector<std::string> list_images(const std::string& dir) {
 
 std::unique_ptr<FrameSource> open_source(const std::string& path, int camera) {
   std::error_code ec;
-  if (!fs::exists(path, ec)) throw Error(path + ": no such file or folder");
+  if (!fs::exists(path, ec)) {
+    // Not a file: a camera index or a stream URL.
+    const bool digits =
+        !path.empty() && path.size() <= 3 && std::all_of(path.begin(), path.end(), [](char c) {
+          return std::isdigit(static_cast<unsigned char>(c));
+        });
+    if (digits) return std::make_unique<VideoSource>(path, std::stoi(path));
+    if (path.find("://") != std::string::npos) return std::make_unique<VideoSource>(path);
+    throw Error(path + ": no such file or folder");
+  }
   if (fs::is_directory(path, ec)) {
     const std::string cam = "Camera_" + std::to_string(camera);
     const fs::path p = fs::path(path);
-    // The variation folder, its frames/ folder, or frames/rgb/Camera_N itself.
-    fs::path rgb;
-    for (const fs::path& c : {p / "frames" / "rgb" / cam, p / "rgb" / cam}) {
-      if (fs::is_directory(c, ec)) {
-        rgb = c;
-        break;
-      }
-    }
-    if (rgb.empty() && p.filename() == cam && p.parent_path().filename() == "rgb") rgb = p;
+    const fs::path rgb = vkitti_camera_folder(p, camera);
     if (!rgb.empty()) {
       std::vector<std::string> files;
       for (const auto& f : list_images(rgb.string()))

@@ -44,15 +44,29 @@ class FrameSource {
   // Fills `frame` and returns true, or returns false at the end. A frame that cannot be decoded
   // comes back with `error` set (the caller stops or skips it).
   virtual bool next(SourceFrame& frame) = 0;
-  // The sequence name used for per-sequence outputs (the scene/variation, folder or file stem).
+  // The sequence name used for per-sequence outputs (the scene/variation, folder or file stem;
+  // "camera<N>" for a camera).
   virtual std::string sequence() const = 0;
+  // Frames per second a video or camera announces, 0 when unknown (image sources).
+  virtual double fps() const { return 0; }
 };
 
 // Opens `path`: a directory is a Virtual KITTI 2 scene if it holds frames/rgb/Camera_<camera>/
 // (or is such a folder or its frames/ folder), else an image folder (images directly inside); a
-// file is an image by its extension, else a video. Throws mopt::Error naming the path when it
-// does not exist, holds no images, or is neither an image nor a video OpenCV can open.
+// file is an image by its extension, else a video. A path that is not a file is a camera index
+// ("0", "1", …) or, with "://", a stream URL for OpenCV's VideoCapture (rtsp://, http://, …).
+// Throws mopt::Error naming the path when it does not exist, holds no images, or is neither an
+// image nor a video, camera or stream OpenCV can open.
 std::unique_ptr<FrameSource> open_source(const std::string& path, int camera = 0);
+
+// A folder of sequences: `path` is a folder that open_source would not take as one sequence (no
+// images in it, no Virtual KITTI 2 frames) and whose sub-folders are (one or two levels down:
+// <sequence>/ or <scene>/<variation>/) image folders or Virtual KITTI 2 variations. Their names
+// are relative to `path`, in natural order. Empty for anything else.
+struct SequenceFolder {
+  std::string name, path;
+};
+std::vector<SequenceFolder> list_sequences(const std::string& path, int camera = 0);
 
 // The files of an image list source, in order (for tests and --dry-run style listings).
 std::vector<std::string> list_images(const std::string& dir);

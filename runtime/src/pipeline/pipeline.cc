@@ -2,6 +2,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
@@ -37,6 +38,14 @@ struct Pipeline::LidarBuffers {
   cv::Mat range;
   kernels::cpu::KnnScratch knn;
 };
+
+SizePolicy parse_size_policy(const std::string& name) {
+  if (name == "letterbox") return SizePolicy::Letterbox;
+  if (name == "crop") return SizePolicy::Crop;
+  if (name == "stretch") return SizePolicy::Stretch;
+  if (name == "error") return SizePolicy::Error;
+  throw Error("resize policy must be letterbox, crop, stretch or error, not '" + name + "'");
+}
 
 TrackerKind parse_tracker_kind(const std::string& name) {
   if (name == "embedding") return TrackerKind::Embedding;
@@ -142,15 +151,45 @@ PanopticFrame Pipeline::step(const cv::Mat& image) {
       throw Error("Pipeline::step: image " + size_str(src->cols, src->rows) +
                   " is not the model's input size " + size_str(width_, height_));
     const cv::Size original = src->size();
-    cv::Mat resized;
-    cv::resize(*src, resized, cv::Size(width_, height_), 0, 0, cv::INTER_LINEAR);
-    converted_ = resized;
-    preprocess_image(converted_.data, height_, width_, converted_.step[0], ChannelOrder::BGR,
-                     *input_, session_->input_data("image"));
+    // roi: the model pixels that show the image area `area` (image pixels).
+    cv::Rect roi(0, 0, width_, height_), area(0, 0, original.width, original.height);
+    cv::Mat input;
+    if (options_.size_policy == SizePolicy::Stretch) {
+      cv::resize(*src, input, cv::Size(width_, height_), 0, 0, cv::INTER_LINEAR);
+    } else {
+      const double sx = static_cast<double>(width_) / original.width;
+      const double sy = static_cast<double>(height_) / original.height;
+      const double scale =
+          options_.size_policy == SizePolicy::Letterbox ? std::min(sx, sy) : std::max(sx, sy);
+      const int rw = std::max(1, static_cast<int>(std::lround(original.width * scale)));
+      const int rh = std::max(1, static_cast<int>(std::lround(original.height * scale)));
+      cv::Mat scaled;
+      cv::resize(*src, scaled, cv::Size(rw, rh), 0, 0, cv::INTER_LINEAR);
+      if (options_.size_policy == SizePolicy::Letterbox) {
+        roi = cv::Rect(0, 0, std::min(rw, width_), std::min(rh, height_));
+        input = scaled(roi);
+      } else {
+        const int ox = std::max(0, (rw - width_) / 2), oy = std::max(0, (rh - height_) / 2);
+        const cv::Rect cut(ox, oy, std::min(width_, rw), std::min(height_, rh));
+        input = scaled(cut);
+        roi = cv::Rect(0, 0, cut.width, cut.height);
+        const int x0 = static_cast<int>(std::lround(ox / scale));
+        const int y0 = static_cast<int>(std::lround(oy / scale));
+        const int x1 =
+            std::min(original.width, static_cast<int>(std::lround((ox + cut.width) / scale)));
+        const int y1 =
+            std::min(original.height, static_cast<int>(std::lround((oy + cut.height) / scale)));
+        area = cv::Rect(x0, y0, std::max(1, x1 - x0), std::max(1, y1 - y0));
+      }
+    }
+    converted_ = input.isContinuous() ? input : input.clone();
+    // preprocess_image zero-fills the input beyond the image: the letterbox's padding.
+    preprocess_image(converted_.data, converted_.rows, converted_.cols, converted_.step[0],
+                     ChannelOrder::BGR, *input_, session_->input_data("image"));
     timings_.preprocess_ms = ms_since(t0);
     PanopticFrame f = run_network_and_postops();
     const auto t1 = Clock::now();
-    resize_back(f, original);
+    map_back(f, original, roi, area);
     timings_.postops_ms += ms_since(t1);
     return f;
   }
@@ -160,10 +199,12 @@ PanopticFrame Pipeline::step(const cv::Mat& image) {
   return run_network_and_postops();
 }
 
-void Pipeline::resize_back(PanopticFrame& f, cv::Size size) {
-  // Nearest-neighbour on the segment map keeps every pixel's segment whole; areas are recounted
-  // and boxes scaled.
-  cv::resize(result_.segment_map, resized_segments_, size, 0, 0, cv::INTER_NEAREST);
+void Pipeline::map_back(PanopticFrame& f, cv::Size size, cv::Rect roi, cv::Rect area) {
+  // Nearest-neighbour on the segment map keeps every pixel's segment whole; areas are recounted,
+  // boxes moved and scaled, and segments left without a pixel dropped.
+  cv::Mat full(size, CV_32SC1, cv::Scalar(-1));
+  cv::resize(result_.segment_map(roi), resized_segments_, area.size(), 0, 0, cv::INTER_NEAREST);
+  resized_segments_.copyTo(full(area));
   PanopticFrame out;
   out.class_map.create(size, CV_8UC1);
   out.track_map.create(size, CV_32SC1);
@@ -171,7 +212,7 @@ void Pipeline::resize_back(PanopticFrame& f, cv::Size size) {
   for (auto& s : out.segments) s.area = 0;
   const int n = static_cast<int>(out.segments.size());
   for (int y = 0; y < size.height; ++y) {
-    const int32_t* sm = resized_segments_.ptr<int32_t>(y);
+    const int32_t* sm = full.ptr<int32_t>(y);
     uint8_t* c = out.class_map.ptr<uint8_t>(y);
     int32_t* t = out.track_map.ptr<int32_t>(y);
     for (int x = 0; x < size.width; ++x) {
@@ -187,10 +228,16 @@ void Pipeline::resize_back(PanopticFrame& f, cv::Size size) {
       ++s.area;
     }
   }
-  const float sx = static_cast<float>(size.width) / width_;
-  const float sy = static_cast<float>(size.height) / height_;
+  const float sx = static_cast<float>(area.width) / roi.width;
+  const float sy = static_cast<float>(area.height) / roi.height;
+  const cv::Rect2f image(0, 0, static_cast<float>(size.width), static_cast<float>(size.height));
   for (auto& s : out.segments)
-    s.box = cv::Rect2f(s.box.x * sx, s.box.y * sy, s.box.width * sx, s.box.height * sy);
+    s.box = cv::Rect2f(area.x + (s.box.x - roi.x) * sx, area.y + (s.box.y - roi.y) * sy,
+                       s.box.width * sx, s.box.height * sy) &
+            image;
+  out.segments.erase(std::remove_if(out.segments.begin(), out.segments.end(),
+                                    [](const Segment& s) { return s.area == 0; }),
+                     out.segments.end());
   f = std::move(out);
 }
 
