@@ -20,11 +20,11 @@ const fs::path kModel =
     fs::path(MOPT_SOURCE_DIR) / "graphs" / "models" / "ptn_tiny_semantickitti.mopt";
 
 // Point level, both held-out sequences together; graphs/models/README.md has the measured numbers.
-// Guards a little under the measured values, so that float differences between ISAs cannot flip
-// them. NOT the LiDAR issue's bar (PQ >= 0.50, sPTQ >= 0.45), which this model does not reach.
-constexpr double kMinPq = 0.43;    // measured 0.445
-constexpr double kMinSptq = 0.42;  // measured 0.436
-constexpr int kMinThingTp = 1350;  // measured 1486; a dead instance head fails this
+// The LiDAR issue's bar, asserted as it stands: PQ >= 0.50 (measured 0.5466) and sPTQ >= 0.45
+// (measured 0.5414). Things TP guards the instance head.
+constexpr double kMinPq = 0.50;
+constexpr double kMinSptq = 0.45;
+constexpr int kMinThingTp = 1400;  // measured 1462; a dead instance head fails this
 
 using Result = mopt::test::CommandResult;
 

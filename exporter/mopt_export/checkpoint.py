@@ -31,6 +31,10 @@ NAME_MAP = [
     (r"semantic_head\.(lateral_convs_ls|aligning_convs)\.([01])\.convs\.([01])\." + _SEP,
      r"semantic_head.\1.\2.convs.\3.\4.\5.\6"),
     (r"semantic_head\.conv_logits\.(weight|bias)", r"semantic_head.conv_logits.\1"),
+    # The stride-2 branch of LiDAR graphs (ours; EfficientPS has none).
+    (r"semantic_head\.fine_lateral\." + _CONV_BN, r"semantic_head.fine_lateral.\1.\2"),
+    (r"semantic_head\.fine_conv\." + _SEP, r"semantic_head.fine_conv.\1.\2.\3"),
+    (r"semantic_head\.fine_logits\.(weight|bias)", r"semantic_head.fine_logits.\1"),
     (r"rpn_head\.(rpn_conv|rpn_cls|rpn_reg)\.(weight|bias)", r"rpn_head.\1.\2"),
     (r"bbox_head\.shared_fcs\.([01])\.(weight|bias)", r"bbox_head.shared_fcs.\1.\2"),
     (r"bbox_head\.(fc_cls|fc_reg)\.(weight|bias)", r"bbox_head.\1.\2"),

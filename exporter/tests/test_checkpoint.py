@@ -125,8 +125,10 @@ def test_checkpoint_errors_are_clear():
         load_checkpoint(M.build_model(cfg, seed=1), bad)
 
 
-def test_own_state_dict_round_trip():
-    cfg = ModelConfig(arch="tiny", input_h=64, input_w=128)
+@pytest.mark.parametrize("classes", ["vkitti2", "semantickitti"])
+def test_own_state_dict_round_trip(classes):
+    # semantickitti: LiDAR graphs have the semantic head's stride-2 branch, which must load too.
+    cfg = ModelConfig(arch="tiny", classes=classes, input_h=64, input_w=128)
     src = M.build_model(cfg, seed=4)
     path = os.path.join(tempfile.mkdtemp(), "sd.pt")
     torch.save(src.state_dict(), path)
