@@ -47,15 +47,15 @@ TEST_CASE("the arena reuses memory across a chain of layers") {
   // 13 activations of 40 KB each; a chain needs at most about 3 live at once.
   CHECK(model->activation_bytes() == 13u * 32 * 40 * 8 * 4);
   CHECK(model->arena_bytes() <= 3u * 32 * 40 * 8 * 4 + 3 * 64);
-  CHECK(model->state().plan.in_place > 0);  // the ReLUs write in place
+  CHECK(model_state(*model).plan.in_place > 0);  // the ReLUs write in place
 }
 
 TEST_CASE("planned buffers never overlap while both are alive") {
   auto bytes = chain_net();
   auto model =
       Model::load_from_memory(bytes.data(), bytes.size(), "chain.mopt", {false, false, ""});
-  const auto& g = model->state().graph;
-  const auto& plan = model->state().plan;
+  const auto& g = model_state(*model).graph;
+  const auto& plan = model_state(*model).plan;
   // Check pairwise: tensors read or written by the same node must not overlap unless in place.
   for (size_t i = 0; i < g.nodes.size(); ++i) {
     const auto& n = g.nodes[i];
@@ -117,7 +117,7 @@ TEST_CASE("a profiled run records every node with its FLOPs") {
   Session s(model);
   std::vector<NodeProfile> profile;
   s.run(&profile);
-  REQUIRE(profile.size() == model->state().graph.nodes.size());
+  REQUIRE(profile.size() == model_state(*model).graph.nodes.size());
   for (const auto& p : profile) {
     CHECK(p.ms >= 0);
     CHECK(p.bytes > 0);

@@ -261,8 +261,8 @@ TEST_CASE(
   LoadOptions lo;
   lo.verify_weights = false;
   auto model = Model::load_from_memory(bytes.data(), bytes.size(), "corrupt.mopt", lo);
-  CHECK(model->state().weights.skipped);
-  CHECK(model->state().weights.verified == 0);
+  CHECK(model_state(*model).weights.skipped);
+  CHECK(model_state(*model).weights.verified == 0);
 }
 
 TEST_CASE("a graph without checksums (written before them) still loads, unverified") {
@@ -273,17 +273,17 @@ TEST_CASE("a graph without checksums (written before them) still loads, unverifi
   REQUIRE(bytes.size() > 1000);
   REQUIRE_FALSE(fb::GetGraph(bytes.data())->buffers()->Get(0)->crc32().has_value());
   auto model = Model::load_from_memory(bytes.data(), bytes.size(), "old.mopt");
-  CHECK(model->state().weights.buffers == 8);
-  CHECK(model->state().weights.verified == 0);
-  CHECK_FALSE(model->state().weights.skipped);
+  CHECK(model_state(*model).weights.buffers == 8);
+  CHECK(model_state(*model).weights.verified == 0);
+  CHECK_FALSE(model_state(*model).weights.skipped);
   // Re-written by this runtime it carries them, and all verify.
   auto g = format::read_graph(bytes.data(), bytes.size(), "old.mopt");
   auto rewritten = format::write_graph(g);
   auto m2 = Model::load_from_memory(rewritten.data(), rewritten.size(), "new.mopt");
-  CHECK(m2->state().weights.verified == 8);
+  CHECK(model_state(*m2).weights.verified == 8);
   size_t weight_bytes = 0;
   for (const auto* b : *fb::GetGraph(bytes.data())->buffers()) weight_bytes += b->data()->size();
-  CHECK(m2->state().weights.bytes == weight_bytes);
+  CHECK(model_state(*m2).weights.bytes == weight_bytes);
 }
 
 TEST_CASE("a model path that is a FIFO or a directory is refused before it is opened") {

@@ -158,7 +158,7 @@ int run_bench(const BenchOptions& o) {
     if (o.max_secs > 0 && ms_since(bench_start) > o.max_secs * 1000) break;
   }
   Stats s = stats_of(times);
-  const auto& st = model->state();
+  const auto& st = model_state(*model);
   double total_flops = 0;
   for (double f : st.node_flops) total_flops += f;
 

@@ -41,7 +41,7 @@ std::string floats(const std::vector<float>& v) {
 int print_json(const std::string& path, const mopt::Model& model) {
   using nlohmann::json;
   const auto& info = model.info();
-  const auto& st = model.state();
+  const auto& st = model_state(model);
   const auto& g = st.graph;
   json j;
   j["model"] = path;
@@ -147,7 +147,7 @@ std::function<int()> setup(CLI::App& app) {
     auto model = mopt::Model::load(*path, options);
     if (*as_json) return print_json(*path, *model);
     const auto& info = model->info();
-    const auto& st = model->state();
+    const auto& st = model_state(*model);
     const auto& g = st.graph;
     std::printf("model: %s\n", path->c_str());
     std::printf("name: %s\n", info.name.c_str());

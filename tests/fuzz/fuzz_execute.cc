@@ -46,7 +46,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     return 0;
   }
   ++g_loaded;
-  const auto& flops = model->state().node_flops;
+  const auto& flops = model_state(*model).node_flops;
   if (model->arena_bytes() > kMaxArenaBytes ||
       std::accumulate(flops.begin(), flops.end(), 0.0) > kMaxFlops)
     return 0;

@@ -72,8 +72,7 @@ struct LoadOptions {
   bool verify_weights = true;
 };
 
-class Graph;
-struct ModelState;
+struct ModelState;  // internal (exec/model_state.h)
 
 class Model {
  public:
@@ -92,10 +91,11 @@ class Model {
   size_t arena_bytes() const;
   size_t activation_bytes() const;
 
-  const ModelState& state() const { return *state_; }
-
  private:
   Model();
+  // The internal state, for the runtime's own code (declared in exec/model_state.h).
+  friend const ModelState& model_state(const Model& model);
+  friend ModelState& model_state(Model& model);
   std::unique_ptr<ModelState> state_;
 };
 

@@ -51,7 +51,7 @@ std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model,
                                          std::shared_ptr<format::MappedFile> file,
                                          const std::string& name, const LoadOptions& options,
                                          std::chrono::steady_clock::time_point start) {
-  auto& st = const_cast<ModelState&>(model->state());
+  ModelState& st = model_state(*model);
   st.file = std::move(file);
   st.graph = format::read_graph(st.file->data(), st.file->size(), name, options.verify_weights,
                                 &st.weights);
@@ -94,5 +94,8 @@ std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model,
 }
 
 }  // namespace
+
+const ModelState& model_state(const Model& model) { return *model.state_; }
+ModelState& model_state(Model& model) { return *model.state_; }
 
 }  // namespace mopt

@@ -8,6 +8,7 @@
 #include "exec/planner.h"
 #include "format/loader.h"
 #include "graph/graph.h"
+#include "mopt/model.h"
 #include "ops/op.h"
 
 namespace mopt {
@@ -23,5 +24,9 @@ struct ModelState {
   double load_ms = 0;
   format::WeightCheck weights;  // what the weight checksums found at load
 };
+
+// A loaded model's state: for the runtime, its tools and tests, not part of the public API.
+const ModelState& model_state(const Model& model);
+ModelState& model_state(Model& model);
 
 }  // namespace mopt

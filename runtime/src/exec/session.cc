@@ -55,7 +55,7 @@ Session::Session(std::shared_ptr<const Model> model, const SessionOptions& optio
     : model_(std::move(model)), impl_(std::make_unique<Impl>()) {
   if (!model_) throw Error("Session: null model");
   Impl& s = *impl_;
-  s.state = &model_->state();
+  s.state = &model_state(*model_);
   const Graph& g = s.state->graph;
   s.arena = allocate_touched(s.state->plan.arena_bytes);
   s.scratch = allocate_touched(s.state->scratch_bytes);

@@ -324,7 +324,8 @@ LidarFrame Pipeline::step(const PointCloud& cloud) {
   o.image_rows = static_cast<int>(input_->shape[1]);
   o.image_row_floats = input_->shape[2] * 5;
   const int threads = options_.num_threads > 0 ? options_.num_threads : omp_get_max_threads();
-  kernels::cpu::range_projection(model_->state().config.isa, cloud.data, n, stride, p, o, threads);
+  kernels::cpu::range_projection(model_state(*model_).config.isa, cloud.data, n, stride, p, o,
+                                 threads);
   timings_.preprocess_ms = ms_since(t0);
 
   out.range_frame = run_network_and_postops();
