@@ -316,6 +316,13 @@ TEST_CASE("mopt eval: shards written with --partial merge to the same report, bi
   std::string four;
   for (int s = 0; s < 4; ++s) four += " " + (d / ("s" + std::to_string(s) + ".json")).string();
   ok(run("--merge" + four + " --json " + (d / "m4.json").string()));
+  {
+    std::ifstream in(d / "a.json");
+    const auto j = nlohmann::json::parse(in);
+    CHECK(j["format"] == "mopt-eval-partial");
+    CHECK(j["sequences"].size() == 2);
+    CHECK(j["sequences"]["01"]["frame_numbers"] == nlohmann::json({0, 1, 2, 3, 4, 5}));
+  }
   const std::string whole = metrics_text(d / "whole.json");
   CHECK(whole.find("\"sequences\":4") != std::string::npos);
   CHECK(metrics_text(d / "m2.json") == whole);

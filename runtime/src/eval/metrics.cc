@@ -321,6 +321,7 @@ void Evaluator::add_pairs(const std::string& sequence, int64_t frame,
   }
   if (opt_.compute_vpq) seq.frames[frame] = std::move(norm);
   seq.count += 1;
+  seq.frame_numbers.push_back(frame);
   seq.last_frame = frame;
 }
 
@@ -334,6 +335,7 @@ SequenceStats Evaluator::sequence_stats(const Sequence& seq) const {
   const int n = classes_.size();
   SequenceStats st;
   st.frames = seq.count;
+  st.frame_numbers = seq.frame_numbers;
   st.classes = seq.stats;
   st.confusion = seq.confusion;
   // STQ's association term (deeplab2).

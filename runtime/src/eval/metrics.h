@@ -160,9 +160,10 @@ struct ClearState {
 // shards of a dataset merge to the same bits as one run over it.
 struct SequenceStats {
   int64_t frames = 0;
-  std::vector<ClassStats> classes;  // per class (the pixel counts come from `confusion`)
-  std::vector<int64_t> confusion;   // (N+1)^2, GT rows x predicted columns, index N = void
-  double stq_aq_sum = 0;            // STQ: sum over GT tubes of their association terms
+  std::vector<int64_t> frame_numbers;  // the frames evaluated, in order
+  std::vector<ClassStats> classes;     // per class (the pixel counts come from `confusion`)
+  std::vector<int64_t> confusion;      // (N+1)^2, GT rows x predicted columns, index N = void
+  double stq_aq_sum = 0;               // STQ: sum over GT tubes of their association terms
   int64_t stq_tubes = 0;
   std::vector<double> lstq_assoc_sum;  // LSTQ, per class
   std::vector<int64_t> lstq_tubes;
@@ -206,6 +207,7 @@ class Evaluator {
   struct Sequence {
     int64_t last_frame = 0;
     int64_t count = 0;  // frames so far
+    std::vector<int64_t> frame_numbers;
     std::vector<ClassStats> stats;
     std::vector<int64_t> confusion;
     std::unordered_map<SegKey, TrackState> tracks;

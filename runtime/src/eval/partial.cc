@@ -134,6 +134,7 @@ std::string partial_json(const Partial& p) {
                      {"windows_skipped", v.windows_skipped},
                      {"classes", stats_list(v.classes)}});
     seqs[name] = {{"frames", st.frames},
+                  {"frame_numbers", st.frame_numbers},
                   {"classes", stats_list(st.classes)},
                   {"confusion", st.confusion},
                   {"stq", {{"aq_sum", st.stq_aq_sum}, {"tubes", st.stq_tubes}}},
@@ -168,6 +169,8 @@ Partial parse_partial(const std::string& text, const std::string& where) {
       seq_name = name;
       SequenceStats st;
       st.frames = s.at("frames").get<int64_t>();
+      st.frame_numbers =
+          sized<int64_t>(s.at("frame_numbers"), static_cast<size_t>(st.frames), "frame_numbers");
       st.classes = stats_list_from(s.at("classes"), n, "classes");
       st.confusion = sized<int64_t>(s.at("confusion"), (n + 1) * (n + 1), "confusion");
       st.stq_aq_sum = s.at("stq").at("aq_sum").get<double>();

@@ -158,7 +158,6 @@ std::string results_json(const Results& r, const std::map<std::string, std::stri
   j["classes"] = classes;
   j["frames"] = r.frames;
   j["sequences"] = r.sequences;
-  const Options& o = r.options;
   j["options"] = options_to_json(r.options);
   nlohmann::json inf = nlohmann::json::object();
   for (const auto& [k, v] : info) inf[k] = v;
