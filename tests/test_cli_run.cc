@@ -314,3 +314,25 @@ TEST_CASE("mopt run: a folder of sequences runs each one on its own, and mopt ev
   CHECK(r.code == 1);
   CHECK_THAT(r.out, Catch::Contains("--video writes one sequence"));
 }
+
+TEST_CASE("mopt run: a stream URL is opened with OpenCV (a file:// URL here)") {
+  const fs::path dir = kWork / "url_in", out = kWork / "url_out";
+  fs::remove_all(dir);
+  fs::remove_all(out);
+  fs::create_directories(dir);
+  const fs::path video = dir / "clip.avi";
+  {
+    cv::VideoWriter w(video.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10,
+                      cv::Size(128, 64));
+    REQUIRE(w.isOpened());
+    for (int i = 0; i < 3; ++i) w.write(cv::Mat(64, 128, CV_8UC3, cv::Scalar(30 * i, 90, 160)));
+  }
+  const Result r = sh(std::string(MOPT_CLI) + " run " + q(tiny_graph()) + " --input " +
+                      q("file://" + fs::absolute(video).string()) + " --output " + q(out) +
+                      " --progress none --no-overlay");
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("3 frames (0 skipped)"));
+  CHECK(fs::exists(out / "clip_000000.png"));  // named after the URL's stem
+  CHECK(fs::exists(out / "clip_000002.png"));
+}
