@@ -33,41 +33,32 @@ std::vector<double> dense(const ClassView& v, double fill, Fn value) {
   for (const auto* p : v.pairs) {
     const size_t r = std::find(v.gt.begin(), v.gt.end(), p->gt) - v.gt.begin();
     const size_t c = std::find(v.pred.begin(), v.pred.end(), p->pred) - v.pred.begin();
-    m[r * v.pred.size() + c] = value(*p, r, c);
+    m[r * v.pred.size() + c] = value(*p);
   }
   return m;
 }
 
 }  // namespace
 
-TrackingFrame kitti_tracking_frame(const std::vector<PairCount>& pairs, const ClassSet& classes) {
-  std::unordered_map<SegKey, int64_t> gt_area, pred_area, pred_void;
-  std::unordered_map<uint64_t, int64_t> inter;
-  auto thing = [&](SegKey k) {
-    const uint32_t c = key_class(k);
-    return c != kVoidClass && classes.is_thing(static_cast<int>(c));
-  };
-  for (const auto& pc : pairs) {
-    const bool gvoid = pc.gt == kVoidKey;
-    if (thing(pc.gt)) gt_area[pc.gt] += pc.pixels;
-    if (thing(pc.pred)) {
-      pred_area[pc.pred] += pc.pixels;
-      if (gvoid) pred_void[pc.pred] += pc.pixels;
-      if (!gvoid && key_class(pc.gt) == key_class(pc.pred))
-        inter[(static_cast<uint64_t>(pc.gt) << 32) | pc.pred] += pc.pixels;
-    }
-  }
+TrackingFrame kitti_tracking_frame(const SegmentOverlaps& o, const ClassSet& classes) {
+  auto thing = [&](SegKey k) { return classes.is_thing(static_cast<int>(key_class(k))); };
   TrackingFrame all;
-  for (const auto& [g, a] : gt_area) all.gt.push_back(g);
-  for (const auto& [p, a] : pred_area) all.pred.push_back(p);
+  for (const auto& [g, a] : o.gt_area)
+    if (thing(g)) all.gt.push_back(g);
+  for (const auto& [p, a] : o.pred_area)
+    if (thing(p)) all.pred.push_back(p);
   std::sort(all.gt.begin(), all.gt.end());
   std::sort(all.pred.begin(), all.pred.end());
   auto index = [](const std::vector<SegKey>& v, SegKey k) {
     return static_cast<int>(std::lower_bound(v.begin(), v.end(), k) - v.begin());
   };
-  for (const auto& [k, i] : inter) {
-    const SegKey g = static_cast<SegKey>(k >> 32), p = static_cast<SegKey>(k & 0xFFFFFFFFu);
-    const double iou = static_cast<double>(i) / static_cast<double>(gt_area[g] + pred_area[p] - i);
+  for (size_t j = 0; j < o.pairs.size(); ++j) {
+    const SegKey g = o.pairs[j].gt, p = o.pairs[j].pred;
+    if (!thing(g)) continue;
+    // Plain IoU: the prediction's pixels on GT void stay in the union.
+    const int64_t i = o.inter[j];
+    const double iou =
+        static_cast<double>(i) / static_cast<double>(o.gt_area.at(g) + o.pred_area.at(p) - i);
     all.pairs.push_back({index(all.gt, g), index(all.pred, p), iou});
   }
   std::sort(all.pairs.begin(), all.pairs.end(), [](const auto& a, const auto& b) {
@@ -79,7 +70,7 @@ TrackingFrame kitti_tracking_frame(const std::vector<PairCount>& pairs, const Cl
   for (const auto& [c, v] : by_class(all)) {
     std::vector<bool> matched(v.pred.size(), false);
     if (!v.gt.empty() && !v.pred.empty()) {
-      const auto score = dense(v, -10000.0, [](const TrackingFrame::Pair& p, size_t, size_t) {
+      const auto score = dense(v, -10000.0, [](const TrackingFrame::Pair& p) {
         return p.iou < 0.5 - kEps ? -10000.0 : p.iou;
       });
       for (const auto& [r, col] :
@@ -88,9 +79,9 @@ TrackingFrame kitti_tracking_frame(const std::vector<PairCount>& pairs, const Cl
     }
     for (size_t j = 0; j < v.pred.size(); ++j) {
       const SegKey p = all.pred[v.pred[j]];
-      auto it = pred_void.find(p);
-      const double on_void = it == pred_void.end() ? 0.0 : static_cast<double>(it->second);
-      if (!matched[j] && on_void / static_cast<double>(pred_area[p]) > 0.5 + kEps)
+      auto it = o.pred_void.find(p);
+      const double on_void = it == o.pred_void.end() ? 0.0 : static_cast<double>(it->second);
+      if (!matched[j] && on_void / static_cast<double>(o.pred_area.at(p)) > 0.5 + kEps)
         keep[v.pred[j]] = false;
     }
   }
@@ -118,9 +109,8 @@ void clear_frame(const TrackingFrame& f, ClearState& state, std::vector<ClassSta
       continue;
     }
     auto& prev = state.prev_frame[c];
-    const auto iou =
-        dense(v, 0.0, [](const TrackingFrame::Pair& p, size_t, size_t) { return p.iou; });
-    const auto score = dense(v, 0.0, [&](const TrackingFrame::Pair& p, size_t, size_t) {
+    const auto iou = dense(v, 0.0, [](const TrackingFrame::Pair& p) { return p.iou; });
+    const auto score = dense(v, 0.0, [&](const TrackingFrame::Pair& p) {
       if (p.iou < 0.5 - kEps) return 0.0;
       auto it = prev.find(f.gt[p.gt]);
       const bool continues = it != prev.end() && it->second == f.pred[p.pred];

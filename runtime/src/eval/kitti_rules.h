@@ -14,9 +14,9 @@
 namespace mopt::eval {
 
 // One frame's thing segments under the KITTI rules (the removed predictions left out), with the
-// plain IoU of each overlapping same-class pair. `pairs` as for match_segments (crowd mapped to
+// plain IoU of each overlapping same-class pair, from the frame's segment_overlaps (crowd mapped to
 // void).
-TrackingFrame kitti_tracking_frame(const std::vector<PairCount>& pairs, const ClassSet& classes);
+TrackingFrame kitti_tracking_frame(const SegmentOverlaps& overlaps, const ClassSet& classes);
 
 // CLEAR on one frame: adds TP, FP, FN, the IoU sum of the TPs (MOTP_sum) and IDSW per class.
 void clear_frame(const TrackingFrame& frame, ClearState& state, std::vector<ClassStats>& stats);

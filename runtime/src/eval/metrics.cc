@@ -143,11 +143,13 @@ SegmentOverlaps segment_overlaps(const std::vector<PairCount>& pairs) {
       inter[pair_key(pc.gt, pc.pred)] += pc.pixels;
   }
   o.pairs.reserve(inter.size());
+  o.inter.reserve(inter.size());
   for (const auto& [k, i] : inter) {
     const SegKey g = static_cast<SegKey>(k >> 32), p = static_cast<SegKey>(k & 0xFFFFFFFFu);
     // GT void does not count against the prediction.
     const double uni = static_cast<double>(o.pred_area[p] - o.pred_void[p] + o.gt_area[g] - i);
     o.pairs.push_back({g, p, static_cast<double>(i) / uni});
+    o.inter.push_back(i);
   }
   return o;
 }
@@ -300,7 +302,7 @@ void Evaluator::add_pairs(const std::string& sequence, int64_t frame,
   match_overlaps(overlaps, opt_, seq.stats, &matches);
   if (opt_.mots_rules == MotsRules::kKitti) {
     if (seq.mots.empty()) seq.mots.resize(n);
-    TrackingFrame kf = kitti_tracking_frame(norm, classes_);
+    TrackingFrame kf = kitti_tracking_frame(overlaps, classes_);
     clear_frame(kf, seq.clear, seq.mots);
     seq.tracking.push_back(std::move(kf));
   } else {

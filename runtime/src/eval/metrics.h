@@ -140,6 +140,7 @@ void match_segments(const std::vector<PairCount>& pairs, const Options& opt,
 struct SegmentOverlaps {
   std::unordered_map<SegKey, int64_t> gt_area, pred_area, pred_void;
   std::vector<Match> pairs;
+  std::vector<int64_t> inter;  // pixels shared by pairs[i]
 };
 SegmentOverlaps segment_overlaps(const std::vector<PairCount>& pairs);
 // More than half of the prediction's pixels are on GT void: unmatched, it is not an FP.
