@@ -7,13 +7,18 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <memory>
 #include <numeric>
+#include <random>
+#include <utility>
+#include <vector>
 
 #include "exec/model_state.h"
 #include "mopt/error.h"
 #include "mopt/model.h"
 #include "mopt/session.h"
+#include "mopt_generated.h"
 
 namespace {
 
@@ -31,7 +36,82 @@ void print_counts() {
                g_loaded, g_run, g_run_errors);
 }
 
+bool verifies(const uint8_t* data, size_t size) {
+  flatbuffers::Verifier verifier(data, size);
+  return size >= 8 && mopt::fb::VerifyGraphBuffer(verifier);
+}
+
+// Byte ranges of the weight buffers of a graph that verifies.
+std::vector<std::pair<size_t, size_t>> weight_ranges(const uint8_t* data) {
+  std::vector<std::pair<size_t, size_t>> ranges;
+  const auto* buffers = mopt::fb::GetGraph(data)->buffers();
+  if (!buffers) return ranges;
+  for (const auto* b : *buffers)
+    if (b && b->data() && b->data()->size())
+      ranges.emplace_back(b->data()->Data() - data, b->data()->Data() - data + b->data()->size());
+  return ranges;
+}
+
+bool in_ranges(size_t offset, const std::vector<std::pair<size_t, size_t>>& ranges) {
+  for (const auto& r : ranges)
+    if (offset >= r.first && offset < r.second) return true;
+  return false;
+}
+
+// Overwrites one aligned scalar of a graph that verifies with a value chosen to break arithmetic
+// (limits, zero, NaN, infinities, huge and tiny floats), retrying until the result still verifies:
+// the value then reaches validation and the kernels instead of stopping at the FlatBuffers check.
+// Three picks in four land outside the weights (attributes, shapes, tables), a few kilobytes of a
+// file that is mostly weights. Returns false if no try kept the graph valid.
+bool overwrite_scalar(uint8_t* data, size_t size, std::mt19937& rng) {
+  static const uint32_t k32[] = {0u,          1u,          2u,          3u,          0xffffffffu,
+                                 0x7fffffffu, 0x80000000u, 46341u,      65535u,      65536u,
+                                 0x7fc00000u, 0x7f800000u, 0xff800000u, 0x7f7fffffu, 0x00800000u,
+                                 0xbf800000u, 0x3f800000u, 0x49742400u, 0x00000001u, 0x3dcccccdu};
+  static const uint64_t k64[] = {0u, 1u, ~0ull, 0x7fffffffffffffffull, 0x8000000000000000ull,
+                                 0x100000000ull, 46341u};
+  const auto weights = weight_ranges(data);
+  for (int attempt = 0; attempt < 16; ++attempt) {
+    const int widths[] = {1, 4, 4, 4, 8};
+    const size_t width = static_cast<size_t>(widths[rng() % 5]);
+    const bool want_weight = rng() % 4 == 0 && !weights.empty();
+    size_t offset = 0;
+    for (int pick = 0; pick < 64; ++pick) {
+      offset = (rng() % (size - width + 1)) / width * width;
+      if (weights.empty() || in_ranges(offset, weights) == want_weight) break;
+    }
+    uint8_t saved[8];
+    std::memcpy(saved, data + offset, width);
+    if (width == 1) {
+      data[offset] = static_cast<uint8_t>(rng() % 3 == 0 ? 0xff : rng());
+    } else if (width == 4) {
+      const uint32_t v = rng() % 4 == 0 ? static_cast<uint32_t>(rng()) : k32[rng() % 20];
+      std::memcpy(data + offset, &v, 4);
+    } else {
+      const uint64_t v = k64[rng() % 7];
+      std::memcpy(data + offset, &v, 8);
+    }
+    if (verifies(data, size)) return true;
+    std::memcpy(data + offset, saved, width);
+  }
+  return false;
+}
+
 }  // namespace
+
+// Seven mutations in eight of a graph that verifies overwrite one scalar in place (see
+// overwrite_scalar); the others, and those of inputs that do not verify, are
+// libFuzzer's own, which insert, erase and cross over bytes and mostly give graphs that fail
+// FlatBuffers verification. libFuzzer stacks up to -mutate_depth (5) mutations per input, so a
+// larger share of its own would leave few inputs that load.
+extern "C" size_t LLVMFuzzerMutate(uint8_t* data, size_t size, size_t max_size);
+extern "C" size_t LLVMFuzzerCustomMutator(uint8_t* data, size_t size, size_t max_size,
+                                          unsigned int seed) {
+  std::mt19937 rng(seed);
+  if (rng() % 8 == 0 || !verifies(data, size) || !overwrite_scalar(data, size, rng))
+    return LLVMFuzzerMutate(data, size, max_size);
+  return size;
+}
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   mopt::LoadOptions lo;
@@ -42,7 +122,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   (void)registered;
   try {
     model = mopt::Model::load_from_memory(data, size, "fuzz.mopt", lo);
-  } catch (const mopt::Error&) {
+  } catch (const mopt::Error& e) {
+    static const bool verbose = std::getenv("MOPT_FUZZ_VERBOSE") != nullptr;
+    if (verbose) std::fprintf(stderr, "fuzz_execute: not loaded: %s\n", e.what());
     return 0;
   }
   ++g_loaded;
@@ -63,7 +145,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
         x[i] = static_cast<float>(state >> 8) * (4.0f / 16777216.0f) - 2.0f;
       }
     }
-    ++g_run;
+    if (++g_run % 500 == 0) print_counts();
     session.run();
   } catch (const mopt::Error&) {
     ++g_run_errors;
