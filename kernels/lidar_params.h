@@ -6,9 +6,8 @@
 
 namespace mopt::kernels {
 
-// Spherical projection of a scan into an H x W range image (network_spec: RangeNet++ /
-// semantic-kitti-api): column from the azimuth, row from the elevation between fov_down and
-// fov_up; the closest point wins a pixel.
+// Spherical projection of a scan into an H x W range image: column from the azimuth, row from the
+// elevation between fov_down and fov_up; the closest point wins a pixel.
 struct RangeProjectionParams {
   int height = 64;
   int width = 2048;

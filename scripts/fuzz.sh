@@ -21,11 +21,11 @@ mkdir -p "$dir/corpus_$target"
 corpus=$(cd "$dir/corpus_$target" && pwd)
 cp tests/fixtures/fuzz/*.mopt tests/fixtures/fuzz/regressions/* "$corpus/"
 if [ "$target" = execute ]; then
-  # Small graphs run fast under ASan (camera 64x32 about 0.1 s, LiDAR 128x32 about 0.6 s), so the
+  # Small graphs run fast under ASan (camera 64x32 about 0.1 s, LiDAR 64x32 about 0.3 s), so the
   # fuzzer executes many; the committed 120x60 fixture keeps the larger shapes in the corpus.
   cp tests/fixtures/tiny/graph.mopt "$corpus/tiny_camera_120x60.mopt"
   if /usr/bin/python3 -c 'import torch' 2>/dev/null; then
-    for spec in "vkitti2 64x32 5" "semantickitti 128x32 10"; do
+    for spec in "vkitti2 64x32 5" "semantickitti 64x32 10"; do
       set -- $spec
       seed="$corpus/tiny_$1_$2.mopt"
       [ -f "$seed" ] || (cd exporter && PYTHONPATH=. /usr/bin/python3 -m mopt_export --arch tiny --classes "$1" \

@@ -336,3 +336,30 @@ TEST_CASE("mopt run: a stream URL is opened with OpenCV (a file:// URL here)") {
   CHECK(fs::exists(out / "clip_000000.png"));  // named after the URL's stem
   CHECK(fs::exists(out / "clip_000002.png"));
 }
+
+TEST_CASE("mopt run --preset paper: says so, runs, and refuses what the paper has not") {
+  const fs::path in = kWork / "preset_in";
+  fs::remove_all(in);
+  fs::create_directories(in);
+  for (int i = 0; i < 3; ++i)
+    cv::imwrite((in / ("f" + std::to_string(i) + ".png")).string(),
+                cv::Mat(64, 128, CV_8UC3, cv::Scalar(40 * i, 90, 200)));
+  const fs::path out = kWork / "preset_out";
+  fs::remove_all(out);
+  Result r = sh(std::string(MOPT_CLI) + " run " + q(tiny_graph()) + " --input " + q(in) +
+                " --output " + q(out) + " --preset paper --progress none");
+  CHECK(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("embedding tracker, preset paper"));
+  CHECK(fs::exists(out / "f2.png"));
+  fs::remove_all(out);
+  r = sh(std::string(MOPT_CLI) + " run " + q(tiny_graph()) + " --input " + q(in) + " --output " +
+         q(out) + " --preset paper --tracker mask-iou");
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("no mask-iou tracker"));
+  CHECK_FALSE(fs::exists(out));
+  r = sh(std::string(MOPT_CLI) + " run " + q(tiny_graph()) + " --input " + q(in) + " --output " +
+         q(out) + " --preset cvpr");
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("unknown post-op preset 'cvpr'"));
+  CHECK_FALSE(fs::exists(out));
+}

@@ -1,4 +1,4 @@
-// Range projection of LiDAR points (network_spec 9.1): hand-computed pixels (the fov edges, the
+// Range projection of LiDAR points: hand-computed pixels (the fov edges, the
 // azimuth seam, the closest-wins rule and its tie), and the fast kernel against the reference on
 // random scans.
 #include <catch2/catch.hpp>

@@ -44,7 +44,7 @@ KernelConfig ref_cfg() {
 }  // namespace
 
 TEST_CASE("box coding: base anchors of both conventions") {
-  // mmdet v1, stride 4, size 32 (network_spec.md 4.1): [-21,-9,24,12], [-14,-14,17,17],
+  // mmdet v1, stride 4, size 32: [-21,-9,24,12], [-14,-14,17,17],
   // [-9,-21,12,24].
   auto legacy = ref::base_anchors(BoxConvention::LegacyPlusOne, 4, 32, {0.5f, 1.f, 2.f});
   const float want_legacy[3][4] = {{-21, -9, 24, 12}, {-14, -14, 17, 17}, {-9, -21, 12, 24}};

@@ -230,3 +230,23 @@ TEST_CASE("Pipeline: letterbox and crop keep a 4:3 image's aspect and map the re
   CHECK(parse_size_policy("stretch") == SizePolicy::Stretch);
   CHECK_THROWS_WITH(parse_size_policy("fit"), Catch::Contains("letterbox, crop, stretch or error"));
 }
+
+TEST_CASE("Pipeline: the paper preset sets the paper's post-ops, --param still overrides it") {
+  auto model = Model::load(kTiny);
+  PipelineOptions o;
+  o.preset = "paper";
+  Pipeline paper(model, o);
+  CHECK(paper.params().tracker.window == 3);
+  CHECK(paper.params().tracker.window_exact);
+  CHECK(paper.params().tracker.associate_before_fusion);
+  CHECK(paper.params().tracker.box_iou_weight == 0);
+  CHECK(paper.params().fusion.min_stuff_area == 375);
+  check_consistent(paper.step(frames(1)[0]));
+  o.overrides = {"n_t=5"};
+  CHECK(Pipeline(model, o).params().tracker.window == 5);
+  o.tracker = TrackerKind::MaskIou;
+  CHECK_THROWS_WITH(Pipeline(model, o), Catch::Contains("no mask-iou tracker"));
+  PipelineOptions unknown;
+  unknown.preset = "efficientps";
+  CHECK_THROWS_WITH(Pipeline(model, unknown), Catch::Contains("unknown post-op preset"));
+}

@@ -325,3 +325,77 @@ TEST_CASE(
   big.fused.segment_map = cv::Mat(kH + 1, kW, CV_32SC1, cv::Scalar(-1));
   CHECK_THROWS_AS(tr.update(big.dets(), big.fused), mopt::Error);
 }
+
+TEST_CASE("embedding tracker with window_exact: N_T spans exactly frames t-1 ... t-N_T") {
+  mopt::TrackerParams p = params(3);
+  p.window_exact = true;
+  mopt::EmbeddingTracker tr(p);
+  const Obj a{0, kR1, kE1}, b{0, kR2, kE2};
+  const auto f0 = step(tr, {a, b});
+  // b hidden for 2 frames: last seen at t-3, inside t-1 ... t-3: the same id.
+  for (int k = 0; k < 2; ++k) step(tr, {a});
+  CHECK(step(tr, {a, b})[1] == f0[1]);
+  // b hidden for 3 frames: last seen at t-4, outside the window: a new id (the default rule keeps
+  // it; see the first test case).
+  for (int k = 0; k < 3; ++k) step(tr, {a});
+  const auto late = step(tr, {a, b});
+  CHECK(late[0] == f0[0]);
+  CHECK(late[1] != f0[1]);
+
+  // The mask-IoU tracker reads the window the same way.
+  mopt::MaskIouTracker iou(p);
+  const auto m0 = step(iou, {a, b});
+  for (int k = 0; k < 3; ++k) step(iou, {a});
+  CHECK(step(iou, {a, b})[1] != m0[1]);
+  mopt::MaskIouTracker iou_default(params(3));
+  const auto n0 = step(iou_default, {a, b});
+  for (int k = 0; k < 3; ++k) step(iou_default, {a});
+  CHECK(step(iou_default, {a, b})[1] == n0[1]);
+}
+
+TEST_CASE("embedding tracker with associate_before_fusion: a dropped duplicate takes the track") {
+  // The same frames as the duplicate case above: the dropped detection is closer to the track.
+  mopt::TrackerParams p = params();
+  p.associate_before_fusion = true;
+  mopt::EmbeddingTracker paper(p);
+  const auto d0 = step(paper, {Obj{0, kR1, kE1}});
+  Obj duplicate{0, kR2, {0.1f, 0, 0, 0}};
+  duplicate.survives = false;
+  const auto d1 = step(paper, {Obj{0, kR1, {1, 0, 0, 0}}, duplicate});
+  // Matched before fusion, the duplicate took the id and was then dropped; the survivor starts a
+  // new track.
+  CHECK(d1[0] != d0[0]);
+  CHECK(d1[0] == d0[0] + 1);
+  CHECK(d1[1] == 0);
+}
+
+TEST_CASE("post-op preset paper: the paper's values, unknown presets and bad flags are errors") {
+  mopt::PostopsParams camera;
+  camera.tracker.window = 6;
+  camera.tracker.box_iou_weight = 1;
+  camera.tracker.distance_gate = 2;
+  camera.fusion.min_stuff_area = 94;
+  mopt::apply_postops_preset(camera, "paper", /*lidar=*/false);
+  CHECK(camera.tracker.window == 3);
+  CHECK(camera.tracker.window_exact);
+  CHECK(camera.tracker.associate_before_fusion);
+  CHECK(camera.tracker.box_iou_weight == 0);
+  CHECK(camera.tracker.distance_gate == 0);
+  CHECK(camera.tracker.u_s == 0.5f);
+  CHECK(camera.fusion.u_p == 0.5f);
+  CHECK(camera.fusion.min_stuff_area == 375);
+  mopt::PostopsParams lidar;
+  mopt::apply_postops_preset(lidar, "paper", /*lidar=*/true);
+  CHECK(lidar.fusion.min_stuff_area == 32);
+  mopt::PostopsParams unchanged;
+  mopt::apply_postops_preset(unchanged, "", false);
+  CHECK_FALSE(unchanged.tracker.window_exact);
+  CHECK_THROWS_WITH(mopt::apply_postops_preset(unchanged, "papers", false),
+                    Catch::Contains("unknown post-op preset 'papers'"));
+  mopt::apply_postops_override(unchanged, "window_exact=1");
+  mopt::apply_postops_override(unchanged, "associate_before_fusion=1");
+  CHECK(unchanged.tracker.window_exact);
+  CHECK(unchanged.tracker.associate_before_fusion);
+  CHECK_THROWS_WITH(mopt::apply_postops_override(unchanged, "window_exact=2"),
+                    Catch::Contains("must be 0 or 1"));
+}

@@ -22,6 +22,10 @@ def add_model_args(p):
                    help="detection score threshold (torchvision box_score_thresh; DetectionOutput score_threshold) (0.5)")
     p.add_argument("--fpn-conv", default="separable", choices=("separable", "regular"),
                    help="FPN output convs: separable (paper) or regular (EfficientPS code/checkpoints)")
+    p.add_argument("--conventions", default="torchvision", choices=("torchvision", "efficientps"),
+                   help="instance-head box conventions and input normalisation: torchvision (the default graphs) "
+                        "or efficientps (mmdetection v1: +1 box widths, its anchors and legacy RoIAlign; "
+                        "EfficientPS's mean/std), for checkpoints trained with EfficientPS")
     p.add_argument("--u-a", type=int, help="minimum stuff area (default: the class set's, scaled by input area)")
     p.add_argument("--distance-gate", type=float, default=0.0, help="embedding distance gate (<= 0: none)")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
@@ -61,7 +65,7 @@ def config_from_args(a):
     ratios = parse_floats(getattr(a, "anchor_ratios", None), "--anchor-ratios")
     return ModelConfig(arch=a.arch, classes=a.classes, in_channels=a.in_channels, num_stuff=a.num_stuff,
                        num_thing=a.num_thing, input_h=h, input_w=w, max_det=a.max_det, fpn_conv=a.fpn_conv,
-                       box_score_thresh=a.score_thresh, anchor_sizes=sizes, anchor_ratios=ratios, **extra)
+                       conventions=a.conventions, box_score_thresh=a.score_thresh, anchor_sizes=sizes, anchor_ratios=ratios, **extra)
 
 
 def main(argv=None):

@@ -1,4 +1,4 @@
-"""Loads EfficientPS-style checkpoints (network_spec.md section 11) into PanopticTrackNet.
+"""Loads EfficientPS-style checkpoints into PanopticTrackNet.
 
 Our module names follow the EfficientPS code, so most names map one to one; the table below spells every
 family out so that a checkpoint key we do not know is reported instead of silently dropped. The tracking head

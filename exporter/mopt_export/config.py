@@ -1,4 +1,4 @@
-"""Model configuration: backbone variants, class sets, input sizes (network_spec.md sections 1-5, 9, 10)."""
+"""Model configuration: backbone variants, class sets, input sizes."""
 import dataclasses
 import math
 from typing import List, Optional, Tuple
@@ -104,6 +104,9 @@ SEMANTICKITTI = _classes(
 
 IMAGENET_MEAN = [123.675, 116.28, 103.53]
 IMAGENET_STD = [58.395, 57.12, 57.375]
+# EfficientPS's test pipelines (Normalize, to_rgb): RGB order, 0..255 scale.
+EFFICIENTPS_MEAN = [106.433, 116.617, 119.559]
+EFFICIENTPS_STD = [65.496, 67.6, 74.123]
 LIDAR_MEAN = [12.12, 10.88, 0.23, -1.04, 0.21]
 LIDAR_STD = [12.32, 11.47, 6.91, 0.86, 0.16]
 LIDAR_FOV_UP_DEG = 3.0  # HDL-64 (SemanticKITTI)
@@ -185,7 +188,9 @@ class ModelConfig:
     box_fc: Optional[int] = None
     track_hidden: Optional[int] = None
     embed_dim: int = 32
-    # Instance head (torchvision semantics, docs/torchvision_vs_efficientps.md).
+    # Instance head and input normalisation: 'torchvision' (the default graphs) or 'efficientps' (mmdetection v1
+    # box conventions and EfficientPS's mean/std; docs/torchvision_vs_efficientps.md).
+    conventions: str = "torchvision"
     rpn_pre_nms_top_n: int = 1000
     rpn_post_nms_top_n: int = 1000
     rpn_nms: float = 0.7
@@ -211,6 +216,8 @@ class ModelConfig:
             raise ExportError(f"unknown class set '{self.classes}' (known: {', '.join(CLASS_SETS)})")
         if self.fpn_conv not in ("separable", "regular"):
             raise ExportError(f"fpn_conv '{self.fpn_conv}': expected 'separable' or 'regular'")
+        if self.conventions not in ("torchvision", "efficientps"):
+            raise ExportError(f"conventions '{self.conventions}': expected 'torchvision' or 'efficientps'")
         cs = CLASS_SETS[self.classes]
         if self.in_channels is None:
             self.in_channels = cs["channels"]
@@ -286,10 +293,17 @@ class ModelConfig:
             out.append(ClassDef(f"class{i}", i >= self.num_stuff, (g, (g * 3) % 256, (g * 7) % 256)))
         return out
 
+    @property
+    def box_convention(self):
+        """The graph ops' BoxConvention."""
+        return "LegacyPlusOne" if self.conventions == "efficientps" else "Aligned"
+
     def mean_std(self):
         cs = CLASS_SETS[self.classes]
         if self.in_channels == 5:
             return LIDAR_MEAN, LIDAR_STD
+        if self.conventions == "efficientps":
+            return EFFICIENTPS_MEAN, EFFICIENTPS_STD
         if cs["channels"] == 3:
             return cs["mean"], cs["std"]
         return IMAGENET_MEAN, IMAGENET_STD

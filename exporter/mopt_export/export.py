@@ -135,7 +135,8 @@ class Exporter:
         y = g.act(out, [nbox, s, s, c], variable_dim=0)
         g.node("MultiLevelRoIAlign", path, [boxes] + list(feats), [y], strides=list(module.strides),
                output_h=s, output_w=s, sampling_ratio=module.sampling_ratio, canonical_size=224.0,
-               canonical_level=4, min_level=int(round(math.log2(module.strides[0]))), convention="Aligned")
+               canonical_level=4, min_level=int(round(math.log2(module.strides[0]))),
+               convention=self.cfg.box_convention)
         return y
 
     # ---- the whole network ----
@@ -156,7 +157,7 @@ class Exporter:
         g.node("DetectionOutput", "detection_output", [props, cls, reg], [det_boxes, det_scores, det_classes],
                num_classes=nc, score_threshold=cfg.box_score_thresh, nms_iou=cfg.box_nms, nms_strict=True,
                max_detections=maxd, box_weights=list(M.BOX_WEIGHTS), delta_clamp=DELTA_CLAMP,
-               convention="Aligned", image_h=cfg.input_h, image_w=cfg.input_w)
+               convention=cfg.box_convention, image_h=cfg.input_h, image_w=cfg.input_w)
         mask_feats = self.emit(m.mask_roi, "mask_roi", det_boxes, out="mask.roi", feats=p)
         all_masks = self.emit(m.mask_head, "mask_head", mask_feats)
         mask_logits = g.act("mask_logits", [maxd, 28, 28, 1], variable_dim=0)
@@ -356,7 +357,7 @@ def _rpn(e, m, path, p):
     g.node("AnchorProposals", "rpn.proposals", objs + dels, [boxes, scores], strides=list(M.STRIDES),
            anchor_sizes=[float(a) for a in cfg.anchor_sizes], ratios=[float(r) for r in cfg.anchor_ratios],
            pre_nms_top_k=cfg.rpn_pre_nms_top_n, post_nms_top_k=cfg.rpn_post_nms_top_n, max_proposals=mp,
-           nms_iou=cfg.rpn_nms, nms_strict=True, delta_clamp=DELTA_CLAMP, convention="Aligned",
+           nms_iou=cfg.rpn_nms, nms_strict=True, delta_clamp=DELTA_CLAMP, convention=cfg.box_convention,
            image_h=cfg.input_h, image_w=cfg.input_w)
     return boxes, scores
 
@@ -503,7 +504,7 @@ def graph_metadata(cfg: ModelConfig):
     }
     projection = None
     if cfg.in_channels == 5:
-        # The range image is the graph's unpadded input; the sensor's field of view (network_spec 9.1).
+        # The range image is the graph's unpadded input; the sensor's field of view.
         projection = dict(height=cfg.input_h, width=cfg.input_w, fov_up_deg=LIDAR_FOV_UP_DEG,
                           fov_down_deg=LIDAR_FOV_DOWN_DEG)
         # RangeNet++'s kNN back-projection to points (k, window, sigma, cutoff in metres).

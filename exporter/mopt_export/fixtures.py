@@ -49,6 +49,17 @@ def detection_candidates(model, ref):
     out_size = [(cfg.input_h, cfg.input_w)]
     cls, reg, props = ref["bbox.cls_logits"], ref["bbox.deltas"], ref["rpn.proposals"]
     det = model._tv.det
+    if cfg.conventions == "efficientps":
+        from . import mmdet_v1
+        from .model import BOX_WEIGHTS
+
+        def count(nms_iou):
+            return mmdet_v1.detections(cls, reg, props, BOX_WEIGHTS, cfg.box_score_thresh, nms_iou, cls.shape[0] * cls.shape[1],
+                                       cfg.input_h, cfg.input_w)[0].shape[0]
+        after_nms, above = count(cfg.box_nms), count(1.0)
+        return dict(score_thresh=float(cfg.box_score_thresh), max_det=int(cfg.max_det), above_score_thresh=int(above),
+                    after_nms=int(after_nms), returned=int(ref["det_boxes"].shape[0]), max_class_score=float(
+                        cls.softmax(-1)[:, 1:].max()) if cls.numel() else 0.0)
     uncut = SimpleNamespace(box_coder=det.box_coder, score_thresh=det.score_thresh, nms_thresh=det.nms_thresh,
                             detections_per_img=cls.numel())
     after_nms = RoIHeads.postprocess_detections(uncut, cls, reg, [props], out_size)[1][0].numel()

@@ -1,4 +1,4 @@
-"""PanopticTrackNet in PyTorch (network_spec.md sections 1-5, ARCHITECTURE.md decisions).
+"""PanopticTrackNet in PyTorch; docs/exporter.md describes every part.
 
 Module names follow the EfficientPS code (section 11) so checkpoints map almost one to one. The instance head
 uses torchvision's detection code (AnchorGenerator, RPN filter_proposals, RoIHeads.postprocess_detections,
@@ -20,6 +20,7 @@ from torchvision.models.detection.rpn import RegionProposalNetwork, concat_box_p
 from torchvision.ops import roi_align
 from torchvision.ops.poolers import LevelMapper
 
+from . import mmdet_v1
 from .config import BACKBONE_VARIANTS, ModelConfig, make_divisible, scaled_stages
 
 LEAKY = 0.01
@@ -303,7 +304,7 @@ class SemanticHead(nn.Module):
             logits = bilinear(logits, (2 * s2[0], 2 * s2[1]))
         else:
             logits = bilinear(logits, (4 * s4[0], 4 * s4[1]))
-        # Cropped (not resized) to the unpadded size (ARCHITECTURE decision).
+        # Cropped (not resized) to the unpadded size (a project decision: the paper does not say).
         return logits[:, :, : out_size[0], : out_size[1]]
 
 
@@ -329,16 +330,19 @@ class MultiLevelRoIAlign(nn.Module):
     """torchvision MultiScaleRoIAlign's level rule (LevelMapper: canonical 224, level 4, levels 2..5) with
     roi_align(aligned=True), sampling_ratio 2. No parameters."""
 
-    def __init__(self, output_size, strides=STRIDES, sampling_ratio=2):
+    def __init__(self, output_size, strides=STRIDES, sampling_ratio=2, legacy=False):
         super().__init__()
         self.output_size = output_size
         self.strides = strides
         self.sampling_ratio = sampling_ratio
+        self.legacy = legacy  # EfficientPS's extractor and kernel (mmdet_v1.legacy_roi_align)
         k_min = int(round(math.log2(strides[0])))
         self.mapper = LevelMapper(k_min, k_min + len(strides) - 1, canonical_scale=224, canonical_level=4,
                                   eps=1e-6)
 
     def forward(self, boxes, feats):
+        if self.legacy:
+            return mmdet_v1.legacy_roi_align(boxes, feats, self.output_size, self.strides, self.sampling_ratio)
         r = boxes.shape[0]
         c = feats[0].shape[1]
         out = feats[0].new_zeros((r, c, self.output_size, self.output_size))
@@ -387,7 +391,7 @@ class MaskHead(nn.Module):
 
 
 class TrackHead(nn.Module):
-    """Mask pooling -> FC hidden + LeakyReLU(0.01) -> FC embed_dim * N_thing (ARCHITECTURE decision)."""
+    """Mask pooling -> FC hidden + LeakyReLU(0.01) -> FC embed_dim * N_thing (a project decision: the paper does not say)."""
 
     def __init__(self, ch, hidden, embed_dim, num_thing):
         super().__init__()
@@ -420,8 +424,9 @@ class PanopticTrackNet(nn.Module):
         stem_ch = self.backbone.bn1.weight.shape[0] if cfg.semantic_stride == 2 else 0
         self.semantic_head = SemanticHead(ch, cfg.semantic_channels, cfg.num_classes, stem_ch)
         self.rpn_head = RPNHead(ch, len(cfg.anchor_ratios))
-        self.bbox_roi = MultiLevelRoIAlign(7)
-        self.mask_roi = MultiLevelRoIAlign(14)
+        legacy = cfg.conventions == "efficientps"
+        self.bbox_roi = MultiLevelRoIAlign(7, legacy=legacy)
+        self.mask_roi = MultiLevelRoIAlign(14, legacy=legacy)
         self.bbox_head = BoxHead(ch, cfg.box_fc, nt + 1)
         self.mask_head = MaskHead(ch, nt + 1)
         self.track_head = TrackHead(ch, cfg.track_hidden, cfg.embed_dim, nt)
@@ -453,6 +458,12 @@ class PanopticTrackNet(nn.Module):
     def proposals(self, image, p, out_size):
         rpn = self._tv.rpn
         logits, deltas = self.rpn_head(p)
+        if self.cfg.conventions == "efficientps":
+            c = self.cfg
+            boxes, scores = mmdet_v1.proposals(logits, deltas, STRIDES, c.anchor_sizes, c.anchor_ratios, out_size[0],
+                                               out_size[1], c.rpn_pre_nms_top_n, c.rpn_post_nms_top_n,
+                                               c.rpn_post_nms_top_n, c.rpn_nms)
+            return boxes, scores, logits, deltas
         images = ImageList(image, [tuple(out_size)])
         anchors = rpn.anchor_generator(images, p)
         num_per_level = [o[0].numel() for o in logits]
@@ -477,8 +488,13 @@ class PanopticTrackNet(nn.Module):
         cls, reg = self.bbox_head(box_feats)
         out["bbox.cls_logits"] = cls
         out["bbox.deltas"] = reg
-        boxes, scores, labels = RoIHeads.postprocess_detections(self._tv.det, cls, reg, [props], [out_size])
-        boxes, scores, labels = boxes[0], scores[0], labels[0] - 1  # 0-based thing labels
+        if self.cfg.conventions == "efficientps":
+            c = self.cfg
+            boxes, scores, labels = mmdet_v1.detections(cls, reg, props, BOX_WEIGHTS, c.box_score_thresh, c.box_nms,
+                                                        c.max_det, out_size[0], out_size[1])
+        else:
+            boxes, scores, labels = RoIHeads.postprocess_detections(self._tv.det, cls, reg, [props], [out_size])
+            boxes, scores, labels = boxes[0], scores[0], labels[0] - 1  # 0-based thing labels
         out["det_boxes"] = boxes
         out["det_scores"] = scores
         out["det_classes"] = labels.to(torch.int32)

@@ -48,7 +48,7 @@ def find_eval_sequences(root):
             raise ExportError(f"{cam_err}; nor SemanticKITTI sequences (sequences/NN/velodyne)") from None
 
 
-def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding"):
+def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding", preset=None):
     root = os.path.abspath(data)
     pred_root = os.path.join(out, "pred")
     modality, scenes = find_eval_sequences(root)
@@ -70,6 +70,8 @@ def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding"):
                "--output", pred_root if modality == "lidar" else pred_of(scene),
                "--threads", str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay",
                "--no-segments", "--overwrite"]  # a re-evaluation into OUT must not score old frames
+        if preset:
+            cmd += ["--preset", preset]
         for p in params:
             cmd += ["--param", p]
         _run(cmd)
@@ -108,10 +110,11 @@ def main(argv=None):
     p.add_argument("--param", action="append", default=[], help="post-op override key=value for mopt run")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--tracker", default="embedding", choices=("embedding", "mask-iou"), help="mopt run --tracker")
+    p.add_argument("--preset", help="mopt run --preset (paper: the MOPT paper's post-processing)")
     a = p.parse_args(argv)
     try:
         os.makedirs(a.out, exist_ok=True)
-        s = evaluate(a.mopt, a.model, a.data, a.out, a.param, a.threads, a.tracker)
+        s = evaluate(a.mopt, a.model, a.data, a.out, a.param, a.threads, a.tracker, a.preset)
     except ExportError as e:
         print(f"mopt_export.train_eval: error: {e}", file=sys.stderr)
         return 1

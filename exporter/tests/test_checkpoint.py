@@ -1,4 +1,4 @@
-"""EfficientPS-style checkpoints (network_spec.md section 11) load into the model."""
+"""EfficientPS-style checkpoints load into the model."""
 import os
 import tempfile
 

@@ -1,4 +1,4 @@
-// Reference kNN back-projection of range-image labels to points (RangeNet++, network_spec 9.2),
+// Reference kNN back-projection of range-image labels to points (RangeNet++),
 // the test oracle for kernels/cpu/knn_labels.
 //
 // For each point: the window x window pixels around its pixel (columns wrap at the azimuth seam,

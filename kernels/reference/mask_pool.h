@@ -1,4 +1,4 @@
-// Reference MaskPool (the tracking head's mask pooling, ARCHITECTURE.md):
+// Reference MaskPool (the tracking head's mask pooling):
 // w = maxpool2x2/2(sigmoid(mask logits)); pooled[c] = sum(w * f[c]) / (sum(w) + eps).
 #pragma once
 

@@ -95,6 +95,7 @@ int run_run(const RunArgs& a) {
   mopt::PipelineOptions po;
   po.num_threads = a.threads;
   po.tracker = tracker;
+  po.preset = a.preset;
   po.overrides = a.params;
   po.size_policy = size_policy;
   mopt::Pipeline pipeline(model, po);
@@ -201,9 +202,9 @@ int run_camera(const RunArgs& a, const mopt::Model& model, mopt::Pipeline& pipel
   const int64_t total = a.max_frames >= 0 && (source->size() < 0 || a.max_frames < source->size())
                             ? a.max_frames
                             : source->size();
-  std::fprintf(stderr, "mopt run: %s, %s %s (%s frames), %s tracker, output %s\n", a.model.c_str(),
+  std::fprintf(stderr, "mopt run: %s, %s %s (%s frames), %s, output %s\n", a.model.c_str(),
                mopt::io::source_kind_name(kind), a.input.c_str(),
-               total >= 0 ? std::to_string(total).c_str() : "?", a.tracker.c_str(),
+               total >= 0 ? std::to_string(total).c_str() : "?", tracker_text(a).c_str(),
                a.output.c_str());
   const std::string video_stem = source->sequence();
   Progress progress(a.progress, total);
@@ -352,9 +353,14 @@ std::function<int()> setup_run(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--video", a->video, "also write the overlays as a video (.avi MJPG, .mp4 mp4v)");
   cmd->add_option("--tracker", a->tracker, "embedding or mask-iou")->capture_default_str();
+  cmd->add_option("--preset", a->preset,
+                  "post-op preset: paper (the MOPT paper's settings as written: u_s, u_p 0.5, u_a "
+                  "375 camera / 32 LiDAR, N_T 3 = frames t-1..t-3, ids attached before fusion, "
+                  "embeddings only; docs/postops.md); --param overrides it");
   cmd->add_option("--param", a->params,
                   "post-op override key=value (u_s, u_p, u_a, n_t, distance_gate, overlap_thr, "
-                  "mask_logit_scale, min_iou, box_iou_weight); repeatable");
+                  "mask_logit_scale, min_iou, box_iou_weight, window_exact, "
+                  "associate_before_fusion); repeatable");
   cmd->add_option("--threads", a->threads, "kernel threads (default: all cores)");
   cmd->add_option("--on-error", a->on_error, "an unreadable frame: stop or skip")
       ->capture_default_str();

@@ -78,6 +78,7 @@ int run_lidar(const RunArgs& a, std::shared_ptr<const Model> model, OutputDirs& 
   PipelineOptions po;
   po.num_threads = a.threads;
   po.tracker = parse_tracker_kind(a.tracker);
+  po.preset = a.preset;
   po.overrides = a.params;
   Pipeline pipeline(model, po);
 
@@ -120,10 +121,9 @@ int run_lidar(const RunArgs& a, std::shared_ptr<const Model> model, OutputDirs& 
       std::fprintf(stderr, "mopt run: --overwrite: removed %lld files of a previous run\n",
                    static_cast<long long>(removed));
   }
-  std::fprintf(stderr,
-               "mopt run: %s, %zu LiDAR sequence(s) in %s (%lld scans), %s tracker, output %s\n",
+  std::fprintf(stderr, "mopt run: %s, %zu LiDAR sequence(s) in %s (%lld scans), %s, output %s\n",
                a.model.c_str(), sequences.size(), a.input.c_str(), static_cast<long long>(total),
-               a.tracker.c_str(), a.output.c_str());
+               tracker_text(a).c_str(), a.output.c_str());
 
   Progress progress(a.progress, total, "scans");
   int64_t done = 0, skipped = 0, points_sum = 0;

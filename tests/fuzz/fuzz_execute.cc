@@ -61,20 +61,22 @@ bool in_ranges(size_t offset, const std::vector<std::pair<size_t, size_t>>& rang
 // Overwrites one aligned scalar of a graph that verifies with a value chosen to break arithmetic
 // (limits, zero, NaN, infinities, huge and tiny floats), retrying until the result still verifies:
 // the value then reaches validation and the kernels instead of stopping at the FlatBuffers check.
-// Three picks in four land outside the weights (attributes, shapes, tables), a few kilobytes of a
-// file that is mostly weights. Returns false if no try kept the graph valid.
+// Half the picks land outside the weights (attributes, shapes, tables: a few kilobytes of a file
+// that is mostly weights); most of those are refused by validation, while a changed weight always
+// loads and runs, with NaN, inf or huge values flowing through the kernels. Returns false if no try
+// kept the graph valid.
 bool overwrite_scalar(uint8_t* data, size_t size, std::mt19937& rng) {
   static const uint32_t k32[] = {0u,          1u,          2u,          3u,          0xffffffffu,
                                  0x7fffffffu, 0x80000000u, 46341u,      65535u,      65536u,
                                  0x7fc00000u, 0x7f800000u, 0xff800000u, 0x7f7fffffu, 0x00800000u,
                                  0xbf800000u, 0x3f800000u, 0x49742400u, 0x00000001u, 0x3dcccccdu};
-  static const uint64_t k64[] = {0u, 1u, ~0ull, 0x7fffffffffffffffull, 0x8000000000000000ull,
-                                 0x100000000ull, 46341u};
+  static const uint64_t k64[] = {
+      0u, 1u, ~0ull, 0x7fffffffffffffffull, 0x8000000000000000ull, 0x100000000ull, 46341u};
   const auto weights = weight_ranges(data);
   for (int attempt = 0; attempt < 16; ++attempt) {
     const int widths[] = {1, 4, 4, 4, 8};
     const size_t width = static_cast<size_t>(widths[rng() % 5]);
-    const bool want_weight = rng() % 4 == 0 && !weights.empty();
+    const bool want_weight = rng() % 2 == 0 && !weights.empty();
     size_t offset = 0;
     for (int pick = 0; pick < 64; ++pick) {
       offset = (rng() % (size - width + 1)) / width * width;
@@ -145,7 +147,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
         x[i] = static_cast<float>(state >> 8) * (4.0f / 16777216.0f) - 2.0f;
       }
     }
-    if (++g_run % 500 == 0) print_counts();
+    if (++g_run % 100 == 0) print_counts();  // an interrupted run skips atexit
     session.run();
   } catch (const mopt::Error&) {
     ++g_run_errors;

@@ -45,8 +45,12 @@ SizePolicy parse_size_policy(const std::string& name);
 struct PipelineOptions {
   int num_threads = 0;  // kernel threads; 0 = OpenMP's default
   TrackerKind tracker = TrackerKind::Embedding;
+  // A post-op preset (apply_postops_preset): "" (the graph's params) or "paper" (the MOPT paper's
+  // settings as written; embedding tracker only). Applied after the graph's params.
+  std::string preset;
   // Post-op parameter overrides, "key=value" with the metadata keys (u_s, u_p, u_a, n_t,
-  // distance_gate, overlap_thr, mask_logit_scale, min_iou). Applied after the graph's params.
+  // distance_gate, overlap_thr, mask_logit_scale, min_iou, box_iou_weight, window_exact,
+  // associate_before_fusion). Applied after the graph's params and the preset.
   std::vector<std::string> overrides;
   SizePolicy size_policy = SizePolicy::Error;
 };

@@ -43,6 +43,13 @@ struct TrackerParams {
   // at its last velocity to the embedding distance (no pair is disallowed by it). 0 = the paper's
   // embedding-only association.
   float box_iou_weight = 0.0f;
+  // Which earlier frames N_T spans. false (the default): t-1 ... t-N_T-1, so an object hidden for
+  // N_T frames can still be matched. true (the paper's reading): t-1 ... t-N_T.
+  bool window_exact = false;
+  // Which detections the embedding tracker matches. false (the default): the ones that survive
+  // fusion. true (the paper: ids are attached before fusion): every one with score > u_s, so a
+  // duplicate that fusion then drops can take a track.
+  bool associate_before_fusion = false;
 };
 
 // LiDAR: the range image's labels back to points (RangeNet++'s kNN; docs/lidar.md).
@@ -60,7 +67,8 @@ struct PostopsParams {
 };
 
 // Sets one parameter by its metadata key ("u_p", "overlap_thr", "mask_logit_scale", "u_a", "u_s",
-// "n_t", "distance_gate", "min_iou", "box_iou_weight", and for LiDAR "knn_k", "knn_window",
+// "n_t", "distance_gate", "min_iou", "box_iou_weight", "window_exact" and
+// "associate_before_fusion" (0 or 1), and for LiDAR "knn_k", "knn_window",
 // "knn_sigma", "knn_cutoff"; an optional "postops." prefix is accepted).
 // Throws mopt::Error for an unknown key or an out-of-range value.
 void set_postops_param(PostopsParams& params, const std::string& key, double value);
@@ -69,6 +77,11 @@ void set_postops_param(PostopsParams& params, const std::string& key, double val
 void apply_postops_params(PostopsParams& params, const std::map<std::string, double>& values);
 // Parses "key=value" (a command-line override) and applies it.
 void apply_postops_override(PostopsParams& params, const std::string& key_equals_value);
+// A named set of parameters. "paper": the MOPT paper's post-processing as written (u_s 0.5, u_p
+// 0.5, u_a 375 pixels for camera graphs and 32 for LiDAR ones, N_T 3 meaning frames t-1 ... t-3,
+// ids attached before fusion, embeddings only: no motion term, no distance gate). "" changes
+// nothing. Throws mopt::Error for another name.
+void apply_postops_preset(PostopsParams& params, const std::string& preset, bool lidar);
 
 // Semantic logits as the graph gives them: NHWC float32 [H_pad, W_pad, C], C = num_stuff +
 // num_thing.

@@ -1,4 +1,4 @@
-// MaskPool: soft mask pooling of the RoI features (the tracking head's input, ARCHITECTURE.md).
+// MaskPool: soft mask pooling of the RoI features (the tracking head's input).
 #include "kernels/cpu/mask_pool.h"
 
 #include <cmath>

@@ -83,7 +83,10 @@ Pipeline::Pipeline(std::shared_ptr<const Model> model, const PipelineOptions& op
                        : std::string(" (not a PanopticTrackNet graph?)")));
   }
 
-  // Post-op parameters: defaults, then the graph's metadata, then the caller's overrides.
+  if (options_.preset == "paper" && options_.tracker != TrackerKind::Embedding)
+    throw Error(where + ": the paper preset associates on embeddings; it has no mask-iou tracker");
+  // Post-op parameters: defaults, then the graph's metadata, then the preset, then the caller's
+  // overrides.
   std::map<std::string, double> values;
   for (const auto& [key, value] : info.params) {
     if (const double* d = std::get_if<double>(&value)) values[key] = *d;
@@ -92,6 +95,7 @@ Pipeline::Pipeline(std::shared_ptr<const Model> model, const PipelineOptions& op
   apply_postops_params(params_, values);
   params_.fusion.num_stuff = info.num_stuff();
   params_.fusion.num_thing = info.num_thing();
+  apply_postops_preset(params_, options_.preset, info.modality == Modality::Lidar);
   for (const auto& o : options_.overrides) apply_postops_override(params_, o);
 
   if (info.modality == Modality::Lidar) {

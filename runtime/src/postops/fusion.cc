@@ -1,6 +1,6 @@
-// MOPT panoptic fusion (network_spec.md section 6, with the project's decisions in
-// docs/postops.md). exporter/mopt_export/fusion_ref.py implements the same arithmetic, operation
-// for operation, so that the parity test can require identical maps: keep the two in step.
+// MOPT panoptic fusion (its rules: docs/postops.md). exporter/mopt_export/fusion_ref.py implements
+// the same arithmetic, operation for operation, so that the parity test can require identical maps:
+// keep the two in step.
 #include <algorithm>
 #include <cmath>
 #include <limits>

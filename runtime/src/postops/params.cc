@@ -17,7 +17,8 @@ std::string strip_prefix(const std::string& key) {
 bool known_key(const std::string& k) {
   return k == "u_p" || k == "overlap_thr" || k == "mask_logit_scale" || k == "u_a" || k == "u_s" ||
          k == "n_t" || k == "distance_gate" || k == "min_iou" || k == "box_iou_weight" ||
-         k == "knn_k" || k == "knn_window" || k == "knn_sigma" || k == "knn_cutoff";
+         k == "window_exact" || k == "associate_before_fusion" || k == "knn_k" ||
+         k == "knn_window" || k == "knn_sigma" || k == "knn_cutoff";
 }
 
 void require(bool ok, const std::string& key, double value, const char* what) {
@@ -59,6 +60,10 @@ void set_postops_param(PostopsParams& params, const std::string& raw_key, double
   } else if (key == "box_iou_weight") {
     require(value >= 0, raw_key, value, "must be >= 0");
     params.tracker.box_iou_weight = static_cast<float>(value);
+  } else if (key == "window_exact" || key == "associate_before_fusion") {
+    require(value == 0 || value == 1, raw_key, value, "must be 0 or 1");
+    (key == "window_exact" ? params.tracker.window_exact : params.tracker.associate_before_fusion) =
+        value == 1;
   } else if (key == "knn_k") {
     params.knn.k = as_int(raw_key, value, 1);
     require(params.knn.k <= 225, raw_key, value, "must be <= 225 (a 15 x 15 window)");
@@ -99,6 +104,22 @@ void apply_postops_override(PostopsParams& params, const std::string& kv) {
     throw Error("post-op override '" + kv + "': '" + value_text + "' is not a number");
   }
   set_postops_param(params, kv.substr(0, eq), value);
+}
+
+void apply_postops_preset(PostopsParams& params, const std::string& preset, bool lidar) {
+  if (preset.empty()) return;
+  if (preset != "paper") throw Error("unknown post-op preset '" + preset + "' (known: paper)");
+  // The paper's section on inference: u_s 0.5 and N_T 3 for track ids, u_p 0.5 and u_a 375
+  // (Virtual KITTI 2) or 32 (SemanticKITTI) for the fusion; ids attached to the segments before
+  // the fusion filters them; association on embedding distances only.
+  params.tracker.u_s = 0.5f;
+  params.tracker.window = 3;
+  params.tracker.window_exact = true;
+  params.tracker.associate_before_fusion = true;
+  params.tracker.box_iou_weight = 0.0f;
+  params.tracker.distance_gate = 0.0f;
+  params.fusion.u_p = 0.5f;
+  params.fusion.min_stuff_area = lidar ? 32 : 375;
 }
 
 }  // namespace mopt

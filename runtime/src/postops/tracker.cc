@@ -56,6 +56,11 @@ void assign(std::vector<double>& cost, const std::vector<char>& allowed, int row
   }
 }
 
+// Tracks last seen at or after this frame are candidates at `frame` (docs/postops.md).
+int64_t oldest_candidate(const TrackerParams& p, int64_t frame) {
+  return frame - p.window - (p.window_exact ? 0 : 1);
+}
+
 double box_iou(const float* a, const float* b) {
   const double iw = std::min(a[2], b[2]) - std::max(a[0], b[0]);
   const double ih = std::min(a[3], b[3]) - std::max(a[1], b[1]);
@@ -126,7 +131,7 @@ const std::vector<int>& EmbeddingTracker::propose(const Detections& dets,
       if (eligible(d) && dets.classes[d] == c) rows.push_back(d);
     }
     for (int t = 0; t < static_cast<int>(tracks_.size()); ++t) {
-      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window - 1)
+      if (tracks_[t].class_id == c && tracks_[t].last_seen >= oldest_candidate(params_, frame_))
         cols.push_back(t);
     }
     if (cols.empty()) continue;
@@ -207,10 +212,11 @@ void EmbeddingTracker::commit(const Detections& dets, FusionResult& fused) {
   }
   ++frame_;
   // Tracks that can no longer be candidates (last seen before the next frame's window) are dropped.
-  tracks_.erase(
-      std::remove_if(tracks_.begin(), tracks_.end(),
-                     [&](const Track& t) { return t.last_seen < frame_ - params_.window - 1; }),
-      tracks_.end());
+  tracks_.erase(std::remove_if(tracks_.begin(), tracks_.end(),
+                               [&](const Track& t) {
+                                 return t.last_seen < oldest_candidate(params_, frame_);
+                               }),
+                tracks_.end());
   proposed_.clear();
   paint_track_map(fused);
 }
@@ -221,7 +227,7 @@ void EmbeddingTracker::update(const Detections& dets, FusionResult& fused) {
   for (size_t s = 0; s < fused.detection.size(); ++s) {
     if (fused.frame.segments[s].is_thing) survived[static_cast<size_t>(fused.detection[s])] = 1;
   }
-  propose(dets, &survived);
+  propose(dets, params_.associate_before_fusion ? nullptr : &survived);
   commit(dets, fused);
 }
 
@@ -278,7 +284,7 @@ void MaskIouTracker::update(const Detections& dets, FusionResult& fused) {
       }
     }
     for (int t = 0; t < static_cast<int>(tracks_.size()); ++t) {
-      if (tracks_[t].class_id == c && tracks_[t].last_seen >= frame_ - params_.window - 1)
+      if (tracks_[t].class_id == c && tracks_[t].last_seen >= oldest_candidate(params_, frame_))
         cols.push_back(t);
     }
     if (cols.empty()) continue;
@@ -334,10 +340,11 @@ void MaskIouTracker::update(const Detections& dets, FusionResult& fused) {
       tracks_[track_of[s]].pixels.push_back(static_cast<int32_t>(p));
   }
   ++frame_;
-  tracks_.erase(
-      std::remove_if(tracks_.begin(), tracks_.end(),
-                     [&](const Track& t) { return t.last_seen < frame_ - params_.window - 1; }),
-      tracks_.end());
+  tracks_.erase(std::remove_if(tracks_.begin(), tracks_.end(),
+                               [&](const Track& t) {
+                                 return t.last_seen < oldest_candidate(params_, frame_);
+                               }),
+                tracks_.end());
   paint_track_map(fused);
 }
 
