@@ -46,7 +46,16 @@ add_custom_command(
   COMMAND ${FLATC} --python -o ${MOPT_GEN_DIR}/python ${MOPT_SCHEMA}
   DEPENDS ${MOPT_SCHEMA}
   COMMENT "flatc: generating C++ and Python code from mopt.fbs")
-add_custom_target(mopt_schema ALL DEPENDS ${MOPT_GEN_DIR}/mopt_generated.h ${MOPT_GEN_DIR}/python/mopt/fb/Graph.py)
+# The op attribute structs, OpType and their FlatBuffers mapping, from the same schema.
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+set(MOPT_ATTR_GEN ${CMAKE_SOURCE_DIR}/graphs/schema/gen_attributes.py)
+add_custom_command(
+  OUTPUT ${MOPT_GEN_DIR}/op_attributes.h ${MOPT_GEN_DIR}/op_types.h ${MOPT_GEN_DIR}/fb_attributes.inc
+  COMMAND ${Python3_EXECUTABLE} ${MOPT_ATTR_GEN} ${MOPT_SCHEMA} ${MOPT_GEN_DIR}
+  DEPENDS ${MOPT_SCHEMA} ${MOPT_ATTR_GEN} ${CMAKE_SOURCE_DIR}/graphs/schema/fbs_schema.py
+  COMMENT "gen_attributes.py: op attribute structs and their mapping from mopt.fbs")
+add_custom_target(mopt_schema ALL DEPENDS ${MOPT_GEN_DIR}/mopt_generated.h ${MOPT_GEN_DIR}/python/mopt/fb/Graph.py
+  ${MOPT_GEN_DIR}/op_attributes.h ${MOPT_GEN_DIR}/op_types.h ${MOPT_GEN_DIR}/fb_attributes.inc)
 
 # ISA-specific translation units are named *_avx512.cc and *_avx2.cc; everything else is portable.
 # GCC 12 flags its own _mm512_undefined_ps as maybe-uninitialized (GCC bug 105593).
@@ -164,6 +173,7 @@ file(GLOB MOPT_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/runtime/tools/
 add_executable(mopt_cli ${MOPT_TOOL_SOURCES})
 set_target_properties(mopt_cli PROPERTIES OUTPUT_NAME mopt)
 target_include_directories(mopt_cli PRIVATE ${CMAKE_SOURCE_DIR}/runtime/src ${CMAKE_SOURCE_DIR} ${MOPT_GEN_DIR})
+add_dependencies(mopt_cli mopt_schema)
 target_link_libraries(mopt_cli PRIVATE mopt CLI11::CLI11 nlohmann_json::nlohmann_json Eigen3::Eigen flatbuffers::flatbuffers)
 
 if(MOPT_FUZZ)
@@ -173,6 +183,7 @@ if(MOPT_FUZZ)
     target_include_directories(${target} PRIVATE ${CMAKE_SOURCE_DIR}/runtime/src ${CMAKE_SOURCE_DIR}
       ${MOPT_GEN_DIR})
     target_link_options(${target} PRIVATE -fsanitize=fuzzer)
+    add_dependencies(${target} mopt_schema)
   endforeach()
 endif()
 

@@ -6,5 +6,6 @@ foreach(src ${MOPT_BENCH_SOURCES})
   add_executable(${name} ${src})
   target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR}/runtime/src ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR}/generated)
   target_link_libraries(${name} PRIVATE mopt benchmark::benchmark Eigen3::Eigen)
+  add_dependencies(${name} mopt_schema)
 endforeach()
 

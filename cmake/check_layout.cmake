@@ -1,10 +1,11 @@
 # The source layout rules, checked at configure time (and by the ctest layout_check_rejects, which
 # runs this file with `cmake -DMOPT_LAYOUT_ROOT=<tree> -P` on broken trees):
-#  1. every op of runtime/src/graph/attributes.h's OpType has runtime/src/ops/<op>.cc,
+#  1. every op of graphs/schema/mopt.fbs's OpAttributes union has runtime/src/ops/<op>.cc,
 #     kernels/reference/<op>.*, kernels/cpu/<op>* and tests/test_op_<op>.cc, where <op> is the op's
 #     snake_case name or, for files holding several ops, the file named in MOPT_MULTI_OP_FILES;
 #  2. nothing under kernels/ includes a header of runtime/src: kernels take their parameters from
-#     kernels/op_params.h and stand below the graph.
+#     kernels/op_params.h (which includes the structs generated from the schema, op_attributes.h)
+#     and stand below the graph.
 # mopt_check_layout(root) ends the configure step with a message naming every broken rule.
 
 # Files that hold several ops: file stem, then the ops it holds.
@@ -21,13 +22,13 @@ endfunction()
 
 function(mopt_check_layout root)
   set(problems "")
-  file(READ "${root}/runtime/src/graph/attributes.h" attrs)
-  string(REGEX MATCH "enum class OpType[^{]*{([^}]*)}" _ "${attrs}")
+  file(READ "${root}/graphs/schema/mopt.fbs" schema)
+  string(REGEX MATCH "union OpAttributes[^{]*{([^}]*)}" _ "${schema}")
   string(REGEX REPLACE "[ \n\r]" "" body "${CMAKE_MATCH_1}")
   string(REPLACE "," ";" ops "${body}")
-  list(REMOVE_ITEM ops "Count" "")
+  list(REMOVE_ITEM ops "")
   if(NOT ops)
-    list(APPEND problems "runtime/src/graph/attributes.h: no OpType enum found")
+    list(APPEND problems "graphs/schema/mopt.fbs: no OpAttributes union found")
   endif()
   foreach(op ${ops})
     mopt_snake_case(${op} stem)
@@ -53,7 +54,7 @@ function(mopt_check_layout root)
     foreach(line ${includes})
       string(REGEX MATCH "\"([^\"]+)\"" _ "${line}")
       set(header "${CMAKE_MATCH_1}")
-      if(NOT header MATCHES "^(kernels|mopt)/")
+      if(NOT header MATCHES "^(kernels|mopt)/" AND NOT header STREQUAL "op_attributes.h")
         file(RELATIVE_PATH rel "${root}" "${f}")
         list(APPEND problems "${rel}: includes \"${header}\" (kernels/ may include only kernels/ and mopt/)")
       endif()

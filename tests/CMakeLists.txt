@@ -28,7 +28,7 @@ foreach(src ${MOPT_TEST_SOURCES})
     MOPT_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
     MOPT_BINARY_DIR="${CMAKE_BINARY_DIR}"
     MOPT_CLI="$<TARGET_FILE:mopt_cli>")
-  add_dependencies(${name} mopt_cli)
+  add_dependencies(${name} mopt_cli mopt_schema)
   catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES TIMEOUT 1200)
 endforeach()
 

@@ -15,6 +15,7 @@ import torch.nn as nn
 from . import model as M
 from .config import LIDAR_FOV_DOWN_DEG, LIDAR_FOV_UP_DEG, ExportError, ModelConfig
 from .fb import enum, fbmod
+from .schema import op_fields, schema
 
 # 2: GraphInput.projection (LiDAR range projection); later within 2: Buffer.crc32 (older readers ignore it).
 FORMAT_VERSION = 2
@@ -459,37 +460,34 @@ def _vector(b, values, dtype):
     return b.CreateNumpyVector(np.asarray(values, dtype=dtype))
 
 
-_ENUM_FIELDS = {"activation": "Activation", "mode": "BatchNormMode", "convention": "BoxConvention"}
-_FLOAT_VECTORS = {"anchor_sizes", "ratios", "box_weights"}
-_INT_VECTORS = {"strides"}
-_LONG_VECTORS = {"begin", "end"}
+_NUMPY = {"int": np.int32, "long": np.int64, "float": np.float32, "ubyte": np.uint8, "byte": np.int8}
 
 
 def _attributes(b, op, attrs):
+    """One op's attribute table, each value written with the type graphs/schema/mopt.fbs gives its field."""
     mod = fbmod(op)
-    vecs = {}
-    for k, v in attrs.items():
-        if k in _FLOAT_VECTORS:
-            vecs[k] = _vector(b, v, np.float32)
-        elif k in _INT_VECTORS:
-            vecs[k] = _vector(b, v, np.int32)
-        elif k in _LONG_VECTORS:
-            vecs[k] = _vector(b, v, np.int64)
+    try:
+        fields = op_fields(op)
+    except KeyError:
+        raise ExportError(f"schema: no op table '{op}'") from None
+    unknown = sorted(set(attrs) - set(fields))
+    if unknown:
+        raise ExportError(f"schema: op {op} has no attribute '{unknown[0]}'")
+    vecs = {k: _vector(b, v, _NUMPY[fields[k].element]) for k, v in attrs.items() if fields[k].is_vector}
     getattr(mod, f"{op}Start")(b)
     for k, v in attrs.items():
-        adder = getattr(mod, f"{op}Add{_camel(k)}", None)
-        if adder is None:
-            raise ExportError(f"schema: op {op} has no attribute '{k}'")
-        if k in vecs:
+        f = fields[k]
+        adder = getattr(mod, f"{op}Add{_camel(k)}")
+        if f.is_vector:
             adder(b, vecs[k])
-        elif k in _ENUM_FIELDS:
-            adder(b, enum(_ENUM_FIELDS[k], v))
-        elif isinstance(v, bool):
-            adder(b, v)
-        elif isinstance(v, int):
-            adder(b, int(v))
-        else:
+        elif f.type in schema().enums:
+            adder(b, enum(f.type, v))
+        elif f.type == "bool":
+            adder(b, bool(v))
+        elif f.type in ("float", "double"):
             adder(b, float(v))
+        else:
+            adder(b, int(v))
     return getattr(mod, f"{op}End")(b)
 
 

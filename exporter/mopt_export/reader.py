@@ -10,6 +10,7 @@ import torch.nn.functional as F
 
 from .config import ExportError
 from .fb import fbmod
+from .schema import op_fields, schema
 
 _DTYPES = {0: "F32", 1: "BF16", 2: "I8", 3: "I32"}
 
@@ -54,9 +55,6 @@ def read_graph(path_or_bytes):
         raise ExportError("not a .mopt file (identifier is not MOPT)")
     g = Graph.GetRootAs(data, 0)
     op_names = _enum_names("OpAttributes")
-    act_names = _enum_names("Activation")
-    mode_names = _enum_names("BatchNormMode")
-    conv_names = _enum_names("BoxConvention")
     buffers, buffer_offsets, buffer_crc32 = [], [], []
     for i in range(g.BuffersLength()):
         bt = g.Buffers(i)
@@ -82,13 +80,10 @@ def read_graph(path_or_bytes):
         tab = n.Attributes()
         a.Init(tab.Bytes, tab.Pos)
         attrs = _table_fields(a)
+        fields = op_fields(op)
         for k, v in list(attrs.items()):
-            if k == "activation":
-                attrs[k] = act_names[v]
-            elif k == "mode":
-                attrs[k] = mode_names[v]
-            elif k == "convention":
-                attrs[k] = conv_names[v]
+            if k in fields and fields[k].type in schema().enums:  # enum values by name, as the schema has them
+                attrs[k] = _enum_names(fields[k].type)[v]
         nodes.append(dict(name=n.Name().decode(), op=op, inputs=n.InputsAsNumpy().tolist(),
                           outputs=n.OutputsAsNumpy().tolist(), attrs=attrs))
     inputs = []

@@ -24,8 +24,8 @@ run_check("${SRC}" TRUE "")
 # A minimal tree with two ops, Add and MultiLevelRoIAlign.
 function(make_tree root)
   file(REMOVE_RECURSE "${root}")
-  file(WRITE "${root}/runtime/src/graph/attributes.h"
-       "enum class OpType : uint8_t {\n  Add,\n  MultiLevelRoIAlign,\n  Count\n};\n")
+  file(WRITE "${root}/graphs/schema/mopt.fbs"
+       "table Add {}\nunion OpAttributes {\n  Add,\n  MultiLevelRoIAlign\n}\n")
   foreach(stem add multi_level_roi_align)
     file(WRITE "${root}/runtime/src/ops/${stem}.cc" "")
     file(WRITE "${root}/kernels/reference/${stem}.h" "#include \"kernels/op_params.h\"\n")

@@ -6,36 +6,6 @@
 
 namespace mopt {
 
-namespace {
-constexpr const char* kOpNames[] = {"Conv2d",
-                                    "ConvTranspose2d",
-                                    "BatchNorm",
-                                    "Relu",
-                                    "LeakyRelu",
-                                    "Sigmoid",
-                                    "Add",
-                                    "Concat",
-                                    "ResizeNearest",
-                                    "ResizeBilinear",
-                                    "MaxPool2d",
-                                    "Linear",
-                                    "Softmax",
-                                    "ArgMax",
-                                    "Slice",
-                                    "AnchorProposals",
-                                    "MultiLevelRoIAlign",
-                                    "DetectionOutput",
-                                    "MaskSelect",
-                                    "MaskPool",
-                                    "ClassSlice"};
-static_assert(sizeof(kOpNames) / sizeof(kOpNames[0]) == static_cast<size_t>(OpType::Count));
-}  // namespace
-
-const char* op_type_name(OpType type) {
-  auto i = static_cast<size_t>(type);
-  return i < static_cast<size_t>(OpType::Count) ? kOpNames[i] : "Unknown";
-}
-
 size_t dtype_size(DType dtype) {
   switch (dtype) {
     case DType::F32:
