@@ -47,11 +47,15 @@ add_custom_command(
   DEPENDS ${MOPT_SCHEMA}
   COMMENT "flatc: generating C++ and Python code from mopt.fbs")
 # The op attribute structs, OpType and their FlatBuffers mapping, from the same schema.
-find_package(Python3 REQUIRED COMPONENTS Interpreter)
+# Debian's python3 first: a pyenv shim on PATH may have no interpreter selected (stdlib only here).
+find_program(MOPT_GEN_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT MOPT_GEN_PYTHON)
+  find_program(MOPT_GEN_PYTHON python3 REQUIRED)
+endif()
 set(MOPT_ATTR_GEN ${CMAKE_SOURCE_DIR}/graphs/schema/gen_attributes.py)
 add_custom_command(
   OUTPUT ${MOPT_GEN_DIR}/op_attributes.h ${MOPT_GEN_DIR}/op_types.h ${MOPT_GEN_DIR}/fb_attributes.inc
-  COMMAND ${Python3_EXECUTABLE} ${MOPT_ATTR_GEN} ${MOPT_SCHEMA} ${MOPT_GEN_DIR}
+  COMMAND ${MOPT_GEN_PYTHON} ${MOPT_ATTR_GEN} ${MOPT_SCHEMA} ${MOPT_GEN_DIR}
   DEPENDS ${MOPT_SCHEMA} ${MOPT_ATTR_GEN} ${CMAKE_SOURCE_DIR}/graphs/schema/fbs_schema.py
   COMMENT "gen_attributes.py: op attribute structs and their mapping from mopt.fbs")
 add_custom_target(mopt_schema ALL DEPENDS ${MOPT_GEN_DIR}/mopt_generated.h ${MOPT_GEN_DIR}/python/mopt/fb/Graph.py
