@@ -20,4 +20,19 @@ const char* isa_name(Isa isa);
 // Parses "scalar", "avx2" or "avx512"; throws mopt::Error otherwise.
 Isa parse_isa(const std::string& name);
 
+// The variants of one kernel family, and the one place that picks among them: the portable one
+// and, where written, AVX2 and AVX-512 ones (nullptr if not). at(isa) is the best variant at or
+// below `isa`. Ops, tests and benchmarks pass an Isa to the kernel, which looks it up here.
+template <typename Fn>
+struct IsaVariants {
+  Fn scalar;
+  Fn avx2 = nullptr;
+  Fn avx512 = nullptr;
+  Fn at(Isa isa) const {
+    if (isa == Isa::Avx512 && avx512) return avx512;
+    if (isa != Isa::Scalar && avx2) return avx2;
+    return scalar;
+  }
+};
+
 }  // namespace mopt::kernels

@@ -14,18 +14,17 @@ void sigmoid_scalar(const float* x, float* y, int64_t count) {
   for (int64_t i = 0; i < count; ++i) y[i] = 1.f / (1.f + std::exp(-x[i]));
 }
 
+void exp_scalar(const float* x, float* y, int64_t count) {
+  for (int64_t i = 0; i < count; ++i) y[i] = std::exp(x[i]);
+}
+
+using ElementwiseFn = void (*)(const float*, float*, int64_t);
+constexpr IsaVariants<ElementwiseFn> kSigmoid{sigmoid_scalar, detail::sigmoid_avx2,
+                                              detail::sigmoid_avx512};
+constexpr IsaVariants<ElementwiseFn> kExp{exp_scalar, detail::exp_avx2, detail::exp_avx512};
+
 void sigmoid_chunk(Isa isa, const float* x, float* y, int64_t count) {
-  switch (isa) {
-    case Isa::Avx512:
-      detail::sigmoid_avx512(x, y, count);
-      return;
-    case Isa::Avx2:
-      detail::sigmoid_avx2(x, y, count);
-      return;
-    case Isa::Scalar:
-      sigmoid_scalar(x, y, count);
-      return;
-  }
+  kSigmoid.at(isa)(x, y, count);
 }
 
 }  // namespace
@@ -70,18 +69,6 @@ void activate_inplace(Isa isa, float* y, int64_t count, Activation act, float sl
   }
 }
 
-void exp_f32(Isa isa, const float* x, float* y, int64_t count) {
-  switch (isa) {
-    case Isa::Avx512:
-      detail::exp_avx512(x, y, count);
-      return;
-    case Isa::Avx2:
-      detail::exp_avx2(x, y, count);
-      return;
-    case Isa::Scalar:
-      for (int64_t i = 0; i < count; ++i) y[i] = std::exp(x[i]);
-      return;
-  }
-}
+void exp_f32(Isa isa, const float* x, float* y, int64_t count) { kExp.at(isa)(x, y, count); }
 
 }  // namespace mopt::kernels::cpu

@@ -17,9 +17,10 @@ void add_chunk_scalar(const float* a, const float* b, float* y, int64_t count, A
 void add(Isa isa, const float* a, const float* b, float* y, int64_t count, Activation act,
          float slope, int num_threads) {
   constexpr int64_t kChunk = 16384;
-  auto fn = isa == Isa::Avx512 ? detail::add_chunk_avx512
-            : isa == Isa::Avx2 ? detail::add_chunk_avx2
-                               : detail::add_chunk_scalar;
+  const auto fn =
+      IsaVariants<decltype(&detail::add_chunk_scalar)>{
+          detail::add_chunk_scalar, detail::add_chunk_avx2, detail::add_chunk_avx512}
+          .at(isa);
 #pragma omp parallel for num_threads(num_threads) schedule(static)
   for (int64_t i = 0; i < count; i += kChunk) {
     int64_t n = std::min(kChunk, count - i);

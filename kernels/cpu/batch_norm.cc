@@ -21,9 +21,11 @@ void batch_norm(Isa isa, const float* x, float* y, int64_t rows, int64_t channel
   // Blocks of about 16K elements per task.
   const int64_t block = std::max<int64_t>(1, 16384 / channels);
   const int64_t blocks = (rows + block - 1) / block;
-  auto rows_fn = isa == Isa::Avx512 ? detail::batch_norm_rows_avx512
-                 : isa == Isa::Avx2 ? detail::batch_norm_rows_avx2
-                                    : detail::batch_norm_rows_scalar;
+  const auto rows_fn =
+      IsaVariants<decltype(&detail::batch_norm_rows_scalar)>{detail::batch_norm_rows_scalar,
+                                                             detail::batch_norm_rows_avx2,
+                                                             detail::batch_norm_rows_avx512}
+          .at(isa);
 #pragma omp parallel for num_threads(num_threads) schedule(static)
   for (int64_t b = 0; b < blocks; ++b) {
     int64_t r0 = b * block, nr = std::min(block, rows - r0);

@@ -35,18 +35,14 @@ void ukernel_scalar(int mr, int nr, int64_t kc, const float* a, int64_t lda, con
   }
 }
 
+GemmKernel gemm_kernel_scalar(int64_t) { return {4, 16, 16, ukernel_scalar}; }
+
 }  // namespace
 
 GemmKernel gemm_kernel(Isa isa, int64_t n) {
-  switch (isa) {
-    case Isa::Avx512:
-      return gemm_kernel_avx512(n);
-    case Isa::Avx2:
-      return gemm_kernel_avx2(n);
-    case Isa::Scalar:
-      break;
-  }
-  return {4, 16, 16, ukernel_scalar};
+  return IsaVariants<GemmKernel (*)(int64_t)>{gemm_kernel_scalar, gemm_kernel_avx2,
+                                              gemm_kernel_avx512}
+      .at(isa)(n);
 }
 
 PackedB pack_b(const float* w, int64_t n, int64_t k, int64_t ldw, const GemmKernel& g) {

@@ -12,9 +12,8 @@ void roi_align_row_scalar(const reference::RoIFeatureLevel& f, int channels,
 void multi_level_roi_align(Isa isa, const MultiLevelRoIAlignAttrs& attrs,
                            const reference::RoIFeatureLevel* levels, int num_levels, int channels,
                            const float* boxes, int64_t num_boxes, float* output, int num_threads) {
-  const RoIRowFn row = isa == Isa::Avx512 ? roi_align_row_avx512
-                       : isa == Isa::Avx2 ? roi_align_row_avx2
-                                          : roi_align_row_scalar;
+  const RoIRowFn row =
+      IsaVariants<RoIRowFn>{roi_align_row_scalar, roi_align_row_avx2, roi_align_row_avx512}.at(isa);
   const int OH = attrs.output_h, OW = attrs.output_w;
   const int64_t rows = num_boxes * OH;
   const int64_t row_size = static_cast<int64_t>(OW) * channels;

@@ -18,9 +18,10 @@ void range_projection(Isa isa, const float* points, int64_t n, int64_t stride,
                       const RangeProjectionParams& p, const RangeProjectionOutput& out,
                       int num_threads) {
   const int64_t pixels = static_cast<int64_t>(p.height) * p.width;
-  const detail::ProjectPointsFn project = isa == Isa::Avx512 ? detail::project_points_avx512
-                                          : isa == Isa::Avx2 ? detail::project_points_avx2
-                                                             : detail::project_points_scalar;
+  const detail::ProjectPointsFn project =
+      IsaVariants<detail::ProjectPointsFn>{
+          detail::project_points_scalar, detail::project_points_avx2, detail::project_points_avx512}
+          .at(isa);
   constexpr int64_t kChunk = 4096;
 #pragma omp parallel for num_threads(num_threads) schedule(static)
   for (int64_t i = 0; i < n; i += kChunk)

@@ -53,9 +53,10 @@ void bilinear_row_scalar(const ResizeParams& p, const BilinearTables& t, const f
 
 void resize_bilinear(Isa isa, const ResizeParams& p, const BilinearTables& t, const float* x,
                      float* y, int num_threads) {
-  detail::BilinearRowFn fn = isa == Isa::Avx512 ? detail::bilinear_row_avx512
-                             : isa == Isa::Avx2 ? detail::bilinear_row_avx2
-                                                : detail::bilinear_row_scalar;
+  const detail::BilinearRowFn fn =
+      IsaVariants<detail::BilinearRowFn>{detail::bilinear_row_scalar, detail::bilinear_row_avx2,
+                                         detail::bilinear_row_avx512}
+          .at(isa);
   const int64_t rows = p.n * p.out_h;
 #pragma omp parallel for num_threads(num_threads) schedule(static)
   for (int64_t r = 0; r < rows; ++r) fn(p, t, x, y, r / p.out_h, r % p.out_h);

@@ -38,17 +38,20 @@ class ActivationKernel : public OpKernel {
     TensorData& y = *outputs[0];
     y.shape = x.shape;
     const int64_t n = x.num_elements();
-    if (config_.reference) {
-      if (op_ == OpType::Relu) kernels::reference::relu(x.f32(), y.f32(), n);
-      if (op_ == OpType::LeakyRelu) kernels::reference::leaky_relu(x.f32(), y.f32(), n, slope_);
-      if (op_ == OpType::Sigmoid) kernels::reference::sigmoid(x.f32(), y.f32(), n);
-      return;
-    }
-    if (op_ == OpType::Relu) kernels::cpu::relu(x.f32(), y.f32(), n, ctx.num_threads);
-    if (op_ == OpType::LeakyRelu)
-      kernels::cpu::leaky_relu(x.f32(), y.f32(), n, slope_, ctx.num_threads);
-    if (op_ == OpType::Sigmoid)
-      kernels::cpu::sigmoid(config_.isa, x.f32(), y.f32(), n, ctx.num_threads);
+    run_variant(
+        config_,
+        [&] {
+          if (op_ == OpType::Relu) kernels::reference::relu(x.f32(), y.f32(), n);
+          if (op_ == OpType::LeakyRelu) kernels::reference::leaky_relu(x.f32(), y.f32(), n, slope_);
+          if (op_ == OpType::Sigmoid) kernels::reference::sigmoid(x.f32(), y.f32(), n);
+        },
+        [&](kernels::Isa isa) {
+          if (op_ == OpType::Relu) kernels::cpu::relu(x.f32(), y.f32(), n, ctx.num_threads);
+          if (op_ == OpType::LeakyRelu)
+            kernels::cpu::leaky_relu(x.f32(), y.f32(), n, slope_, ctx.num_threads);
+          if (op_ == OpType::Sigmoid)
+            kernels::cpu::sigmoid(isa, x.f32(), y.f32(), n, ctx.num_threads);
+        });
   }
 
  private:

@@ -50,11 +50,16 @@ class AddKernel : public OpKernel {
     if (inputs[1]->num_elements() != n)
       throw Error("Add: actual input sizes differ (" + shape_to_string(a.shape) + " vs " +
                   shape_to_string(inputs[1]->shape) + ")");
-    if (config_.reference)
-      kernels::reference::add(a.f32(), inputs[1]->f32(), y.f32(), n, act_.kind, act_.leaky_slope);
-    else
-      kernels::cpu::add(config_.isa, a.f32(), inputs[1]->f32(), y.f32(), n, act_.kind,
-                        act_.leaky_slope, ctx.num_threads);
+    run_variant(
+        config_,
+        [&] {
+          kernels::reference::add(a.f32(), inputs[1]->f32(), y.f32(), n, act_.kind,
+                                  act_.leaky_slope);
+        },
+        [&](kernels::Isa isa) {
+          kernels::cpu::add(isa, a.f32(), inputs[1]->f32(), y.f32(), n, act_.kind, act_.leaky_slope,
+                            ctx.num_threads);
+        });
   }
 
  private:

@@ -126,24 +126,26 @@ class AnchorProposalsKernel : public OpKernel {
   void run(const RunContext& ctx, const std::vector<const TensorData*>& inputs,
            const std::vector<TensorData*>& outputs) const override {
     const size_t L = hw_.size();
-    int count;
-    if (config_.reference) {
-      std::vector<kernels::reference::ProposalLevel> levels;
-      for (size_t l = 0; l < L; ++l)
-        levels.push_back({hw_[l].first, hw_[l].second, inputs[l]->f32(), inputs[L + l]->f32()});
-      count = kernels::reference::anchor_proposals(attrs_, levels, outputs[0]->f32(),
-                                                   outputs[1]->f32());
-    } else {
-      // Fixed-size arrays: run() must not allocate.
-      const float* obj[kMaxLevels];
-      const float* del[kMaxLevels];
-      for (size_t l = 0; l < L; ++l) {
-        obj[l] = inputs[l]->f32();
-        del[l] = inputs[L + l]->f32();
-      }
-      count = fast_->run(obj, del, L, outputs[0]->f32(), outputs[1]->f32(), ctx.scratch,
-                         ctx.num_threads);
-    }
+    const int count = run_variant(
+        config_,
+        [&] {
+          std::vector<kernels::reference::ProposalLevel> levels;
+          for (size_t l = 0; l < L; ++l)
+            levels.push_back({hw_[l].first, hw_[l].second, inputs[l]->f32(), inputs[L + l]->f32()});
+          return kernels::reference::anchor_proposals(attrs_, levels, outputs[0]->f32(),
+                                                      outputs[1]->f32());
+        },
+        [&](kernels::Isa) {
+          // Fixed-size arrays: run() must not allocate.
+          const float* obj[kMaxLevels];
+          const float* del[kMaxLevels];
+          for (size_t l = 0; l < L; ++l) {
+            obj[l] = inputs[l]->f32();
+            del[l] = inputs[L + l]->f32();
+          }
+          return fast_->run(obj, del, L, outputs[0]->f32(), outputs[1]->f32(), ctx.scratch,
+                            ctx.num_threads);
+        });
     outputs[0]->shape = {count, 4};
     outputs[1]->shape = {count};
   }

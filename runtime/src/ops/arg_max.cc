@@ -42,10 +42,11 @@ class ArgMaxKernel : public OpKernel {
     outputs[0]->shape = x.shape;
     outputs[0]->shape.back() = 1;
     const int64_t cols = x.shape.back(), rows = x.num_elements() / cols;
-    if (config_.reference)
-      kernels::reference::arg_max(x.f32(), outputs[0]->i32(), rows, cols);
-    else
-      kernels::cpu::arg_max(x.f32(), outputs[0]->i32(), rows, cols, ctx.num_threads);
+    run_variant(
+        config_, [&] { kernels::reference::arg_max(x.f32(), outputs[0]->i32(), rows, cols); },
+        [&](kernels::Isa) {
+          kernels::cpu::arg_max(x.f32(), outputs[0]->i32(), rows, cols, ctx.num_threads);
+        });
   }
 
  private:

@@ -91,13 +91,16 @@ class BatchNormKernel : public OpKernel {
     y.shape = x.shape;
     auto p = p_;
     p.rows = x.num_elements() / p.channels;
-    if (config_.reference) {
-      kernels::reference::batch_norm(p, x.f32(), params_[0].data(), params_[1].data(),
-                                     params_[2].data(), params_[3].data(), y.f32());
-      return;
-    }
-    kernels::cpu::batch_norm(config_.isa, x.f32(), y.f32(), p.rows, p.channels, scale_.data(),
-                             shift_.data(), p.act, p.leaky_slope, ctx.num_threads);
+    run_variant(
+        config_,
+        [&] {
+          kernels::reference::batch_norm(p, x.f32(), params_[0].data(), params_[1].data(),
+                                         params_[2].data(), params_[3].data(), y.f32());
+        },
+        [&](kernels::Isa isa) {
+          kernels::cpu::batch_norm(isa, x.f32(), y.f32(), p.rows, p.channels, scale_.data(),
+                                   shift_.data(), p.act, p.leaky_slope, ctx.num_threads);
+        });
   }
 
  private:

@@ -52,10 +52,12 @@ class ClassSliceKernel : public OpKernel {
         throw Error("ClassSlice: detection " + std::to_string(d) + " has class " +
                     std::to_string(cls[d]) + ", outside [0, " + std::to_string(T - 1) + "]");
     outputs[0]->shape = {D, slice_};
-    if (config_.reference)
-      kernels::reference::class_slice(x.f32(), cls, D, slice_, T, outputs[0]->f32());
-    else
-      kernels::cpu::class_slice(x.f32(), cls, D, slice_, T, outputs[0]->f32(), ctx.num_threads);
+    run_variant(
+        config_,
+        [&] { kernels::reference::class_slice(x.f32(), cls, D, slice_, T, outputs[0]->f32()); },
+        [&](kernels::Isa) {
+          kernels::cpu::class_slice(x.f32(), cls, D, slice_, T, outputs[0]->f32(), ctx.num_threads);
+        });
   }
 
  private:

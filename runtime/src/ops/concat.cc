@@ -89,10 +89,9 @@ class ConcatKernel : public OpKernel {
     TensorData& y = *outputs[0];
     y.shape = first.shape;
     y.shape[axis_] = total;
-    if (config_.reference)
-      kernels::reference::concat(p, ptrs, sizes, y.data);
-    else
-      kernels::cpu::concat(p, ptrs, sizes, y.data, ctx.num_threads);
+    run_variant(
+        config_, [&] { kernels::reference::concat(p, ptrs, sizes, y.data); },
+        [&](kernels::Isa) { kernels::cpu::concat(p, ptrs, sizes, y.data, ctx.num_threads); });
   }
 
  private:

@@ -103,14 +103,18 @@ class DetectionOutputKernel : public OpKernel {
     if (R > max_rois_)
       throw Error("DetectionOutput: " + std::to_string(R) +
                   " RoIs, more than the planned maximum " + std::to_string(max_rois_));
-    int count;
-    if (config_.reference)
-      count = kernels::reference::detection_output(attrs_, inputs[0]->f32(), inputs[1]->f32(),
-                                                   inputs[2]->f32(), R, outputs[0]->f32(),
-                                                   outputs[1]->f32(), outputs[2]->i32());
-    else
-      count = fast_.run(inputs[0]->f32(), inputs[1]->f32(), inputs[2]->f32(), R, outputs[0]->f32(),
-                        outputs[1]->f32(), outputs[2]->i32(), ctx.scratch, ctx.num_threads);
+    const int count = run_variant(
+        config_,
+        [&] {
+          return kernels::reference::detection_output(attrs_, inputs[0]->f32(), inputs[1]->f32(),
+                                                      inputs[2]->f32(), R, outputs[0]->f32(),
+                                                      outputs[1]->f32(), outputs[2]->i32());
+        },
+        [&](kernels::Isa) {
+          return fast_.run(inputs[0]->f32(), inputs[1]->f32(), inputs[2]->f32(), R,
+                           outputs[0]->f32(), outputs[1]->f32(), outputs[2]->i32(), ctx.scratch,
+                           ctx.num_threads);
+        });
     outputs[0]->shape = {count, 4};
     outputs[1]->shape = {count};
     outputs[2]->shape = {count};

@@ -55,12 +55,16 @@ class MaskPoolKernel : public OpKernel {
     const int H = static_cast<int>(f.shape[1]), W = static_cast<int>(f.shape[2]);
     const int C = static_cast<int>(f.shape[3]);
     outputs[0]->shape = {D, C};
-    if (config_.reference)
-      kernels::reference::mask_pool(inputs[0]->f32(), f.f32(), D, H, W, C, epsilon_,
-                                    outputs[0]->f32());
-    else
-      kernels::cpu::mask_pool(inputs[0]->f32(), f.f32(), D, H, W, C, epsilon_, outputs[0]->f32(),
-                              ctx.num_threads);
+    run_variant(
+        config_,
+        [&] {
+          kernels::reference::mask_pool(inputs[0]->f32(), f.f32(), D, H, W, C, epsilon_,
+                                        outputs[0]->f32());
+        },
+        [&](kernels::Isa) {
+          kernels::cpu::mask_pool(inputs[0]->f32(), f.f32(), D, H, W, C, epsilon_,
+                                  outputs[0]->f32(), ctx.num_threads);
+        });
   }
 
  private:

@@ -51,10 +51,12 @@ class MaskSelectKernel : public OpKernel {
         throw Error("MaskSelect: detection " + std::to_string(d) + " has class " +
                     std::to_string(cls[d]) + ", outside [0, " + std::to_string(K - 2) + "]");
     outputs[0]->shape = {D, x.shape[1], x.shape[2], 1};
-    if (config_.reference)
-      kernels::reference::mask_select(x.f32(), cls, D, hw, K, outputs[0]->f32());
-    else
-      kernels::cpu::mask_select(x.f32(), cls, D, hw, K, outputs[0]->f32(), ctx.num_threads);
+    run_variant(
+        config_,
+        [&] { kernels::reference::mask_select(x.f32(), cls, D, hw, K, outputs[0]->f32()); },
+        [&](kernels::Isa) {
+          kernels::cpu::mask_select(x.f32(), cls, D, hw, K, outputs[0]->f32(), ctx.num_threads);
+        });
   }
 
  private:

@@ -69,10 +69,11 @@ class MaxPool2dKernel : public OpKernel {
     auto p = p_;
     p.n = inputs[0]->shape[0];
     outputs[0]->shape = {p.n, p.out_h, p.out_w, p.channels};
-    if (config_.reference)
-      kernels::reference::max_pool2d(p, inputs[0]->f32(), outputs[0]->f32());
-    else
-      kernels::cpu::max_pool2d(p, inputs[0]->f32(), outputs[0]->f32(), ctx.num_threads);
+    run_variant(
+        config_, [&] { kernels::reference::max_pool2d(p, inputs[0]->f32(), outputs[0]->f32()); },
+        [&](kernels::Isa) {
+          kernels::cpu::max_pool2d(p, inputs[0]->f32(), outputs[0]->f32(), ctx.num_threads);
+        });
   }
 
  private:

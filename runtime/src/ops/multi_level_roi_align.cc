@@ -104,13 +104,17 @@ class RoIAlignKernel : public OpKernel {
       levels[l] = {static_cast<int>(inputs[1 + l]->shape[1]),
                    static_cast<int>(inputs[1 + l]->shape[2]), inputs[1 + l]->f32()};
     if (R == 0) return;
-    if (config_.reference)
-      kernels::reference::multi_level_roi_align(
-          attrs_, std::vector<kernels::reference::RoIFeatureLevel>(levels, levels + L), C,
-          inputs[0]->f32(), R, outputs[0]->f32());
-    else
-      kernels::cpu::multi_level_roi_align(config_.isa, attrs_, levels, L, C, inputs[0]->f32(), R,
-                                          outputs[0]->f32(), ctx.num_threads);
+    run_variant(
+        config_,
+        [&] {
+          kernels::reference::multi_level_roi_align(
+              attrs_, std::vector<kernels::reference::RoIFeatureLevel>(levels, levels + L), C,
+              inputs[0]->f32(), R, outputs[0]->f32());
+        },
+        [&](kernels::Isa isa) {
+          kernels::cpu::multi_level_roi_align(isa, attrs_, levels, L, C, inputs[0]->f32(), R,
+                                              outputs[0]->f32(), ctx.num_threads);
+        });
   }
 
  private:

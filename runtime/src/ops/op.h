@@ -40,6 +40,15 @@ struct KernelConfig {
   bool reference = false;  // use kernels/reference
 };
 
+// The ops' one reference-or-fast branch: `reference()` when KernelConfig::reference is set (the
+// oracle the tests compare against), else `fast(isa)` at the configured ISA; the fast kernel picks
+// its variant from its IsaVariants table (kernels/isa.h). Both return the same type.
+template <typename Reference, typename Fast>
+decltype(auto) run_variant(const KernelConfig& config, Reference&& reference, Fast&& fast) {
+  if (config.reference) return reference();
+  return fast(config.isa);
+}
+
 struct RunContext {
   int num_threads = 1;
   float* scratch = nullptr;  // scratch_bytes() of the running kernel, 64-byte aligned

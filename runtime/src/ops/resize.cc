@@ -72,17 +72,21 @@ class ResizeKernel : public OpKernel {
     p.n = x.shape[0];
     y.shape = {p.n, p.out_h, p.out_w, p.channels};
     if (p.n == 0) return;
-    if (config_.reference) {
-      if (bilinear_)
-        kernels::reference::resize_bilinear(p, x.f32(), y.f32());
-      else
-        kernels::reference::resize_nearest(p, x.f32(), y.f32());
-    } else if (bilinear_) {
-      kernels::cpu::resize_bilinear(config_.isa, p, bilinear_tables_, x.f32(), y.f32(),
-                                    ctx.num_threads);
-    } else {
-      kernels::cpu::resize_nearest(p, nearest_tables_, x.f32(), y.f32(), ctx.num_threads);
-    }
+    run_variant(
+        config_,
+        [&] {
+          if (bilinear_)
+            kernels::reference::resize_bilinear(p, x.f32(), y.f32());
+          else
+            kernels::reference::resize_nearest(p, x.f32(), y.f32());
+        },
+        [&](kernels::Isa isa) {
+          if (bilinear_)
+            kernels::cpu::resize_bilinear(isa, p, bilinear_tables_, x.f32(), y.f32(),
+                                          ctx.num_threads);
+          else
+            kernels::cpu::resize_nearest(p, nearest_tables_, x.f32(), y.f32(), ctx.num_threads);
+        });
   }
 
  private:

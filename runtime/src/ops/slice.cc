@@ -66,10 +66,9 @@ class SliceKernel : public OpKernel {
       y.shape[variable_dim_] = actual;
       if (actual == 0) return;
     }
-    if (config_.reference)
-      kernels::reference::slice(p, inputs[0]->data, y.data);
-    else
-      kernels::cpu::slice(p, inputs[0]->data, y.data, ctx.num_threads);
+    run_variant(
+        config_, [&] { kernels::reference::slice(p, inputs[0]->data, y.data); },
+        [&](kernels::Isa) { kernels::cpu::slice(p, inputs[0]->data, y.data, ctx.num_threads); });
   }
 
  private:

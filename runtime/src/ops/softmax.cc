@@ -40,10 +40,11 @@ class SoftmaxKernel : public OpKernel {
     const TensorData& x = *inputs[0];
     outputs[0]->shape = x.shape;
     const int64_t cols = x.shape.back(), rows = x.num_elements() / cols;
-    if (config_.reference)
-      kernels::reference::softmax(x.f32(), outputs[0]->f32(), rows, cols);
-    else
-      kernels::cpu::softmax(x.f32(), outputs[0]->f32(), rows, cols, ctx.num_threads);
+    run_variant(
+        config_, [&] { kernels::reference::softmax(x.f32(), outputs[0]->f32(), rows, cols); },
+        [&](kernels::Isa) {
+          kernels::cpu::softmax(x.f32(), outputs[0]->f32(), rows, cols, ctx.num_threads);
+        });
   }
 
  private:
