@@ -1,5 +1,8 @@
-// Runs single ops outside a Session, for kernel tests: build tensors, add one node, infer its
-// outputs, run it with the reference kernel or a fast kernel at a given ISA, and compare.
+// The one harness of the op and kernel tests: build tensors, add one node, infer its outputs, run
+// it with the reference kernel and with every fast variant this CPU has (all_configs(),
+// fast_configs(): the only place the tests enumerate ISAs), and compare
+// (check_fast_matches_reference for the common case). channel_tails() gives the channel counts that
+// put every SIMD tail under test.
 #pragma once
 
 #include <algorithm>
@@ -7,12 +10,17 @@
 #include <cmath>
 #include <cstdint>
 #include <random>
+#include <sstream>
 #include <string>
 #include <vector>
 
 #include "graph/graph.h"
 #include "mopt/error.h"
 #include "ops/op.h"
+
+// A case's name from its parameters, as a stream expression: MOPT_CASE("C " << C << " axis " << a).
+#define MOPT_CASE(...) \
+  (static_cast<std::ostringstream&&>(std::ostringstream() << __VA_ARGS__).str())
 
 namespace mopt::test {
 
@@ -194,6 +202,30 @@ inline double max_rel_diff(const std::vector<float>& a, const std::vector<float>
 inline const KernelConfig kReference{kernels::Isa::Scalar, true};
 inline KernelConfig fast(kernels::Isa isa) { return KernelConfig{isa, false}; }
 
+// The fast kernel at every ISA this CPU supports (MOPT_ISA caps them): scalar, avx2, avx512.
+inline std::vector<KernelConfig> fast_configs() {
+  std::vector<KernelConfig> out;
+  for (kernels::Isa isa : kernels::supported_isas()) out.push_back(fast(isa));
+  return out;
+}
+// The reference kernel, then fast_configs().
+inline std::vector<KernelConfig> all_configs() {
+  std::vector<KernelConfig> out{kReference};
+  for (const KernelConfig& c : fast_configs()) out.push_back(c);
+  return out;
+}
+// "reference" or the ISA's name, for INFO().
+inline std::string config_name(const KernelConfig& c) {
+  return c.reference ? "reference" : kernels::isa_name(c.isa);
+}
+
+// Channel counts below, at and above one and two vectors of AVX2 (8 floats) and AVX-512 (16),
+// the way ncnn sweeps its packing tails.
+inline const std::vector<int64_t>& channel_tails() {
+  static const std::vector<int64_t> tails{1, 3, 7, 8, 9, 15, 16, 17, 31, 33};
+  return tails;
+}
+
 // Fails on any NaN and on |a - b| > rel * max|b| + abs.
 inline void expect_close(const std::vector<float>& a, const std::vector<float>& b,
                          double rel = 1e-5, double abs = 1e-6) {
@@ -211,6 +243,32 @@ inline void expect_close(const std::vector<float>& a, const std::vector<float>& 
   }
   INFO("worst element " << bad << " of " << a.size() << ", diff " << worst << ", scale " << scale);
   CHECK(worst <= rel * scale + abs);
+}
+
+// Runs the harness's node on `data` with the reference kernel and then with every fast variant,
+// and checks each against the reference: the same output shapes, int32 outputs equal, float
+// outputs within expect_close(rel, abs) (rel 0 and abs 0: bit-identical). `label` names the case
+// (its parameters) in a failure. Returns the reference's outputs.
+inline std::vector<OpHarness::Output> check_fast_matches_reference(
+    OpHarness& h, const std::string& label, const std::vector<std::vector<float>>& data,
+    double rel = 1e-5, double abs = 1e-6, const std::vector<std::vector<int64_t>>& shapes = {},
+    int num_threads = 2) {
+  const auto want = h.run(kReference, data, shapes, num_threads);
+  for (const KernelConfig& config : fast_configs()) {
+    INFO(label << ", kernel " << config_name(config));
+    const auto got = h.run(config, data, shapes, num_threads);
+    REQUIRE(got.size() == want.size());
+    for (size_t k = 0; k < got.size(); ++k) {
+      INFO("output " << k);
+      CHECK(got[k].shape == want[k].shape);
+      CHECK(got[k].i32 == want[k].i32);
+      if (rel == 0 && abs == 0)
+        CHECK(got[k].f32 == want[k].f32);
+      else
+        expect_close(got[k].f32, want[k].f32, rel, abs);
+    }
+  }
+  return want;
 }
 
 }  // namespace mopt::test

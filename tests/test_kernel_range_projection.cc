@@ -9,6 +9,7 @@
 #include "kernels/cpu/range_projection.h"
 #include "kernels/isa.h"
 #include "kernels/reference/range_projection.h"
+#include "op_test_util.h"
 
 namespace {
 
@@ -143,11 +144,11 @@ TEST_CASE("range projection: fast kernel equals the reference on random scans") 
     }
     pts.insert(pts.end(), {0, 0, 0, 0.5f});
     const Projected ref = project(pts, hdl64(h, w), false, trial % 2, 3 * (trial % 2));
-    for (Isa isa : supported_isas())
+    for (const mopt::KernelConfig& variant : mopt::test::fast_configs())
       for (int threads : {1, 2}) {
-        INFO(isa_name(isa) << ", " << threads << " threads");
+        INFO(isa_name(variant.isa) << ", " << threads << " threads");
         const Projected fast =
-            project(pts, hdl64(h, w), true, trial % 2, 3 * (trial % 2), threads, isa);
+            project(pts, hdl64(h, w), true, trial % 2, 3 * (trial % 2), threads, variant.isa);
         CHECK(ref.pixel_of_point == fast.pixel_of_point);
         CHECK(ref.point_range == fast.point_range);
         CHECK(ref.point_of_pixel == fast.point_of_pixel);
@@ -184,9 +185,9 @@ TEST_CASE("range projection: fast kernel equals the reference at pixel edges") {
                            static_cast<float>(r * std::sin(pitch)), 0.5f});
   }
   const Projected ref = project(pts, p, false);
-  for (Isa isa : supported_isas()) {
-    INFO(isa_name(isa));
-    const Projected fast = project(pts, p, true, 0, 0, 2, isa);
+  for (const mopt::KernelConfig& variant : mopt::test::fast_configs()) {
+    INFO(isa_name(variant.isa));
+    const Projected fast = project(pts, p, true, 0, 0, 2, variant.isa);
     CHECK(ref.pixel_of_point == fast.pixel_of_point);
     CHECK(ref.point_range == fast.point_range);
   }

@@ -10,12 +10,12 @@
 namespace {
 
 using mopt::KernelConfig;
-using mopt::kernels::Isa;
+using mopt::test::config_name;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
 using mopt::test::expect_close;
 using mopt::test::fast;
-using mopt::test::kReference;
 
 }  // namespace
 
@@ -41,14 +41,15 @@ TEST_CASE("Vector exp: relative error <= 1e-6 on [-87, 88] for every ISA") {
   const int64_t n = 200001;
   std::vector<float> x(n), y(n);
   for (int64_t i = 0; i < n; ++i) x[i] = -87.f + 175.f * static_cast<float>(i) / (n - 1);
-  for (Isa isa : kernels::supported_isas()) {
-    kernels::cpu::exp_f32(isa, x.data(), y.data(), n);
+  for (const KernelConfig& variant : fast_configs()) {
+    INFO("kernel " << config_name(variant));
+    kernels::cpu::exp_f32(variant.isa, x.data(), y.data(), n);
     double worst = 0;
     for (int64_t i = 0; i < n; ++i) {
       double e = std::exp(static_cast<double>(x[i]));
       worst = std::max(worst, std::fabs(y[i] - e) / e);
     }
-    INFO("isa " << kernels::isa_name(isa) << " max rel error " << worst);
+    INFO("kernel " << config_name(variant) << " max rel error " << worst);
     CHECK(worst <= 1e-6);
   }
 }
@@ -61,20 +62,16 @@ TEST_CASE("Activation fast kernels match the reference, in any shape and in plac
       h.input("x", {2, 5, 3, C});
       h.node("act", a, {0});
       auto x = test::random_floats(2 * 5 * 3 * C, static_cast<uint32_t>(C), -12.f, 12.f);
-      auto want = h.run(kReference, {x});
-      for (Isa isa : kernels::supported_isas()) {
-        INFO("op " << a.index() << " C " << C << " isa " << kernels::isa_name(isa));
-        auto out = h.run(fast(isa), {x}, {}, 2);
-        CHECK(out[0].shape == want[0].shape);
-        expect_close(out[0].f32, want[0].f32, 1e-6, 1e-7);
-      }
+      test::check_fast_matches_reference(h, MOPT_CASE("op " << a.index() << " C " << C), {x}, 1e-6,
+                                         1e-7);
     }
   // In place: the session may give the output the input's buffer.
-  for (Isa isa : kernels::supported_isas()) {
+  for (const KernelConfig& variant : fast_configs()) {
+    INFO("kernel " << config_name(variant));
     auto x = test::random_floats(40001, 5, -20.f, 20.f);
     std::vector<float> want(x.size()), y = x;
     kernels::reference::sigmoid(x.data(), want.data(), 40001);
-    kernels::cpu::sigmoid(isa, y.data(), y.data(), 40001, 2);
+    kernels::cpu::sigmoid(variant.isa, y.data(), y.data(), 40001, 2);
     expect_close(y, want, 1e-6, 1e-7);
   }
   for (const auto& op : {OpType::Relu, OpType::LeakyRelu, OpType::Sigmoid})
@@ -83,9 +80,10 @@ TEST_CASE("Activation fast kernels match the reference, in any shape and in plac
 
 TEST_CASE("Sigmoid saturates without NaN at extreme inputs") {
   const std::vector<float> x{-1000.f, -100.f, -88.f, 88.f, 100.f, 1000.f};
-  for (Isa isa : kernels::supported_isas()) {
+  for (const KernelConfig& variant : fast_configs()) {
+    INFO("kernel " << config_name(variant));
     std::vector<float> y(x.size());
-    kernels::cpu::sigmoid(isa, x.data(), y.data(), static_cast<int64_t>(x.size()), 1);
+    kernels::cpu::sigmoid(variant.isa, x.data(), y.data(), static_cast<int64_t>(x.size()), 1);
     for (size_t i = 0; i < x.size(); ++i) {
       CHECK(std::isfinite(y[i]));
       CHECK(y[i] == Approx(x[i] < 0 ? 0.f : 1.f).margin(1e-30));
@@ -100,13 +98,9 @@ TEST_CASE("Activations on a variable batch: N = 0 and N = 2 of at most 3") {
   CHECK(h.graph.tensors[h.graph.nodes.back().outputs[0]].variable_dim == 0);
   for (int64_t n : {0, 2}) {
     auto x = test::random_floats(n * 7, 2, -4.f, 4.f);
-    auto want = h.run(kReference, {x}, {{n, 7}});
+    const auto want =
+        test::check_fast_matches_reference(h, MOPT_CASE("N " << n), {x}, 1e-5, 1e-6, {{n, 7}});
     CHECK(want[0].shape == std::vector<int64_t>{n, 7});
-    for (Isa isa : kernels::supported_isas()) {
-      auto out = h.run(fast(isa), {x}, {{n, 7}});
-      CHECK(out[0].shape == want[0].shape);
-      expect_close(out[0].f32, want[0].f32);
-    }
   }
 }
 

@@ -8,12 +8,11 @@
 namespace {
 
 using mopt::KernelConfig;
-using mopt::kernels::Isa;
+using mopt::test::all_configs;
 using mopt::test::OpHarness;
 
 using mopt::test::expect_close;
 using mopt::test::fast;
-using mopt::test::kReference;
 
 }  // namespace
 
@@ -45,8 +44,7 @@ TEST_CASE("Add reference and fast on hand-computed values") {
         want = {0.047425873f, 0.5f, 0.880797078f, 0.999088949f};
         break;
     }
-    auto configs = std::vector<KernelConfig>{kReference};
-    for (Isa isa : kernels::supported_isas()) configs.push_back(fast(isa));
+    const auto configs = all_configs();
     for (const auto& config : configs) {
       auto out = h.run(config, {{-1.f, 2.f, 0.5f, 3.f}, {-2.f, -2.f, 1.5f, 4.f}});
       expect_close(out[0].f32, want, 1e-6, 1e-7);
@@ -68,13 +66,7 @@ TEST_CASE("Add fast kernels match the reference") {
       const int64_t n = 2 * 3 * 5 * C;
       auto a = test::random_floats(n, iter, -3.f, 3.f),
            b = test::random_floats(n, iter + 50, -3.f, 3.f);
-      auto want = h.run(kReference, {a, b});
-      for (Isa isa : kernels::supported_isas()) {
-        INFO("C " << C << " act " << int(kind) << " isa " << kernels::isa_name(isa));
-        auto out = h.run(fast(isa), {a, b}, {}, 2);
-        CHECK(out[0].shape == want[0].shape);
-        expect_close(out[0].f32, want[0].f32);
-      }
+      test::check_fast_matches_reference(h, MOPT_CASE("C " << C << " act " << int(kind)), {a, b});
       ++iter;
     }
   CHECK(op_def(OpType::Add).inplace_input == 0);
@@ -88,13 +80,9 @@ TEST_CASE("Add on a variable batch: N = 0 and N = 4 of at most 6") {
   CHECK(h.graph.tensors[h.graph.nodes.back().outputs[0]].variable_dim == 0);
   for (int64_t n : {0, 4}) {
     auto a = test::random_floats(n * 17, 1), b = test::random_floats(n * 17, 2);
-    auto want = h.run(kReference, {a, b}, {{n, 17}, {n, 17}});
+    const auto want = test::check_fast_matches_reference(h, MOPT_CASE("N " << n), {a, b}, 1e-5,
+                                                         1e-6, {{n, 17}, {n, 17}});
     REQUIRE(want[0].shape == std::vector<int64_t>{n, 17});
-    for (Isa isa : kernels::supported_isas()) {
-      auto out = h.run(fast(isa), {a, b}, {{n, 17}, {n, 17}});
-      CHECK(out[0].shape == want[0].shape);
-      expect_close(out[0].f32, want[0].f32);
-    }
   }
 }
 

@@ -8,6 +8,9 @@
 #include "op_test_util.h"
 
 using namespace mopt;
+using mopt::test::all_configs;
+using mopt::test::config_name;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 namespace ref = mopt::kernels::reference;
 
@@ -262,8 +265,7 @@ TEST_CASE(
   const std::vector<float> want_scores = {0.980328023f, 0.979971707f, 0.979759872f,
                                           0.977343738f, 0.974755108f, 0.974178135f,
                                           0.974147379f, 0.97112906f,  0.967533231f};
-  std::vector<KernelConfig> cfgs{ref_cfg()};
-  for (auto isa : kernels::supported_isas()) cfgs.push_back({isa, false});
+  const auto cfgs = all_configs();
   for (const auto& cfg : cfgs) {
     auto r = run_rpn(a, {{6, 8}, {3, 4}}, obj, del, cfg);
     REQUIRE(r.shape == std::vector<int64_t>{9, 4});
@@ -305,9 +307,9 @@ TEST_CASE(
       }
       del[0][3] = 50;  // dh beyond the clamp
       const auto want = run_rpn(a, hw, obj, del, ref_cfg());
-      for (auto isa : kernels::supported_isas()) {
-        INFO("trial " << trial << " isa " << kernels::isa_name(isa));
-        const auto got = run_rpn(a, hw, obj, del, {isa, false});
+      for (const KernelConfig& variant : fast_configs()) {
+        INFO("trial " << trial << " kernel " << config_name(variant));
+        const auto got = run_rpn(a, hw, obj, del, variant);
         REQUIRE(got.shape == want.shape);
         CHECK(got.boxes == want.boxes);  // same arithmetic: bit-identical
         CHECK(got.scores == want.scores);

@@ -8,10 +8,10 @@
 namespace {
 
 using mopt::KernelConfig;
-using mopt::kernels::Isa;
+using mopt::test::all_configs;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
-using mopt::test::expect_close;
 using mopt::test::fast;
 using mopt::test::kReference;
 
@@ -25,8 +25,7 @@ TEST_CASE("ArgMax on hand-computed values, ties go to the first maximum") {
   h.node("a", ArgMaxAttrs{}, {0});
   CHECK(h.graph.tensors[h.graph.nodes.back().outputs[0]].dtype == DType::I32);
   const std::vector<float> x{0.f, 5.f, 1.f, 7.f, 7.f, 2.f, -3.f, -1.f, -1.f, -INFINITY, -2.f, 4.f};
-  auto configs = std::vector<KernelConfig>{kReference};
-  for (Isa isa : kernels::supported_isas()) configs.push_back(fast(isa));
+  const auto configs = all_configs();
   for (const auto& config : configs) {
     auto out = h.run(config, {x});
     CHECK(out[0].shape == std::vector<int64_t>{1, 2, 2, 1});
@@ -42,9 +41,9 @@ TEST_CASE("ArgMax fast kernel matches the reference") {
     auto x = test::random_floats(2 * 5 * 3 * C, static_cast<uint32_t>(C));
     for (size_t i = 0; i < x.size(); i += 3) x[i] = std::round(x[i] * 2.f);  // plenty of ties
     auto want = h.run(kReference, {x});
-    for (Isa isa : kernels::supported_isas()) {
+    for (const KernelConfig& variant : fast_configs()) {
       INFO("C " << C);
-      auto out = h.run(fast(isa), {x}, {}, 2);
+      auto out = h.run(variant, {x}, {}, 2);
       CHECK(out[0].shape == std::vector<int64_t>{2, 5, 3, 1});
       CHECK(out[0].i32 == want[0].i32);
     }

@@ -10,6 +10,8 @@ namespace {
 
 using mopt::KernelConfig;
 using mopt::kernels::Isa;
+using mopt::test::config_name;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
 using mopt::test::expect_close;
@@ -90,10 +92,10 @@ TEST_CASE("BatchNorm fast kernels match the reference") {
       build(h, {2, 5, 7, C}, a, -1, iter);
       auto x = test::random_floats(2 * 5 * 7 * C, 100 + iter, -3.f, 3.f);
       auto ref = h.run(kReference, {x});
-      for (Isa isa : kernels::supported_isas()) {
-        INFO("C " << C << " mode " << int(mode) << " act " << int(a.act.kind) << " isa "
-                  << kernels::isa_name(isa));
-        auto out = h.run(fast(isa), {x}, {}, 2);
+      for (const KernelConfig& variant : fast_configs()) {
+        INFO("C " << C << " mode " << int(mode) << " act " << int(a.act.kind) << " kernel "
+                  << config_name(variant));
+        auto out = h.run(variant, {x}, {}, 2);
         CHECK(out[0].shape == ref[0].shape);
         expect_close(out[0].f32, ref[0].f32);
       }
@@ -110,13 +112,9 @@ TEST_CASE("BatchNorm on a variable batch: N = 0 and N = 3 of at most 5") {
   CHECK(h.graph.tensors[h.graph.nodes.back().outputs[0]].variable_dim == 0);
   for (int64_t n : {0, 3}) {
     auto x = test::random_floats(n * 3 * 3 * 17, 7);
-    auto ref = h.run(kReference, {x}, {{n, 3, 3, 17}});
+    const auto ref = test::check_fast_matches_reference(h, MOPT_CASE("N " << n), {x}, 1e-5, 1e-6,
+                                                        {{n, 3, 3, 17}});
     REQUIRE(ref[0].shape == std::vector<int64_t>{n, 3, 3, 17});
-    for (Isa isa : kernels::supported_isas()) {
-      auto out = h.run(fast(isa), {x}, {{n, 3, 3, 17}});
-      CHECK(out[0].shape == ref[0].shape);
-      expect_close(out[0].f32, ref[0].f32);
-    }
   }
 }
 

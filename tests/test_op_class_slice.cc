@@ -5,6 +5,8 @@
 #include "op_test_util.h"
 
 using namespace mopt;
+using mopt::test::all_configs;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
 namespace {
@@ -21,18 +23,12 @@ test::OpHarness::Output run_slice(int64_t D, int64_t cols, int S, const std::vec
   return h.run(cfg, {x, cls}, {{D, cols}, {D}})[0];
 }
 
-std::vector<KernelConfig> all_cfgs() {
-  std::vector<KernelConfig> cfgs{{kernels::Isa::Scalar, true}};
-  for (auto isa : kernels::supported_isas()) cfgs.push_back({isa, false});
-  return cfgs;
-}
-
 }  // namespace
 
 TEST_CASE("class_slice: the slice of each detection's class, by hand") {
   // x [2, 6], slice 2, 3 things; classes 2 and 0.
   const std::vector<float> x{0, 1, 2, 3, 4, 5, 10, 11, 12, 13, 14, 15};
-  for (const auto& cfg : all_cfgs()) {
+  for (const auto& cfg : all_configs()) {
     auto out = run_slice(2, 6, 2, x, {2, 0}, cfg);
     CHECK(out.shape == std::vector<int64_t>{2, 2});
     CHECK(out.f32 == std::vector<float>{4, 5, 10, 11});
@@ -48,8 +44,8 @@ TEST_CASE("class_slice: fast matches reference (32 x 3 things, D = 1, 100, 600)"
     std::vector<float> cls;
     for (int64_t d = 0; d < D; ++d) cls.push_back(static_cast<float>((d * 7) % 3));
     auto want = run_slice(D, 96, 32, x, cls, {kernels::Isa::Scalar, true});
-    for (auto isa : kernels::supported_isas())
-      CHECK(run_slice(D, 96, 32, x, cls, {isa, false}).f32 == want.f32);
+    for (const KernelConfig& variant : fast_configs())
+      CHECK(run_slice(D, 96, 32, x, cls, variant).f32 == want.f32);
     REQUIRE(want.f32[32 * (D - 1)] == x[96 * (D - 1) + 32 * static_cast<int64_t>(cls[D - 1])]);
   }
 }

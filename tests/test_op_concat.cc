@@ -9,9 +9,11 @@ namespace {
 
 using mopt::KernelConfig;
 using mopt::kernels::Isa;
+using mopt::test::all_configs;
+using mopt::test::config_name;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
-using mopt::test::expect_close;
 using mopt::test::fast;
 using mopt::test::kReference;
 
@@ -20,8 +22,7 @@ using mopt::test::kReference;
 using namespace mopt;
 
 TEST_CASE("Concat on hand-computed values, channels and axis 1") {
-  auto configs = std::vector<KernelConfig>{kReference};
-  for (Isa isa : kernels::supported_isas()) configs.push_back(fast(isa));
+  const auto configs = all_configs();
   {
     OpHarness h;
     h.input("a", {1, 2, 1, 1});
@@ -74,9 +75,9 @@ TEST_CASE("Concat fast kernel matches the reference on every axis") {
       }
       h.node("cat", ConcatAttrs{axis}, ins);
       auto want = h.run(kReference, data);
-      for (Isa isa : kernels::supported_isas()) {
+      for (const KernelConfig& variant : fast_configs()) {
         INFO("C " << C << " axis " << axis);
-        auto out = h.run(fast(isa), data, {}, 2);
+        auto out = h.run(variant, data, {}, 2);
         CHECK(out[0].shape == want[0].shape);
         CHECK(out[0].f32 == want[0].f32);
       }
@@ -95,8 +96,9 @@ TEST_CASE("Concat on a variable batch: N = 0 and N = 3 of at most 4") {
     auto want = h.run(kReference, {a, b}, {{n, 7}, {n, 17}});
     REQUIRE(want[0].shape == std::vector<int64_t>{n, 24});
     if (n == 3) CHECK(want[0].f32[7] == b[0]);
-    for (Isa isa : kernels::supported_isas()) {
-      auto out = h.run(fast(isa), {a, b}, {{n, 7}, {n, 17}});
+    for (const KernelConfig& variant : fast_configs()) {
+      INFO("kernel " << config_name(variant));
+      auto out = h.run(variant, {a, b}, {{n, 7}, {n, 17}});
       CHECK(out[0].shape == want[0].shape);
       CHECK(out[0].f32 == want[0].f32);
     }

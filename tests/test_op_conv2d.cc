@@ -6,6 +6,8 @@
 #include "op_test_util.h"
 
 using namespace mopt;
+using mopt::test::config_name;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
 namespace {
@@ -77,11 +79,10 @@ double worst_error(const Case& c, uint32_t seed) {
   auto ref = h.run(ref_config, data, shapes);
   REQUIRE(ref[0].shape[0] == n);
   double worst = 0;
-  for (auto isa : kernels::supported_isas()) {
-    KernelConfig config;
-    config.isa = isa;
-    auto fast = h.run(config, data, shapes);
-    INFO("isa " << kernels::isa_name(isa));
+  for (const KernelConfig& variant : fast_configs()) {
+    INFO("kernel " << config_name(variant));
+    auto fast = h.run(variant, data, shapes);
+    INFO("kernel " << config_name(variant));
     REQUIRE(fast[0].shape == ref[0].shape);
     worst = std::max(worst, test::max_rel_diff(fast[0].f32, ref[0].f32));
   }

@@ -6,6 +6,8 @@
 #include "op_test_util.h"
 
 using namespace mopt;
+using mopt::test::config_name;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
 namespace {
@@ -37,10 +39,9 @@ double worst_error(int64_t n, int64_t h, int64_t w, int64_t cin, int64_t cout, i
   auto ref = hs.run(rc, data, shapes);
   REQUIRE(ref[0].shape[0] == rn);
   double worst = 0;
-  for (auto isa : kernels::supported_isas()) {
-    KernelConfig c;
-    c.isa = isa;
-    auto fast = hs.run(c, data, shapes);
+  for (const KernelConfig& variant : fast_configs()) {
+    INFO("kernel " << config_name(variant));
+    auto fast = hs.run(variant, data, shapes);
     REQUIRE(fast[0].shape == ref[0].shape);
     worst = std::max(worst, test::max_rel_diff(fast[0].f32, ref[0].f32));
   }

@@ -7,6 +7,9 @@
 #include "op_test_util.h"
 
 using namespace mopt;
+using mopt::test::all_configs;
+using mopt::test::config_name;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
 namespace {
@@ -39,12 +42,6 @@ KernelConfig ref_cfg() {
   return c;
 }
 
-std::vector<KernelConfig> all_cfgs() {
-  std::vector<KernelConfig> cfgs{ref_cfg()};
-  for (auto isa : kernels::supported_isas()) cfgs.push_back({isa, false});
-  return cfgs;
-}
-
 DetectionOutputAttrs attrs(int K, float thr, int max_det, int h, int w) {
   DetectionOutputAttrs a;
   a.num_classes = K;
@@ -68,7 +65,7 @@ TEST_CASE("detection_output: hand-computed softmax, threshold, NMS and labels") 
   const std::vector<float> logits{0, l3,  -30, 0, l15, -30,
                                   0, -30, l15, 0, -30, std::log(2.f / 3.f)};
   const std::vector<float> deltas(4 * 3 * 4, 0.f);
-  for (const auto& cfg : all_cfgs()) {
+  for (const auto& cfg : all_configs()) {
     auto r = run_det(attrs(3, 0.5f, 10, 50, 50), props, logits, deltas, cfg);
     REQUIRE(r.shape == std::vector<int64_t>{2, 4});
     CHECK(r.scores[0] == Approx(0.75f));
@@ -113,7 +110,7 @@ TEST_CASE("detection_output: torchvision RoIHeads.postprocess_detections parity"
   const std::vector<float> want_scores = {0.823450506f, 0.726079226f, 0.603532255f, 0.557408988f,
                                           0.437562972f};
   const std::vector<int32_t> want_classes{0, 2, 0, 1, 0};  // torchvision labels [1, 3, 1, 2, 1] - 1
-  for (const auto& cfg : all_cfgs()) {
+  for (const auto& cfg : all_configs()) {
     auto r = run_det(attrs(4, 0.3f, 5, 20, 30), props, logits, deltas, cfg);
     REQUIRE(r.shape == std::vector<int64_t>{5, 4});
     for (size_t i = 0; i < want_boxes.size(); ++i)
@@ -149,9 +146,9 @@ TEST_CASE(
       const auto want = run_det(a, props, logits, deltas, ref_cfg(), 500);
       if (R == 0) CHECK(want.shape == std::vector<int64_t>{0, 4});
       if (R == 500) CHECK(want.shape[0] == 100);  // more candidates than max_detections
-      for (auto isa : kernels::supported_isas()) {
-        INFO("trial " << trial << " isa " << kernels::isa_name(isa));
-        const auto got = run_det(a, props, logits, deltas, {isa, false}, 500);
+      for (const KernelConfig& variant : fast_configs()) {
+        INFO("trial " << trial << " kernel " << config_name(variant));
+        const auto got = run_det(a, props, logits, deltas, variant, 500);
         REQUIRE(got.shape == want.shape);
         CHECK(got.boxes == want.boxes);
         CHECK(got.scores == want.scores);

@@ -6,6 +6,8 @@
 #include "op_test_util.h"
 
 using namespace mopt;
+using mopt::test::config_name;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
 namespace {
@@ -76,11 +78,10 @@ TEST_CASE("linear fast kernel matches the reference, flattening NHWC inputs and 
     rc.reference = true;
     auto ref = h.run(rc, data, shapes);
     REQUIRE(ref[0].shape == std::vector<int64_t>{shape[0], c.m});
-    for (auto isa : kernels::supported_isas()) {
-      KernelConfig fc;
-      fc.isa = isa;
-      auto fast = h.run(fc, data, shapes);
-      INFO("case " << seed << " isa " << kernels::isa_name(isa));
+    for (const KernelConfig& variant : fast_configs()) {
+      INFO("kernel " << config_name(variant));
+      auto fast = h.run(variant, data, shapes);
+      INFO("case " << seed << " kernel " << config_name(variant));
       REQUIRE(fast[0].shape == ref[0].shape);
       CHECK(test::max_rel_diff(fast[0].f32, ref[0].f32) <= 2e-5);
     }

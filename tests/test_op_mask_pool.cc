@@ -6,6 +6,9 @@
 #include "op_test_util.h"
 
 using namespace mopt;
+using mopt::test::all_configs;
+using mopt::test::config_name;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
 namespace {
@@ -22,12 +25,6 @@ test::OpHarness::Output run_pool(int64_t D, int64_t H, int64_t W, int64_t C,
   return h.run(cfg, {mask, feat}, {{D, 2 * H, 2 * W, 1}, {D, H, W, C}})[0];
 }
 
-std::vector<KernelConfig> all_cfgs() {
-  std::vector<KernelConfig> cfgs{{kernels::Isa::Scalar, true}};
-  for (auto isa : kernels::supported_isas()) cfgs.push_back({isa, false});
-  return cfgs;
-}
-
 }  // namespace
 
 TEST_CASE("mask_pool: hand-computed weights sigmoid -> 2x2 max -> normalised sum") {
@@ -35,7 +32,7 @@ TEST_CASE("mask_pool: hand-computed weights sigmoid -> 2x2 max -> normalised sum
   const float l3 = std::log(3.f);
   const std::vector<float> mask{0, -9, -5, l3, -9, -9, -7, -1};  // [1, 2, 4, 1]
   const std::vector<float> feat{1, 0, 2, 0, 1, -4};              // [1, 1, 2, 3]
-  for (const auto& cfg : all_cfgs()) {
+  for (const auto& cfg : all_configs()) {
     auto out = run_pool(1, 1, 2, 3, mask, feat, 0.f, cfg);
     CHECK(out.shape == std::vector<int64_t>{1, 3});
     CHECK(out.f32[0] == Approx(0.5f / 1.25f));
@@ -56,8 +53,9 @@ TEST_CASE("mask_pool: fast matches reference (C = 1, 7, 16, 17, 40, 176, 256; D 
       auto feat = test::random_floats(D * 14 * 14 * C, 100 + seed, -3, 3);
       auto want = run_pool(D, 14, 14, C, mask, feat, 1e-6f, {kernels::Isa::Scalar, true});
       CHECK(want.shape == std::vector<int64_t>{D, C});
-      for (auto isa : kernels::supported_isas()) {
-        auto got = run_pool(D, 14, 14, C, mask, feat, 1e-6f, {isa, false});
+      for (const KernelConfig& variant : fast_configs()) {
+        INFO("kernel " << config_name(variant));
+        auto got = run_pool(D, 14, 14, C, mask, feat, 1e-6f, variant);
         CHECK(got.shape == want.shape);
         CHECK(test::max_rel_diff(got.f32, want.f32) <= 1e-5 + 1e-6);
       }

@@ -5,6 +5,8 @@
 #include "op_test_util.h"
 
 using namespace mopt;
+using mopt::test::all_configs;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
 namespace {
@@ -27,8 +29,7 @@ TEST_CASE("mask_select: channel label + 1, by hand, every kernel") {
   for (int d = 0; d < 2; ++d)
     for (int p = 0; p < 2; ++p)
       for (int k = 0; k < 3; ++k) x.push_back(100.f * d + 10.f * p + k);
-  std::vector<KernelConfig> cfgs{{kernels::Isa::Scalar, true}};
-  for (auto isa : kernels::supported_isas()) cfgs.push_back({isa, false});
+  const auto cfgs = all_configs();
   for (const auto& cfg : cfgs) {
     auto out = run_sel(2, 1, 2, 3, x, {1, 0}, cfg);
     CHECK(out.shape == std::vector<int64_t>{2, 1, 2, 1});
@@ -46,8 +47,8 @@ TEST_CASE("mask_select: fast matches reference at 28x28") {
   auto x = test::random_floats(D * 28 * 28 * K, 5);
   std::vector<float> cls{0, 1, 2, 2, 1, 0, 2};
   auto want = run_sel(D, 28, 28, K, x, cls, {kernels::Isa::Scalar, true});
-  for (auto isa : kernels::supported_isas())
-    CHECK(run_sel(D, 28, 28, K, x, cls, {isa, false}).f32 == want.f32);
+  for (const KernelConfig& variant : fast_configs())
+    CHECK(run_sel(D, 28, 28, K, x, cls, variant).f32 == want.f32);
   for (int64_t p = 0; p < 28 * 28; ++p) REQUIRE(want.f32[3 * 784 + p] == x[(3 * 784 + p) * K + 3]);
 }
 

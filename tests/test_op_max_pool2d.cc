@@ -7,12 +7,10 @@
 namespace {
 
 using mopt::KernelConfig;
-using mopt::kernels::Isa;
+using mopt::test::all_configs;
 using mopt::test::OpHarness;
 
-using mopt::test::expect_close;
 using mopt::test::fast;
-using mopt::test::kReference;
 
 }  // namespace
 
@@ -29,8 +27,7 @@ MaxPool2dAttrs pool(int k, int s, Padding pad = {}) {
 }  // namespace
 
 TEST_CASE("MaxPool2d on hand-computed values") {
-  auto configs = std::vector<KernelConfig>{kReference};
-  for (Isa isa : kernels::supported_isas()) configs.push_back(fast(isa));
+  const auto configs = all_configs();
   // 4x4 single channel, 2x2 stride 2.
   const std::vector<float> x{1, 5, 2, 0, -3, 4, 8, 1, 0, -1, -7, -2, 6, 2, -5, -6};
   {
@@ -79,13 +76,7 @@ TEST_CASE("MaxPool2d fast kernel matches the reference") {
     h.input("x", {2, c.h, c.w, C});
     h.node("p", a, {0});
     auto x = test::random_floats(2 * c.h * c.w * C, iter);
-    auto want = h.run(kReference, {x});
-    for (Isa isa : kernels::supported_isas()) {
-      INFO("C " << C << " cfg " << iter % 6);
-      auto out = h.run(fast(isa), {x}, {}, 2);
-      CHECK(out[0].shape == want[0].shape);
-      CHECK(out[0].f32 == want[0].f32);
-    }
+    test::check_fast_matches_reference(h, MOPT_CASE("C " << C << " cfg " << iter % 6), {x}, 0, 0);
     ++iter;
   }
 }
@@ -97,13 +88,9 @@ TEST_CASE("MaxPool2d on a variable batch: N = 0 and N = 3 of at most 5 (28 -> 14
   CHECK(h.graph.tensors[h.graph.nodes.back().outputs[0]].variable_dim == 0);
   for (int64_t n : {0, 3}) {
     auto x = test::random_floats(n * 28 * 28, 4);
-    auto want = h.run(kReference, {x}, {{n, 28, 28, 1}});
+    const auto want =
+        test::check_fast_matches_reference(h, MOPT_CASE("N " << n), {x}, 0, 0, {{n, 28, 28, 1}});
     REQUIRE(want[0].shape == std::vector<int64_t>{n, 14, 14, 1});
-    for (Isa isa : kernels::supported_isas()) {
-      auto out = h.run(fast(isa), {x}, {{n, 28, 28, 1}});
-      CHECK(out[0].shape == want[0].shape);
-      CHECK(out[0].f32 == want[0].f32);
-    }
   }
 }
 

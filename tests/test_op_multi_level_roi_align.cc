@@ -8,6 +8,9 @@
 #include "op_test_util.h"
 
 using namespace mopt;
+using mopt::test::all_configs;
+using mopt::test::config_name;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
 namespace {
@@ -364,8 +367,7 @@ TEST_CASE(
         0.f}},
   };
   for (const auto& c : cases) {
-    std::vector<KernelConfig> cfgs{ref_cfg()};
-    for (auto isa : kernels::supported_isas()) cfgs.push_back({isa, false});
+    const auto cfgs = all_configs();
     for (const auto& cfg : cfgs) {
       auto got = run_roi(one_level(2, 3, 2, c.sr, c.conv), {{5, 6}}, 3, {feat}, boxes, cfg);
       REQUIRE(got.size() == c.want.size());
@@ -410,10 +412,11 @@ TEST_CASE("roi_align: fast kernel matches the reference on random shapes and box
         boxes.insert(boxes.end(), {x1, y1, x2, y2});
       }
       const auto want = run_roi(a, hw, C, feats, boxes, ref_cfg());
-      for (auto isa : kernels::supported_isas()) {
-        INFO("C=" << C << " conv=" << static_cast<int>(conv) << " isa=" << kernels::isa_name(isa));
+      for (const KernelConfig& variant : fast_configs()) {
+        INFO("C=" << C << " conv=" << static_cast<int>(conv)
+                  << " variant.isa=" << config_name(variant));
         std::vector<int64_t> shape;
-        const auto got = run_roi(a, hw, C, feats, boxes, {isa, false}, &shape);
+        const auto got = run_roi(a, hw, C, feats, boxes, variant, &shape);
         CHECK(shape == std::vector<int64_t>{23, a.output_h, a.output_w, C});
         // FMA contraction may round differently: max abs diff <= 1e-5 * max|ref| + 1e-6.
         CHECK(test::max_rel_diff(got, want) <= 1e-5 + 1e-6);
@@ -425,12 +428,13 @@ TEST_CASE("roi_align: fast kernel matches the reference on random shapes and box
 TEST_CASE("roi_align: zero boxes give an empty output; the count follows the input") {
   MultiLevelRoIAlignAttrs a = one_level(4, 7, 7, 2, BoxConvention::Aligned);
   const auto feat = test::random_floats(9 * 11 * 16, 3);
-  for (auto isa : kernels::supported_isas()) {
+  for (const KernelConfig& variant : fast_configs()) {
+    INFO("kernel " << config_name(variant));
     std::vector<int64_t> shape;
-    auto got = run_roi(a, {{9, 11}}, 16, {feat}, {}, {isa, false}, &shape, 10);
+    auto got = run_roi(a, {{9, 11}}, 16, {feat}, {}, variant, &shape, 10);
     CHECK(shape == std::vector<int64_t>{0, 7, 7, 16});
     CHECK(got.empty());
-    got = run_roi(a, {{9, 11}}, 16, {feat}, {0, 0, 8, 8, 4, 4, 20, 30}, {isa, false}, &shape, 10);
+    got = run_roi(a, {{9, 11}}, 16, {feat}, {0, 0, 8, 8, 4, 4, 20, 30}, variant, &shape, 10);
     CHECK(shape == std::vector<int64_t>{2, 7, 7, 16});
   }
 }

@@ -11,7 +11,9 @@
 namespace {
 
 using mopt::KernelConfig;
-using mopt::kernels::Isa;
+using mopt::test::all_configs;
+using mopt::test::config_name;
+using mopt::test::fast_configs;
 using mopt::test::OpHarness;
 
 using mopt::test::expect_close;
@@ -86,8 +88,7 @@ TEST_CASE("ResizeNearest op picks the PyTorch pixels (reference and fast)") {
   for (int64_t y : ys)
     for (int64_t i : xs)
       for (int c = 0; c < 2; ++c) expected.push_back(100.f * y + i + 1000.f * c);
-  auto configs = std::vector<KernelConfig>{kReference};
-  for (Isa isa : kernels::supported_isas()) configs.push_back(fast(isa));
+  const auto configs = all_configs();
   for (const auto& config : configs) {
     auto out = h.run(config, {x});
     CHECK(out[0].shape == std::vector<int64_t>{1, 3, 40, 2});
@@ -135,8 +136,7 @@ TEST_CASE("ResizeBilinear 3x5 -> 4x7 matches PyTorch") {
   OpHarness h;
   h.input("x", {1, 3, 5, 2});
   h.node("bil", bilinear_attrs(4, 7), {0});
-  auto configs = std::vector<KernelConfig>{kReference};
-  for (Isa isa : kernels::supported_isas()) configs.push_back(fast(isa));
+  const auto configs = all_configs();
   for (const auto& config : configs) {
     auto out = h.run(config, {x});
     CHECK(out[0].shape == std::vector<int64_t>{1, 4, 7, 2});
@@ -161,10 +161,10 @@ TEST_CASE("Resize fast kernels match the reference") {
              {0});
       auto x = test::random_floats(2 * s.in_h * s.in_w * C, iter, -5.f, 5.f);
       auto want = h.run(kReference, {x});
-      for (Isa isa : kernels::supported_isas()) {
+      for (const KernelConfig& variant : fast_configs()) {
         INFO("C " << C << " bilinear " << bilinear << " " << s.in_h << "x" << s.in_w << " -> "
-                  << s.out_h << "x" << s.out_w << " isa " << kernels::isa_name(isa));
-        auto out = h.run(fast(isa), {x}, {}, 2);
+                  << s.out_h << "x" << s.out_w << " kernel " << config_name(variant));
+        auto out = h.run(variant, {x}, {}, 2);
         CHECK(out[0].shape == want[0].shape);
         if (bilinear)
           expect_close(out[0].f32, want[0].f32);
@@ -183,13 +183,9 @@ TEST_CASE("Resize on a variable batch: N = 0 and N = 3 of at most 4") {
     CHECK(h.graph.tensors[h.graph.nodes.back().outputs[0]].variable_dim == 0);
     for (int64_t n : {0, 3}) {
       auto x = test::random_floats(n * 5 * 3 * 17, 3);
-      auto want = h.run(kReference, {x}, {{n, 5, 3, 17}});
+      const auto want = test::check_fast_matches_reference(h, MOPT_CASE("N " << n), {x}, 1e-5, 1e-6,
+                                                           {{n, 5, 3, 17}});
       REQUIRE(want[0].shape == std::vector<int64_t>{n, 9, 7, 17});
-      for (Isa isa : kernels::supported_isas()) {
-        auto out = h.run(fast(isa), {x}, {{n, 5, 3, 17}});
-        CHECK(out[0].shape == want[0].shape);
-        expect_close(out[0].f32, want[0].f32);
-      }
     }
   }
 }

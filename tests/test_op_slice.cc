@@ -10,9 +10,9 @@ namespace {
 
 using mopt::KernelConfig;
 using mopt::kernels::Isa;
+using mopt::test::all_configs;
 using mopt::test::OpHarness;
 
-using mopt::test::expect_close;
 using mopt::test::fast;
 using mopt::test::kReference;
 
@@ -29,8 +29,7 @@ TEST_CASE("Slice on hand-computed values") {
   h.node("s", a, {0});
   std::vector<float> x(24);
   for (int i = 0; i < 24; ++i) x[i] = static_cast<float>(i);  // x[0, y, w, c] = 8y + 2w + c
-  auto configs = std::vector<KernelConfig>{kReference};
-  for (Isa isa : kernels::supported_isas()) configs.push_back(fast(isa));
+  const auto configs = all_configs();
   for (const auto& config : configs) {
     auto out = h.run(config, {x});
     CHECK(out[0].shape == std::vector<int64_t>{1, 2, 2, 1});
@@ -74,13 +73,7 @@ TEST_CASE("Slice fast kernel matches the reference on random boxes") {
       h.input("x", shape);
       h.node("s", a, {0});
       auto x = test::random_floats(test::count_of(shape), rep);
-      auto want = h.run(kReference, {x});
-      for (Isa isa : kernels::supported_isas()) {
-        INFO("C " << C << " rep " << rep);
-        auto out = h.run(fast(isa), {x}, {}, 2);
-        CHECK(out[0].shape == want[0].shape);
-        CHECK(out[0].f32 == want[0].f32);
-      }
+      test::check_fast_matches_reference(h, MOPT_CASE("C " << C << " rep " << rep), {x}, 0, 0);
     }
 }
 

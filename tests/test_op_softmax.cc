@@ -8,12 +8,11 @@
 namespace {
 
 using mopt::KernelConfig;
-using mopt::kernels::Isa;
+using mopt::test::all_configs;
 using mopt::test::OpHarness;
 
 using mopt::test::expect_close;
 using mopt::test::fast;
-using mopt::test::kReference;
 
 }  // namespace
 
@@ -27,8 +26,7 @@ TEST_CASE("Softmax on hand-computed values, stable for large logits") {
   const std::vector<float> x{0.f, std::log(2.f), std::log(5.f), 1000.f, 1000.f, 998.f};
   const float e2 = std::exp(-2.f);
   const std::vector<float> want{0.125f, 0.25f, 0.625f, 1 / (2 + e2), 1 / (2 + e2), e2 / (2 + e2)};
-  auto configs = std::vector<KernelConfig>{kReference};
-  for (Isa isa : kernels::supported_isas()) configs.push_back(fast(isa));
+  const auto configs = all_configs();
   for (const auto& config : configs) {
     auto out = h.run(config, {x});
     CHECK(out[0].shape == std::vector<int64_t>{2, 3});
@@ -42,13 +40,7 @@ TEST_CASE("Softmax fast kernel matches the reference") {
     h.input("x", {2, 3, 5, C});
     h.node("s", SoftmaxAttrs{3}, {0});
     auto x = test::random_floats(2 * 3 * 5 * C, static_cast<uint32_t>(C), -10.f, 10.f);
-    auto want = h.run(kReference, {x});
-    for (Isa isa : kernels::supported_isas()) {
-      INFO("C " << C);
-      auto out = h.run(fast(isa), {x}, {}, 2);
-      CHECK(out[0].shape == want[0].shape);
-      expect_close(out[0].f32, want[0].f32, 1e-5, 1e-7);
-    }
+    test::check_fast_matches_reference(h, MOPT_CASE("C " << C), {x}, 1e-5, 1e-7);
   }
 }
 
@@ -59,13 +51,9 @@ TEST_CASE("Softmax on a variable batch: N = 0 and N = 5 of at most 8") {
   CHECK(h.graph.tensors[h.graph.nodes.back().outputs[0]].variable_dim == 0);
   for (int64_t n : {0, 5}) {
     auto x = test::random_floats(n * 4, 9, -3.f, 3.f);
-    auto want = h.run(kReference, {x}, {{n, 4}});
+    const auto want =
+        test::check_fast_matches_reference(h, MOPT_CASE("N " << n), {x}, 1e-5, 1e-6, {{n, 4}});
     REQUIRE(want[0].shape == std::vector<int64_t>{n, 4});
-    for (Isa isa : kernels::supported_isas()) {
-      auto out = h.run(fast(isa), {x}, {{n, 4}});
-      CHECK(out[0].shape == want[0].shape);
-      expect_close(out[0].f32, want[0].f32);
-    }
   }
 }
 
