@@ -42,16 +42,21 @@ void make_frame(int t, bool pred, mopt::PanopticFrame& f) {
   }
 }
 
-void BM_Evaluate1000Frames(benchmark::State& state) {
-  const int threads = static_cast<int>(state.range(0));
-  omp_set_num_threads(threads);
-  const ClassSet cs = ClassSet::builtin("vkitti2");
-  // 1000 frames held in memory would take 4.6 GB: generate 50 and cycle them in time order.
-  std::vector<mopt::PanopticFrame> gt(50), pred(50);
+// 1000 frames held in memory would take 4.6 GB: 50 are generated and cycled in time order.
+void make_frames(std::vector<mopt::PanopticFrame>& gt, std::vector<mopt::PanopticFrame>& pred) {
+  gt.assign(50, {});
+  pred.assign(50, {});
   for (int i = 0; i < 50; ++i) {
     make_frame(i, false, gt[i]);
     make_frame(i, true, pred[i]);
   }
+}
+
+void BM_Evaluate1000Frames(benchmark::State& state) {
+  omp_set_num_threads(static_cast<int>(state.range(0)));
+  const ClassSet cs = ClassSet::builtin("vkitti2");
+  std::vector<mopt::PanopticFrame> gt, pred;
+  make_frames(gt, pred);
   for (auto _ : state) {
     Evaluator ev(cs);
     for (int f = 0; f < 1000; ++f) ev.add_frame("Scene01/clone", f, gt[f % 50], pred[f % 50]);
@@ -70,11 +75,8 @@ void BM_Evaluate1000FramesBatched(benchmark::State& state) {
   const int threads = static_cast<int>(state.range(0));
   omp_set_num_threads(threads);
   const ClassSet cs = ClassSet::builtin("vkitti2");
-  std::vector<mopt::PanopticFrame> gt(50), pred(50);
-  for (int i = 0; i < 50; ++i) {
-    make_frame(i, false, gt[i]);
-    make_frame(i, true, pred[i]);
-  }
+  std::vector<mopt::PanopticFrame> gt, pred;
+  make_frames(gt, pred);
   for (auto _ : state) {
     Evaluator ev(cs);
     for (int begin = 0; begin < 1000; begin += 32) {

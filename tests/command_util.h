@@ -1,4 +1,5 @@
-// Running the CLI (or any shell command) from a test: exit code and combined stdout + stderr.
+// Running the CLI (or any shell command) from a test: exit code and combined stdout + stderr; and
+// the scratch folders and file reads such tests use.
 #pragma once
 
 #include <signal.h>
@@ -51,6 +52,29 @@ inline int wait_exit(pid_t pid) {
   int st = 0;
   if (::waitpid(pid, &st, 0) != pid) return -2;
   return WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+}
+
+// A fresh folder <tmp>/mopt_test_<name>_<pid>, removed with everything in it at scope exit.
+struct TempDir {
+  std::filesystem::path path;
+  explicit TempDir(const std::string& name) {
+    path = std::filesystem::temp_directory_path() /
+           ("mopt_test_" + name + "_" + std::to_string(::getpid()));
+    std::filesystem::remove_all(path);
+    std::filesystem::create_directories(path);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(path, ec);
+  }
+};
+
+// A whole file as bytes ("" if it cannot be read).
+inline std::string read_file_bytes(const std::filesystem::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
 }
 
 }  // namespace mopt::test

@@ -271,4 +271,22 @@ inline std::vector<OpHarness::Output> check_fast_matches_reference(
   return want;
 }
 
+// The worst max_rel_diff of any fast variant against the reference, for tests that report the
+// error (convolutions, FCs) rather than assert one bound; the shapes must agree. `ref`, if given,
+// receives the reference's outputs.
+inline double worst_fast_rel_diff(OpHarness& h, const std::vector<std::vector<float>>& data,
+                                  const std::vector<std::vector<int64_t>>& shapes = {},
+                                  std::vector<OpHarness::Output>* ref = nullptr) {
+  const auto want = h.run(kReference, data, shapes);
+  double worst = 0;
+  for (const KernelConfig& config : fast_configs()) {
+    INFO("kernel " << config_name(config));
+    const auto got = h.run(config, data, shapes);
+    REQUIRE(got[0].shape == want[0].shape);
+    worst = std::max(worst, max_rel_diff(got[0].f32, want[0].f32));
+  }
+  if (ref) *ref = want;
+  return worst;
+}
+
 }  // namespace mopt::test

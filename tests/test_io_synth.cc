@@ -18,28 +18,10 @@
 namespace fs = std::filesystem;
 using namespace mopt::synth;
 
+using mopt::test::read_file_bytes;
+using mopt::test::TempDir;
+
 namespace {
-
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name) {
-    path =
-        fs::temp_directory_path() / ("mopt_test_synth_" + name + "_" + std::to_string(::getpid()));
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-};
-
-std::string read_text(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 bool same(const cv::Mat& a, const cv::Mat& b) {
   return a.size() == b.size() && a.type() == b.type() &&
@@ -319,7 +301,7 @@ TEST_CASE("synth: vehicles enter and leave, at several depths, with changing sca
 }
 
 TEST_CASE("synth: dataset on disk in the VKITTI2 layout", "[synth]") {
-  TempDir dir("layout");
+  TempDir dir("synth_layout");
   SynthOptions o = small_options(5, 6);
   o.sequences = 2;
   SynthStats st = write_synthetic_dataset(dir.path.string(), o);
@@ -327,9 +309,9 @@ TEST_CASE("synth: dataset on disk in the VKITTI2 layout", "[synth]") {
   CHECK(st.frames == 12);
   for (int s = 0; s < 2; ++s) {
     fs::path clone = dir.path / (s == 0 ? "Scene01" : "Scene02") / "clone";
-    CHECK(read_text(clone / "colors.txt") == colors_txt());
+    CHECK(read_file_bytes(clone / "colors.txt") == colors_txt());
     SynthSequence seq(o, s);
-    std::string info = read_text(clone / "textgt" / "info.txt");
+    std::string info = read_file_bytes(clone / "textgt" / "info.txt");
     CHECK(info == info_txt(seq.tracks()));
     CHECK(info.rfind("trackID label model color\n", 0) == 0);
     // info.txt parsed back: id -> label.
@@ -389,17 +371,17 @@ TEST_CASE("synth: dataset on disk in the VKITTI2 layout", "[synth]") {
       CHECK(e.path().extension() != ".tmp");  // atomic writes leave no temporaries
   }
   // Same seed, same bytes.
-  TempDir again("layout_again");
+  TempDir again("synth_layout_again");
   write_synthetic_dataset(again.path.string(), o);
   for (const char* rel : {"Scene02/clone/frames/rgb/Camera_0/rgb_00004.jpg",
                           "Scene02/clone/frames/classSegmentation/Camera_0/classgt_00004.png",
                           "Scene02/clone/frames/instanceSegmentation/Camera_0/instancegt_00004.png",
                           "Scene01/clone/textgt/info.txt"})
-    CHECK(read_text(dir.path / rel) == read_text(again.path / rel));
+    CHECK(read_file_bytes(dir.path / rel) == read_file_bytes(again.path / rel));
 }
 
 TEST_CASE("synth: mopt synth CLI writes a dataset and rejects bad arguments", "[synth][cli]") {
-  TempDir dir("cli");
+  TempDir dir("synth_cli");
   fs::path out = dir.path / "data";
   fs::path log = dir.path / "log.txt";
   std::string text;
@@ -441,7 +423,7 @@ TEST_CASE("synth: mopt synth CLI writes a dataset and rejects bad arguments", "[
 }
 
 TEST_CASE("synth: instance PNGs switch to 16 bits above 255 tracks", "[synth]") {
-  TempDir dir("wide");
+  TempDir dir("synth_wide");
   SynthOptions o;
   o.seed = 2;
   o.frames = 2000;

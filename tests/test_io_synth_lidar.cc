@@ -18,28 +18,10 @@
 namespace fs = std::filesystem;
 using namespace mopt::synth;
 
+using mopt::test::read_file_bytes;
+using mopt::test::TempDir;
+
 namespace {
-
-struct TempDir {
-  fs::path path;
-  explicit TempDir(const std::string& name) {
-    path = fs::temp_directory_path() /
-           ("mopt_test_synth_lidar_" + name + "_" + std::to_string(::getpid()));
-    fs::remove_all(path);
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-};
-
-std::string read_bytes(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 LidarSynthOptions options(uint64_t seed, int frames, int sequences = 1) {
   LidarSynthOptions o;
@@ -89,7 +71,7 @@ TEST_CASE("synth lidar: same seed gives the same scan, whatever the thread count
 
 TEST_CASE("synth lidar: dataset on disk in the SemanticKITTI layout, byte-identical per seed",
           "[synth]") {
-  TempDir dir("layout");
+  TempDir dir("synth_lidar_layout");
   const LidarSynthStats st = write_lidar_dataset((dir.path / "a").string(), options(3, 3, 2));
   write_lidar_dataset((dir.path / "b").string(), options(3, 3, 2));
   CHECK(st.sequences == 2);
@@ -106,8 +88,9 @@ TEST_CASE("synth lidar: dataset on disk in the SemanticKITTI layout, byte-identi
       CHECK(fs::file_size(bin) % 16 == 0);
       CHECK(fs::file_size(lab) == fs::file_size(bin) / 4);  // one uint32 label per point
       const fs::path rel = fs::relative(bin, dir.path / "a");
-      CHECK(read_bytes(bin) == read_bytes(dir.path / "b" / rel));
-      CHECK(read_bytes(lab) == read_bytes(dir.path / "b" / fs::relative(lab, dir.path / "a")));
+      CHECK(read_file_bytes(bin) == read_file_bytes(dir.path / "b" / rel));
+      CHECK(read_file_bytes(lab) ==
+            read_file_bytes(dir.path / "b" / fs::relative(lab, dir.path / "a")));
     }
     auto poses = read_rows(s / "poses.txt");
     REQUIRE(poses.size() == 3);
@@ -115,7 +98,7 @@ TEST_CASE("synth lidar: dataset on disk in the SemanticKITTI layout, byte-identi
     auto times = read_rows(s / "times.txt");
     REQUIRE(times.size() == 3);
     for (int i = 0; i < 3; ++i) CHECK(times[i].at(0) == Approx(0.1 * i).margin(1e-9));
-    const std::string calib = read_bytes(s / "calib.txt");
+    const std::string calib = read_file_bytes(s / "calib.txt");
     for (const char* key : {"P0: ", "P1: ", "P2: ", "P3: ", "Tr: "})
       CHECK(calib.find(key) != std::string::npos);
     CHECK(calib.find("Tr: 1.000000000000e+00 0.000000000000e+00 0.000000000000e+00 "
@@ -220,7 +203,7 @@ TEST_CASE("synth lidar: bad options and unwritable output are errors naming the 
           "[synth]") {
   CHECK_THROWS_AS(validate_lidar_options(options(0, 0)), mopt::Error);
   CHECK_THROWS_AS(validate_lidar_options(options(0, 1, 0)), mopt::Error);
-  TempDir dir("err");
+  TempDir dir("synth_lidar_err");
   { std::ofstream(dir.path / "file") << "x"; }
   const std::string bad = (dir.path / "file" / "sub").string();
   try {
@@ -233,7 +216,7 @@ TEST_CASE("synth lidar: bad options and unwritable output are errors naming the 
 
 TEST_CASE("synth lidar: mopt synth --lidar writes a dataset and rejects camera options",
           "[synth][cli]") {
-  TempDir dir("cli");
+  TempDir dir("synth_lidar_cli");
   const fs::path log = dir.path / "log.txt", out = dir.path / "out";
   auto r = mopt::test::run_command(std::string(MOPT_CLI) + " synth --lidar --out " +
                                        mopt::test::quote(out) + " --frames 2 --seed 4",

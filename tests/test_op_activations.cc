@@ -7,19 +7,8 @@
 #include "kernels/reference/activations.h"
 #include "op_test_util.h"
 
-namespace {
-
-using mopt::KernelConfig;
-using mopt::test::config_name;
-using mopt::test::fast_configs;
-using mopt::test::OpHarness;
-
-using mopt::test::expect_close;
-using mopt::test::fast;
-
-}  // namespace
-
 using namespace mopt;
+using namespace mopt::test;
 
 TEST_CASE("Activation references on hand-computed values") {
   const std::vector<float> x{-2.f, -0.5f, 0.f, 0.5f, 3.f};

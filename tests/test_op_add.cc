@@ -5,18 +5,8 @@
 
 #include "op_test_util.h"
 
-namespace {
-
-using mopt::KernelConfig;
-using mopt::test::all_configs;
-using mopt::test::OpHarness;
-
-using mopt::test::expect_close;
-using mopt::test::fast;
-
-}  // namespace
-
 using namespace mopt;
+using namespace mopt::test;
 
 TEST_CASE("Add reference and fast on hand-computed values") {
   for (auto kind :

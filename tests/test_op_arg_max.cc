@@ -5,19 +5,8 @@
 
 #include "op_test_util.h"
 
-namespace {
-
-using mopt::KernelConfig;
-using mopt::test::all_configs;
-using mopt::test::fast_configs;
-using mopt::test::OpHarness;
-
-using mopt::test::fast;
-using mopt::test::kReference;
-
-}  // namespace
-
 using namespace mopt;
+using namespace mopt::test;
 
 TEST_CASE("ArgMax on hand-computed values, ties go to the first maximum") {
   OpHarness h;

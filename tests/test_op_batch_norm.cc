@@ -8,21 +8,9 @@
 
 namespace {
 
-using mopt::KernelConfig;
-using mopt::kernels::Isa;
-using mopt::test::config_name;
-using mopt::test::fast_configs;
-using mopt::test::OpHarness;
-
-using mopt::test::expect_close;
-using mopt::test::fast;
-using mopt::test::kReference;
-
-}  // namespace
-
-namespace {
-
 using namespace mopt;
+using namespace mopt::test;
+using mopt::kernels::Isa;
 
 // x [shape], per-channel parameters from fixed seeds; var in [0.1, 2].
 void build(OpHarness& h, std::vector<int64_t> shape, BatchNormAttrs attrs, int variable_dim = -1,

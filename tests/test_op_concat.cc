@@ -5,21 +5,9 @@
 
 #include "op_test_util.h"
 
-namespace {
-
-using mopt::KernelConfig;
-using mopt::kernels::Isa;
-using mopt::test::all_configs;
-using mopt::test::config_name;
-using mopt::test::fast_configs;
-using mopt::test::OpHarness;
-
-using mopt::test::fast;
-using mopt::test::kReference;
-
-}  // namespace
-
 using namespace mopt;
+using namespace mopt::test;
+using mopt::kernels::Isa;
 
 TEST_CASE("Concat on hand-computed values, channels and axis 1") {
   const auto configs = all_configs();

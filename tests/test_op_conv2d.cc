@@ -6,9 +6,7 @@
 #include "op_test_util.h"
 
 using namespace mopt;
-using mopt::test::config_name;
-using mopt::test::fast_configs;
-using mopt::test::OpHarness;
+using namespace mopt::test;
 
 namespace {
 
@@ -74,18 +72,9 @@ double worst_error(const Case& c, uint32_t seed) {
     shapes.push_back(rs);
   }
   if (!c.variable) shapes.clear();
-  KernelConfig ref_config;
-  ref_config.reference = true;
-  auto ref = h.run(ref_config, data, shapes);
+  std::vector<OpHarness::Output> ref;
+  const double worst = worst_fast_rel_diff(h, data, shapes, &ref);
   REQUIRE(ref[0].shape[0] == n);
-  double worst = 0;
-  for (const KernelConfig& variant : fast_configs()) {
-    INFO("kernel " << config_name(variant));
-    auto fast = h.run(variant, data, shapes);
-    INFO("kernel " << config_name(variant));
-    REQUIRE(fast[0].shape == ref[0].shape);
-    worst = std::max(worst, test::max_rel_diff(fast[0].f32, ref[0].f32));
-  }
   return worst;
 }
 

@@ -6,9 +6,7 @@
 #include "op_test_util.h"
 
 using namespace mopt;
-using mopt::test::config_name;
-using mopt::test::fast_configs;
-using mopt::test::OpHarness;
+using namespace mopt::test;
 
 namespace {
 
@@ -34,17 +32,9 @@ double worst_error(int64_t n, int64_t h, int64_t w, int64_t cin, int64_t cout, i
   std::vector<std::vector<float>> data{test::random_floats(size_t(rn * h * w * cin), seed + 2)};
   std::vector<std::vector<int64_t>> shapes;
   if (variable) shapes.push_back({rn, h, w, cin});
-  KernelConfig rc;
-  rc.reference = true;
-  auto ref = hs.run(rc, data, shapes);
+  std::vector<OpHarness::Output> ref;
+  const double worst = worst_fast_rel_diff(hs, data, shapes, &ref);
   REQUIRE(ref[0].shape[0] == rn);
-  double worst = 0;
-  for (const KernelConfig& variant : fast_configs()) {
-    INFO("kernel " << config_name(variant));
-    auto fast = hs.run(variant, data, shapes);
-    REQUIRE(fast[0].shape == ref[0].shape);
-    worst = std::max(worst, test::max_rel_diff(fast[0].f32, ref[0].f32));
-  }
   return worst;
 }
 

@@ -6,9 +6,7 @@
 #include "op_test_util.h"
 
 using namespace mopt;
-using mopt::test::config_name;
-using mopt::test::fast_configs;
-using mopt::test::OpHarness;
+using namespace mopt::test;
 
 namespace {
 
@@ -74,17 +72,10 @@ TEST_CASE("linear fast kernel matches the reference, flattening NHWC inputs and 
         test::random_floats(size_t(test::count_of(shape)), seed + 2)};
     std::vector<std::vector<int64_t>> shapes;
     if (c.variable_dim == 0) shapes.push_back(shape);
-    KernelConfig rc;
-    rc.reference = true;
-    auto ref = h.run(rc, data, shapes);
+    std::vector<OpHarness::Output> ref;
+    INFO("case " << seed);
+    CHECK(worst_fast_rel_diff(h, data, shapes, &ref) <= 2e-5);
     REQUIRE(ref[0].shape == std::vector<int64_t>{shape[0], c.m});
-    for (const KernelConfig& variant : fast_configs()) {
-      INFO("kernel " << config_name(variant));
-      auto fast = h.run(variant, data, shapes);
-      INFO("case " << seed << " kernel " << config_name(variant));
-      REQUIRE(fast[0].shape == ref[0].shape);
-      CHECK(test::max_rel_diff(fast[0].f32, ref[0].f32) <= 2e-5);
-    }
     seed += 10;
   }
 }

@@ -5,9 +5,7 @@
 #include "op_test_util.h"
 
 using namespace mopt;
-using mopt::test::all_configs;
-using mopt::test::fast_configs;
-using mopt::test::OpHarness;
+using namespace mopt::test;
 
 namespace {
 

@@ -4,17 +4,8 @@
 
 #include "op_test_util.h"
 
-namespace {
-
-using mopt::KernelConfig;
-using mopt::test::all_configs;
-using mopt::test::OpHarness;
-
-using mopt::test::fast;
-
-}  // namespace
-
 using namespace mopt;
+using namespace mopt::test;
 
 namespace {
 MaxPool2dAttrs pool(int k, int s, Padding pad = {}) {

@@ -8,21 +8,8 @@
 #include "kernels/reference/resize.h"
 #include "op_test_util.h"
 
-namespace {
-
-using mopt::KernelConfig;
-using mopt::test::all_configs;
-using mopt::test::config_name;
-using mopt::test::fast_configs;
-using mopt::test::OpHarness;
-
-using mopt::test::expect_close;
-using mopt::test::fast;
-using mopt::test::kReference;
-
-}  // namespace
-
 using namespace mopt;
+using namespace mopt::test;
 namespace ref = mopt::kernels::reference;
 
 namespace {

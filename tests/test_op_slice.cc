@@ -6,19 +6,9 @@
 
 #include "op_test_util.h"
 
-namespace {
-
-using mopt::KernelConfig;
-using mopt::kernels::Isa;
-using mopt::test::all_configs;
-using mopt::test::OpHarness;
-
-using mopt::test::fast;
-using mopt::test::kReference;
-
-}  // namespace
-
 using namespace mopt;
+using namespace mopt::test;
+using mopt::kernels::Isa;
 
 TEST_CASE("Slice on hand-computed values") {
   OpHarness h;

@@ -5,18 +5,8 @@
 
 #include "op_test_util.h"
 
-namespace {
-
-using mopt::KernelConfig;
-using mopt::test::all_configs;
-using mopt::test::OpHarness;
-
-using mopt::test::expect_close;
-using mopt::test::fast;
-
-}  // namespace
-
 using namespace mopt;
+using namespace mopt::test;
 
 TEST_CASE("Softmax on hand-computed values, stable for large logits") {
   OpHarness h;

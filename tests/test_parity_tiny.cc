@@ -20,28 +20,21 @@ const std::string kNoDetDir = kDir + "/no_detections";
 
 TEST_CASE("parity tiny: dense outputs match PyTorch for every kernel variant") {
   Fixtures fx(kDir);
-  for (const auto& variant : all_variants(/*with_reference=*/true)) {
-    INFO("variant " << variant.label);
-    auto model = Model::load(kDir + "/graph.mopt", variant.options);
-    Session session(model);
-    run_on_image(session, fx);
-    check_dense_outputs(session, fx, variant.label);
-  }
+  run_every_variant(
+      kDir + "/graph.mopt", fx, /*with_reference=*/true,
+      [&](Session& session, const std::string& label) { check_dense_outputs(session, fx, label); });
 }
 
 TEST_CASE(
     "parity tiny: proposals, detections, masks and embeddings match PyTorch to issue 4's bounds") {
   Fixtures fx(kDir);
-  for (const auto& variant : all_variants(/*with_reference=*/true)) {
-    INFO("variant " << variant.label);
-    auto model = Model::load(kDir + "/graph.mopt", variant.options);
-    Session session(model);
-    run_on_image(session, fx);
-    auto rep = check_instance_outputs(session, fx, variant.label);
-    // No equal scores in these fixtures: the order must be PyTorch's exactly.
-    CHECK(rep.proposals_swapped == 0);
-    CHECK(rep.detections_swapped == 0);
-  }
+  run_every_variant(kDir + "/graph.mopt", fx, /*with_reference=*/true,
+                    [&](Session& session, const std::string& label) {
+                      auto rep = check_instance_outputs(session, fx, label);
+                      // No equal scores in these fixtures: the order must be PyTorch's exactly.
+                      CHECK(rep.proposals_swapped == 0);
+                      CHECK(rep.detections_swapped == 0);
+                    });
 }
 
 TEST_CASE("parity tiny: more candidates than max_det are cut to exactly max_det, as in PyTorch") {
@@ -56,20 +49,18 @@ TEST_CASE("parity tiny: more candidates than max_det are cut to exactly max_det,
   CHECK(det.at("above_score_thresh").get<int>() == 340);
   CHECK(det.at("returned").get<int>() == max_det);
   CHECK(fx.shape("det_boxes") == std::vector<int64_t>{max_det, 4});
-  for (const auto& variant : all_variants(/*with_reference=*/true)) {
-    INFO("variant " << variant.label);
-    auto model = Model::load(kDir + "/graph.mopt", variant.options);
-    Session session(model);
-    run_on_image(session, fx);
-    CHECK(session.output("det_boxes").shape == std::vector<int64_t>{max_det, 4});
-    CHECK(session.output("det_scores").shape == std::vector<int64_t>{max_det});
-    CHECK(session.output("det_classes").shape == std::vector<int64_t>{max_det});
-    CHECK(session.output("mask_logits").shape[0] == max_det);
-    CHECK(session.output("embeddings").shape[0] == max_det);
-    // The same max_det detections as PyTorch's (the 20 best of 93), in the same order.
-    auto d = compare(session.output("det_scores"), fx.f32("det_scores"));
-    CHECK(d.max_abs_diff <= 1e-5);
-  }
+  run_every_variant(kDir + "/graph.mopt", fx, /*with_reference=*/true,
+                    [&](Session& session, const std::string&) {
+                      CHECK(session.output("det_boxes").shape == std::vector<int64_t>{max_det, 4});
+                      CHECK(session.output("det_scores").shape == std::vector<int64_t>{max_det});
+                      CHECK(session.output("det_classes").shape == std::vector<int64_t>{max_det});
+                      CHECK(session.output("mask_logits").shape[0] == max_det);
+                      CHECK(session.output("embeddings").shape[0] == max_det);
+                      // The same max_det detections as PyTorch's (the 20 best of 93), in the same
+                      // order.
+                      auto d = compare(session.output("det_scores"), fx.f32("det_scores"));
+                      CHECK(d.max_abs_diff <= 1e-5);
+                    });
 }
 
 TEST_CASE("parity tiny: a frame with zero detections (score threshold 0.9999)") {

@@ -87,6 +87,36 @@ inline void run_on_image(Session& session, Fixtures& fx) {
   session.run();
 }
 
+// Loads `graph` with each of all_variants(with_reference), runs it on the fixtures' image and
+// calls check(session, variant label).
+template <typename Check>
+void run_every_variant(const std::string& graph, Fixtures& fx, bool with_reference, Check check) {
+  for (const auto& variant : all_variants(with_reference)) {
+    INFO("variant " << variant.label);
+    auto model = Model::load(graph, variant.options);
+    Session session(model);
+    run_on_image(session, fx);
+    check(session, variant.label);
+  }
+}
+
+// Runs `python3 -m mopt_export.fixtures ARGS --out <build>/NAME` (after `before`, a command of its
+// own if given) with the exporter of this tree; returns the folder. A few seconds for tiny models.
+inline std::string generate_fixtures(const std::string& name, const std::string& args,
+                                     const std::string& before = "") {
+  const std::string dir = std::string(MOPT_BINARY_DIR) + "/" + name;
+  const std::string env = "PYTHONPATH='" + std::string(MOPT_SOURCE_DIR) +
+                          "/exporter' MOPT_FB_PYTHON='" + std::string(MOPT_BINARY_DIR) +
+                          "/generated/python' ";
+  std::string cmd = "mkdir -p '" + dir + "' && ";
+  if (!before.empty()) cmd += env + before + " && ";
+  cmd += env + "/usr/bin/python3 -m mopt_export.fixtures " + args + " --out '" + dir + "' > '" +
+         dir + ".log' 2>&1";
+  INFO("command: " << cmd);
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  return dir;
+}
+
 struct Diff {
   bool shape_ok = false;
   double max_abs_diff = 0;
@@ -314,6 +344,15 @@ inline std::shared_ptr<const Model> load_with_score_threshold(const std::string&
   auto bytes = format::write_graph(g);
   return Model::load_from_memory(bytes.data(), bytes.size(), path + " (score_threshold changed)",
                                  options);
+}
+
+// Dense outputs and the instance and tracking heads, for fixtures that may hold equal scores: a
+// swap of two proposals or detections is allowed only between scores within 1e-5 of each other.
+inline void check_all_outputs(const Session& session, Fixtures& fx, const std::string& label) {
+  check_dense_outputs(session, fx, label);
+  auto rep = check_instance_outputs(session, fx, label);
+  CHECK(rep.proposals_swapped <= 2 * near_equal_pairs(fx.f32("rpn.scores"), 1e-5));
+  CHECK(rep.detections_swapped <= 2 * near_equal_pairs(fx.f32("det_scores"), 1e-5));
 }
 
 }  // namespace mopt::test

@@ -15,8 +15,8 @@
 #include <sstream>
 
 #include "io/synth_internal.h"
+#include "io/writers.h"
 #include "mopt/error.h"
-#include "util/atomic_file.h"
 
 namespace mopt::synth {
 
@@ -127,18 +127,6 @@ std::string scene_name(int index) {
 
 namespace {
 
-void write_atomic(const fs::path& path, const char* data, size_t size) {
-  util::write_file_atomic(path.string(), data, size);
-}
-void write_atomic(const fs::path& path, const std::string& text) {
-  write_atomic(path, text.data(), text.size());
-}
-void write_image(const fs::path& path, const cv::Mat& img, const std::vector<int>& params) {
-  std::vector<uchar> buf;
-  if (!cv::imencode(path.extension().string(), img, buf, params))
-    throw Error("synth: cannot encode '" + path.string() + "'");
-  write_atomic(path, reinterpret_cast<const char*>(buf.data()), buf.size());
-}
 void make_dirs(const fs::path& p) {
   std::error_code ec;
   fs::create_directories(p, ec);
@@ -166,8 +154,8 @@ SynthStats write_synthetic_dataset(const std::string& out_dir, const SynthOption
     fs::path cls_dir = clone / "frames" / "classSegmentation" / "Camera_0";
     fs::path ins_dir = clone / "frames" / "instanceSegmentation" / "Camera_0";
     for (const fs::path& d : {rgb_dir, cls_dir, ins_dir, clone / "textgt"}) make_dirs(d);
-    write_atomic(clone / "colors.txt", colors_txt());
-    write_atomic(clone / "textgt" / "info.txt", info_txt(seq.tracks()));
+    io::write_file_atomic((clone / "colors.txt").string(), colors_txt());
+    io::write_file_atomic((clone / "textgt" / "info.txt").string(), info_txt(seq.tracks()));
     bool wide = seq.tracks().size() > 255;  // values are trackID + 1
     for (int t = 0; t < seq.num_frames(); ++t) {
       auto t0 = Clock::now();
@@ -175,13 +163,13 @@ SynthStats write_synthetic_dataset(const std::string& out_dir, const SynthOption
       stats.render_seconds += std::chrono::duration<double>(Clock::now() - t0).count();
       char name[64];
       std::snprintf(name, sizeof name, "rgb_%05d.%s", t, options.png ? "png" : "jpg");
-      write_image(rgb_dir / name, fr.rgb, options.png ? png : jpg);
+      io::write_image_atomic((rgb_dir / name).string(), fr.rgb, options.png ? png : jpg);
       std::snprintf(name, sizeof name, "classgt_%05d.png", t);
-      write_image(cls_dir / name, class_map_to_color(fr.class_map), png);
+      io::write_image_atomic((cls_dir / name).string(), class_map_to_color(fr.class_map), png);
       cv::Mat ins;
       fr.instance_map.convertTo(ins, wide ? CV_16U : CV_8U);
       std::snprintf(name, sizeof name, "instancegt_%05d.png", t);
-      write_image(ins_dir / name, ins, png);
+      io::write_image_atomic((ins_dir / name).string(), ins, png);
       ++stats.frames;
     }
     ++stats.sequences;

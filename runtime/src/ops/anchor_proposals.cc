@@ -14,13 +14,6 @@
 namespace mopt {
 namespace {
 
-// %g, not std::to_string's fixed notation: 3.4e38 must not print as 39 digits.
-std::string num(float v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%g", static_cast<double>(v));
-  return buf;
-}
-
 constexpr int kMaxLevels = 16;
 // Bounds of what the kernels compute exactly and in bounded time (graphs/README.md): anchor shifts
 // x * stride stay exact in float and inside int32, anchors and decoded boxes stay finite, and the
@@ -45,13 +38,13 @@ std::vector<TensorDesc> infer_anchor_proposals(const Node& node, const Graph&,
   if (a.ratios.empty()) throw Error("ratios is empty");
   for (float r : a.ratios)
     if (!(r >= kMinRatio && r <= kMaxRatio))  // also rejects NaN
-      throw Error("ratios must be in [1/1024, 1024], got " + num(r));
+      throw Error("ratios must be in [1/1024, 1024], got " + format_float(r));
   for (int l = 0; l < L; ++l) {
     if (a.strides[l] < 1 || a.strides[l] > kMaxStride)
       throw Error("strides must be in [1, " + std::to_string(kMaxStride) + "], got " +
                   std::to_string(a.strides[l]));
     if (!(a.anchor_sizes[l] > 0 && a.anchor_sizes[l] <= kMaxAnchorSize))
-      throw Error("anchor_sizes must be in (0, 65536], got " + num(a.anchor_sizes[l]));
+      throw Error("anchor_sizes must be in (0, 65536], got " + format_float(a.anchor_sizes[l]));
   }
   if (a.pre_nms_top_k < 1 || a.post_nms_top_k < 1 || a.max_proposals < 1 ||
       a.pre_nms_top_k > kMaxTopK || a.post_nms_top_k > kMaxTopK || a.max_proposals > kMaxTopK)
@@ -59,9 +52,9 @@ std::vector<TensorDesc> infer_anchor_proposals(const Node& node, const Graph&,
                 std::to_string(kMaxTopK) + "], got " + std::to_string(a.pre_nms_top_k) + ", " +
                 std::to_string(a.post_nms_top_k) + ", " + std::to_string(a.max_proposals));
   if (!(a.nms_iou >= 0 && a.nms_iou <= 1))
-    throw Error("nms_iou must be in [0, 1], got " + num(a.nms_iou));
+    throw Error("nms_iou must be in [0, 1], got " + format_float(a.nms_iou));
   if (!(a.delta_clamp >= 0 && a.delta_clamp <= kMaxDeltaClamp))
-    throw Error("delta_clamp must be in [0, 80], got " + num(a.delta_clamp));
+    throw Error("delta_clamp must be in [0, 80], got " + format_float(a.delta_clamp));
   if (a.image_h < 1 || a.image_w < 1 || a.image_h > kMaxImageSide || a.image_w > kMaxImageSide)
     throw Error("image_h and image_w must be in [1, " + std::to_string(kMaxImageSide) + "], got " +
                 std::to_string(a.image_h) + "x" + std::to_string(a.image_w));

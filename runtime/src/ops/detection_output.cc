@@ -15,13 +15,6 @@
 namespace mopt {
 namespace {
 
-// %g, not std::to_string's fixed notation: 3.4e38 must not print as 39 digits.
-std::string num(float v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%g", static_cast<double>(v));
-  return buf;
-}
-
 // Bounds of what the kernel computes in bounded time and finite arithmetic (graphs/README.md).
 constexpr int kMaxClasses = 1024;
 constexpr int kMaxDetections = 1 << 16;
@@ -36,9 +29,9 @@ std::vector<TensorDesc> infer_detection_output(const Node& node, const Graph&,
     throw Error("num_classes must be in [2, " + std::to_string(kMaxClasses) +
                 "] (background + things), got " + std::to_string(a.num_classes));
   if (!(a.score_threshold >= 0 && a.score_threshold <= 1))  // a probability; also rejects NaN
-    throw Error("score_threshold must be in [0, 1], got " + num(a.score_threshold));
+    throw Error("score_threshold must be in [0, 1], got " + format_float(a.score_threshold));
   if (!(a.nms_iou >= 0 && a.nms_iou <= 1))
-    throw Error("nms_iou must be in [0, 1], got " + num(a.nms_iou));
+    throw Error("nms_iou must be in [0, 1], got " + format_float(a.nms_iou));
   if (a.max_detections < 1 || a.max_detections > kMaxDetections)
     throw Error("max_detections must be in [1, " + std::to_string(kMaxDetections) + "], got " +
                 std::to_string(a.max_detections));
@@ -46,9 +39,9 @@ std::vector<TensorDesc> infer_detection_output(const Node& node, const Graph&,
     throw Error("box_weights must have 4 values, got " + std::to_string(a.box_weights.size()));
   for (float w : a.box_weights)
     if (!(w >= 1e-3f && w <= 1e3f))
-      throw Error("box_weights must be in [0.001, 1000], got " + num(w));
+      throw Error("box_weights must be in [0.001, 1000], got " + format_float(w));
   if (!(a.delta_clamp >= 0 && a.delta_clamp <= kMaxDeltaClamp))
-    throw Error("delta_clamp must be in [0, 80], got " + num(a.delta_clamp));
+    throw Error("delta_clamp must be in [0, 80], got " + format_float(a.delta_clamp));
   if (a.image_h < 1 || a.image_w < 1 || a.image_h > kMaxImageSide || a.image_w > kMaxImageSide)
     throw Error("image_h and image_w must be in [1, " + std::to_string(kMaxImageSide) + "], got " +
                 std::to_string(a.image_h) + "x" + std::to_string(a.image_w));

@@ -13,13 +13,6 @@
 namespace mopt {
 namespace {
 
-// %g, not std::to_string's fixed notation: 3.4e38 must not print as 39 digits.
-std::string num(float v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%g", static_cast<double>(v));
-  return buf;
-}
-
 constexpr int kMaxLevels = 16;
 // Work per RoI grows with output_h * output_w * sampling_ratio^2: beyond these a single run of a
 // detector-sized graph takes minutes (graphs/README.md).
@@ -46,7 +39,7 @@ std::vector<TensorDesc> infer_roi_align(const Node& node, const Graph&,
     throw Error("sampling_ratio must be in [-1, " + std::to_string(kMaxSamplingRatio) +
                 "] (0 or -1: adaptive), got " + std::to_string(a.sampling_ratio));
   if (!(a.canonical_size > 0 && a.canonical_size <= 1e6f))
-    throw Error("canonical_size must be in (0, 1e6], got " + num(a.canonical_size));
+    throw Error("canonical_size must be in (0, 1e6], got " + format_float(a.canonical_size));
   if (a.min_level < 0 || a.min_level > 30 || a.canonical_level < 0 || a.canonical_level > 30)
     throw Error("min_level and canonical_level must be in [0, 30], got " +
                 std::to_string(a.min_level) + " and " + std::to_string(a.canonical_level));

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
 #include <memory>
 #include <string>
 #include <vector>
@@ -39,6 +40,14 @@ struct KernelConfig {
   kernels::Isa isa = kernels::Isa::Scalar;
   bool reference = false;  // use kernels/reference
 };
+
+// A float attribute in an error message: %g, not std::to_string's fixed notation (3.4e38 must not
+// print as 39 digits).
+inline std::string format_float(float v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%g", static_cast<double>(v));
+  return buf;
+}
 
 // The ops' one reference-or-fast branch: `reference()` when KernelConfig::reference is set (the
 // oracle the tests compare against), else `fast(isa)` at the configured ISA; the fast kernel picks
