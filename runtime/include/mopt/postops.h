@@ -36,8 +36,8 @@ struct FusionParams {
 struct TrackerParams {
   float u_s = 0.5f;  // detections with score > u_s are matched against existing tracks
   int window = 3;    // N_T: tracks seen in the last N_T frames are candidates
-  float distance_gate =
-      0.0f;              // embedding tracker: max Euclidean distance of a match; <= 0 = no gate
+  // embedding tracker: max Euclidean distance of a match; <= 0 = no gate
+  float distance_gate = 0.0f;
   float min_iou = 0.1f;  // mask-IoU tracker: min IoU of a match (IoU 0 never matches)
   // Embedding tracker: > 0 adds w * (1 - IoU) of the detection's box and the track's box moved on
   // at its last velocity to the embedding distance (no pair is disallowed by it). 0 = the paper's
@@ -99,8 +99,8 @@ struct Detections {
   const float* scores = nullptr;  // [count]
   const int32_t* classes = nullptr;    // [count] thing labels 0..num_thing-1
   const float* mask_logits = nullptr;  // [count, 28, 28] of the detection's class
-  const float* embeddings =
-      nullptr;  // [count, embedding_dim]; only the embedding tracker needs them
+  // [count, embedding_dim]; only the embedding tracker needs them
+  const float* embeddings = nullptr;
   int embedding_dim = 32;
 };
 

@@ -28,11 +28,11 @@ enum class MotsRules { kMopt, kKitti };
 struct Options {
   double iou_threshold = 0.5;
   MotsRules mots_rules = MotsRules::kMopt;
-  bool iou_inclusive =
-      false;  // IoU >= threshold (TrackEval) instead of the paper's IoU > threshold
+  // IoU >= threshold (TrackEval) instead of the paper's IoU > threshold
+  bool iou_inclusive = false;
   IdsMode ids_mode = IdsMode::kLastMatched;
-  bool absent_as_zero =
-      false;  // average classes absent from GT and predictions as 0 (official script)
+  // average classes absent from GT and predictions as 0 (official script)
+  bool absent_as_zero = false;
   bool compute_vpq = true;
   std::vector<int> vpq_k = {0, 5, 10, 15};  // VPQ window spans, in frame numbers
   int vpq_stride = 5;  // frames inside a window are this many frame numbers apart
@@ -169,8 +169,8 @@ struct SequenceStats {
   std::vector<double> lstq_assoc_sum;  // LSTQ, per class
   std::vector<int64_t> lstq_tubes;
   std::vector<HotaStats> hota;  // per class (things)
-  std::vector<ClassStats>
-      mots;  // per class, with MotsRules::kKitti: CLEAR's TP/FP/FN/MOTP_sum/IDSW
+  // per class, with MotsRules::kKitti: CLEAR's TP/FP/FN/MOTP_sum/IDSW
+  std::vector<ClassStats> mots;
   struct Vpq {
     int64_t windows = 0, windows_skipped = 0;
     std::vector<ClassStats> classes;

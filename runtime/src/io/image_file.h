@@ -19,8 +19,8 @@ constexpr int64_t kMaxImagePixels = int64_t{1} << 26;
 void check_image_size(int64_t width, int64_t height, const std::string& what);
 
 struct ImageHeader {
-  std::string
-      format;  // "PNG", "JPEG", "BMP", "PNM", "TIFF", "WebP" or "" (others: OpenCV's checks)
+  // "PNG", "JPEG", "BMP", "PNM", "TIFF", "WebP" or "" (others: OpenCV's checks)
+  std::string format;
   int64_t width = -1, height = -1;  // -1 where the format is not parsed here
 };
 

@@ -126,8 +126,8 @@ struct SynthStats {
   int frames = 0;  // total frames written
   double render_seconds = 0.0;
   double total_seconds = 0.0;  // render + encode + write
-  double cpu_seconds =
-      0.0;  // process CPU time over the same span (wall time suffers on a busy machine)
+  // process CPU time over the same span (wall time suffers on a busy machine)
+  double cpu_seconds = 0.0;
 };
 
 // Writes the dataset (layout in docs/synth.md):

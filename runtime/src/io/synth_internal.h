@@ -24,8 +24,8 @@
 namespace mopt::synth {
 
 inline constexpr double kCamHeight = 1.6;
-inline constexpr double kMinDepth =
-    1.0;                          // world geometry is clipped to Zc >= 1 m before projection
+// world geometry is clipped to Zc >= 1 m before projection
+inline constexpr double kMinDepth = 1.0;
 inline constexpr int kShift = 3;  // sub-pixel bits for OpenCV's fill functions (smooth motion)
 inline constexpr double kPi = 3.14159265358979323846;
 
@@ -204,8 +204,8 @@ struct SynthSequence::Impl {
   SynthOcclusion occlusion;
   bool has_occlusion = false;
 
-  cv::Mat
-      texture;  // CV_32F, H x (W + 2 pad): smooth per-sequence texture, shifted with the camera yaw
+  // CV_32F, H x (W + 2 pad): smooth per-sequence texture, shifted with the camera yaw
+  cv::Mat texture;
   int tex_pad = 0;
   cv::Mat noise;  // CV_16S, (H + 16) x (3 (W + 16)): per-pixel noise, offset randomly per frame
   float class_texture[256] = {};

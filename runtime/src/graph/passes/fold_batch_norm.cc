@@ -51,8 +51,8 @@ int fold_batch_norm(Graph& graph) {
     std::vector<int64_t> wshape = w.shape;
     int new_w = graph.add_constant(base + ".folded_weight", wshape, std::move(weights));
     int new_b = graph.add_constant(base + ".folded_bias", {cout}, std::move(bias));
-    Node& conv_ref =
-        graph.nodes[i];  // add_constant does not touch nodes, but keep the reference fresh
+    // add_constant does not touch nodes, but keep the reference fresh
+    Node& conv_ref = graph.nodes[i];
     conv_ref.inputs.resize(3);
     conv_ref.inputs[1] = new_w;
     conv_ref.inputs[2] = new_b;
