@@ -76,6 +76,9 @@ def main(argv=None):
     p.add_argument("--debug-outputs", action="store_true",
                    help="add the intermediate tensors (backbone stages, FPN, proposals) to the graph outputs")
     p.add_argument("--save-state-dict", help="also save the model's state dict (.pt)")
+    p.add_argument("--dense-only", action="store_true",
+                   help="only the nodes the --onnx export holds (backbone, FPN, semantic head, RPN convs; outputs "
+                        "as the ONNX's): a graph for peer benchmarks, not for mopt run")
     a = p.parse_args(argv)
     try:
         import torch
@@ -85,7 +88,7 @@ def main(argv=None):
         t0 = time.time()
         model = build_model(cfg, a.random_seed, a.weights)
         t1 = time.time()
-        ex = export_graph(model, a.out, debug_outputs=a.debug_outputs)
+        ex = export_graph(model, a.out, debug_outputs=a.debug_outputs, dense_only=a.dense_only)
         t2 = time.time()
         print(f"mopt_export: wrote {a.out}: {len(ex.g.nodes)} nodes, {len(ex.g.tensors)} tensors, "
               f"{os.path.getsize(a.out) / 1e6:.1f} MB (model {t1 - t0:.1f} s, export {t2 - t1:.1f} s)")

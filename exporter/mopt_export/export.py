@@ -68,11 +68,12 @@ def conv_out(i, k, s, d, p0, p1):
 class Exporter:
     """Walks the model. emit(module, path, x, out) dispatches on the module's type."""
 
-    def __init__(self, model: M.PanopticTrackNet, debug_outputs=False):
+    def __init__(self, model: M.PanopticTrackNet, debug_outputs=False, dense_only=False):
         self.model = model
         self.cfg = model.cfg
         self.g = GraphBuilder()
         self.debug_outputs = debug_outputs
+        self.dense_only = dense_only
 
     # ---- dispatch ----
     def emit(self, module, path, x, out=None, **kw):
@@ -147,6 +148,11 @@ class Exporter:
         feats = self.emit(m.backbone, "backbone", image)
         p = self.emit(m.neck, "neck", [feats[1], feats[2], feats[4], feats["head"]])
         sem = self.emit(m.semantic_head, "semantic_head", p, out="semantic_logits", stem=g.index["backbone.stem"])
+        if self.dense_only:  # the node set of the ONNX export (peer benchmarks): no instance head
+            objs, dels = _rpn_convs(self, m.rpn_head, "rpn_head", p)
+            self.outputs = [sem] + list(p) + objs + dels
+            self.check_all_mapped()
+            return self
         props, pscores = self.emit(m.rpn_head, "rpn_head", p)
         box_feats = self.emit(m.bbox_roi, "bbox_roi", props, out="bbox.roi", feats=p)
         cls, reg = self.emit(m.bbox_head, "bbox_head", box_feats)
@@ -344,14 +350,20 @@ def _semantic(e, m, path, p, out, stem):
     return y
 
 
-def _rpn(e, m, path, p):
-    g = e.g
-    cfg = e.cfg
+def _rpn_convs(e, m, path, p):
+    """The shared RPN head convs on every level: objectness and delta maps."""
     objs, dels = [], []
     for s, f in zip(M.STRIDES, p):
         t = e.emit(m.rpn_conv, f"{path}.rpn_conv@p{s}", f, out=f"rpn.conv_p{s}", activation="Relu")
         objs.append(e.emit(m.rpn_cls, f"{path}.rpn_cls@p{s}", t, out=f"rpn.objectness_p{s}"))
         dels.append(e.emit(m.rpn_reg, f"{path}.rpn_reg@p{s}", t, out=f"rpn.deltas_p{s}"))
+    return objs, dels
+
+
+def _rpn(e, m, path, p):
+    g = e.g
+    cfg = e.cfg
+    objs, dels = _rpn_convs(e, m, path, p)
     mp = cfg.rpn_post_nms_top_n
     boxes = g.act("rpn.proposals", [mp, 4], variable_dim=0)
     scores = g.act("rpn.scores", [mp], variable_dim=0)
@@ -667,10 +679,11 @@ def _end_vector(b, n):
     return b.EndVector(n) if _EV else b.EndVector()
 
 
-def export_graph(model, path, debug_outputs=False):
-    """Exports `model` to `path` atomically. Returns the Exporter (tensors, nodes, outputs)."""
+def export_graph(model, path, debug_outputs=False, dense_only=False):
+    """Exports `model` to `path` atomically. Returns the Exporter (tensors, nodes, outputs). dense_only: only the
+    nodes of the ONNX export (backbone, FPN, semantic head, RPN convs), for peer benchmarks."""
     model.eval()
-    ex = Exporter(model, debug_outputs=debug_outputs)
+    ex = Exporter(model, debug_outputs=debug_outputs, dense_only=dense_only)
     with torch.no_grad():
         ex.build()
     data = serialize(ex)

@@ -93,7 +93,8 @@ class Conv2dSame(nn.Conv2d):
 
     def forward(self, x):
         if self.dynamic:
-            t, l, b, r = self.pads_for(x.shape[-2], x.shape[-1])
+            # int(): constants when traced for ONNX (the graph's shapes are static), so the pads fold into the Conv.
+            t, l, b, r = self.pads_for(int(x.shape[-2]), int(x.shape[-1]))
             x = F.pad(x, [l, r, t, b])
         return super().forward(x)
 

@@ -348,3 +348,28 @@ def test_cli_postop_params_are_written_and_checked():
     assert r.returncode == 1 and "--param 'bogus=1'" in r.stderr
     r = _cli("--arch", "tiny", "--size", "128x64", "--out", _tmp("x.mopt"), "--param", "n_t=2.5")
     assert r.returncode == 1 and "not a valid int" in r.stderr
+
+
+def test_onnx_folds_the_tf_same_pads_into_the_convs():
+    onnx = pytest.importorskip("onnx")
+    from mopt_export.onnx_export import export_onnx, fold_pads
+    model = M.build_model(ModelConfig(arch="tiny", input_h=64, input_w=128))
+    path = _tmp("tiny_folded.onnx")
+    export_onnx(model, path)
+    m = onnx.load(path)
+    # The stride-2 convs' asymmetric TF-same pads (0 before, 1 after) are now the Conv's own.
+    pads = [list(a.ints) for n in m.graph.node if n.op_type == "Conv" for a in n.attribute if a.name == "pads"]
+    assert [0, 0, 1, 1] in pads
+    # Nothing is left to fold (the graph's numbers are checked against ONNX Runtime by
+    # benchmarks/peers/peers.py: ORT is not a Debian package).
+    assert fold_pads(m) == 0
+
+
+def test_dense_only_graph_holds_the_onnx_node_set(tmp_path):
+    from mopt_export.export import export_graph
+    from mopt_export.onnx_export import output_names
+    model = M.build_model(ModelConfig(arch="tiny", input_h=64, input_w=128))
+    ex = export_graph(model, str(tmp_path / "dense.mopt"), dense_only=True)
+    assert [ex.g.tensors[i]["name"] for i in ex.outputs] == output_names()
+    ops = {n["op"] for n in ex.g.nodes}
+    assert not ops & {"AnchorProposals", "MultiLevelRoIAlign", "DetectionOutput", "Linear", "MaskPool"}

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <memory>
@@ -37,13 +38,33 @@ struct BenchOptions {
   std::vector<std::string> inputs;
   bool per_op = false;
   int per_op_runs = 5;
-  std::string csv, json, trace, isa;
+  std::string csv, json, trace, isa, save_outputs;
   bool no_optimize = false, reference = false, no_verify_weights = false;
 };
 
 struct Stats {
   double min = 0, max = 0, mean = 0, median = 0, p90 = 0, p99 = 0, std = 0;
 };
+
+namespace fs = std::filesystem;
+
+// The last run's outputs as DIR/<output>.npy (float32 or int32, their actual shapes), e.g. to
+// compare with another runtime on the same --input.
+void save_outputs(const mopt::Session& session, const mopt::Model& model, const std::string& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (!fs::is_directory(dir)) throw mopt::Error(dir + ": cannot create the --save-outputs folder");
+  for (const mopt::OutputInfo& out : model.info().outputs) {
+    const mopt::TensorView v = session.output(out.name);
+    const std::string path = (fs::path(dir) / (out.name + ".npy")).string();
+    const std::string tmp = path + ".tmp";
+    if (v.dtype == mopt::DType::I32)
+      mopt::format::write_npy(tmp, v.shape, v.i32());
+    else
+      mopt::format::write_npy(tmp, v.shape, v.f32());
+    fs::rename(tmp, path);
+  }
+}
 
 Stats stats_of(std::vector<double> v) {
   Stats s;
@@ -158,6 +179,7 @@ int run_bench(const BenchOptions& o) {
     if (o.max_secs > 0 && ms_since(bench_start) > o.max_secs * 1000) break;
   }
   Stats s = stats_of(times);
+  if (!o.save_outputs.empty()) save_outputs(session, *model, o.save_outputs);
   const auto& st = model_state(*model);
   double total_flops = 0;
   for (double f : st.node_flops) total_flops += f;
@@ -192,6 +214,7 @@ int run_bench(const BenchOptions& o) {
   j["load_ms"] = load_ms;
   j["first_run_ms"] = first_ms;
   j["runs"] = times.size();
+  j["times_ms"] = times;
   j["latency_ms"] = {{"min", s.min}, {"median", s.median}, {"mean", s.mean}, {"p90", s.p90},
                      {"p99", s.p99}, {"max", s.max},       {"std", s.std}};
   j["gflops_per_run"] = total_flops / 1e9;
@@ -309,6 +332,8 @@ std::function<int()> setup(CLI::App& app) {
   cmd->add_option("--trace", o->trace,
                   "write a Chrome-trace JSON of one profiled run (opens in Perfetto)");
   cmd->add_option("--isa", o->isa, "cap the kernel ISA: scalar, avx2 or avx512");
+  cmd->add_option("--save-outputs", o->save_outputs,
+                  "write the last run's outputs to this folder as <output>.npy");
   cmd->add_flag("--no-optimize", o->no_optimize, "skip the load-time graph passes");
   cmd->add_flag("--reference", o->reference, "use the reference kernels");
   cmd->add_flag("--no-verify-weights", o->no_verify_weights,
