@@ -90,7 +90,13 @@ def main():
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--isa", help="mopt bench --isa (e.g. avx2 on an AVX-512 machine)")
     p.add_argument("--no-torch", action="store_true")
+    p.add_argument("--tiny", action="store_true", help="the tiny arch instead of B5: a check of the harness in seconds")
     a = p.parse_args()
+    a.work, a.mopt = os.path.abspath(a.work), os.path.abspath(a.mopt)
+    if a.tiny:
+        for k in GRAPHS:
+            GRAPHS[k] = GRAPHS[k].replace("--arch b5", "--arch tiny")
+        a.work += "-tiny"
     rows = {}
     for name in a.graphs.split(","):
         full, dense, onnx = export(name, a.work)
