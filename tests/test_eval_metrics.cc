@@ -606,7 +606,8 @@ TEST_CASE("eval: --mots-rules kitti counts an ID switch across a gap, as TrackEv
   ev.add_frame("s", 0, gt, row({1005, 1005, 1005, 1005, R, R}));
   ev.add_frame("s", 1, gt, row({R, R, R, R, R, R}));
   ev.add_frame("s", 2, gt, row({1007, 1007, 1007, 1007, R, R}));
-  const auto& car = ev.finish().classes[1];
+  const Results r = ev.finish();
+  const auto& car = r.classes[1];
   CHECK(car.mots_stats.tp == 2);
   CHECK(car.mots_stats.fn == 1);
   CHECK(car.mots_stats.ids == 1);
