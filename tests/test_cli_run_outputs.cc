@@ -87,11 +87,6 @@ bool wait_for_files(pid_t pid, const fs::path& dir, const std::string& ext, size
   return false;
 }
 
-std::string read_text(const fs::path& p) {
-  std::ifstream in(p);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
-
 int video_frames(const fs::path& p) {
   cv::VideoCapture v(p.string());
   if (!v.isOpened()) return -1;
@@ -141,7 +136,7 @@ TEST_CASE("mopt run: SIGINT at a random frame leaves a playable video and a comp
   const bool mid_run = wait_for_files(pid, out / "segments", ".json", k);
   if (mid_run) ::kill(pid, SIGINT);
   const int code = wait_exit(pid);
-  const std::string log = read_text(dir / "log");
+  const std::string log = mopt::test::read_file_bytes(dir / "log");
   INFO(log);
   REQUIRE(mid_run);
   CHECK(code == 130);
@@ -165,10 +160,10 @@ TEST_CASE("mopt run: SIGTERM exits 143, a second signal at once; frames stay who
   if (mid_run) ::kill(pid, SIGTERM);
   int code = wait_exit(pid);
   {
-    INFO(read_text(dir / "log"));
+    INFO(mopt::test::read_file_bytes(dir / "log"));
     REQUIRE(mid_run);
     CHECK(code == 143);
-    CHECK_THAT(read_text(dir / "log"), Catch::Contains("interrupted by SIGTERM"));
+    CHECK_THAT(mopt::test::read_file_bytes(dir / "log"), Catch::Contains("interrupted by SIGTERM"));
     check_whole_frames(out, 2);
     CHECK(video_frames(out / "run.avi") == static_cast<int>(stems(out, ".png").size()));
   }
@@ -183,7 +178,7 @@ TEST_CASE("mopt run: SIGTERM exits 143, a second signal at once; frames stay who
     ::kill(pid, SIGINT);
   }
   code = wait_exit(pid);
-  INFO(read_text(dir / "log2"));
+  INFO(mopt::test::read_file_bytes(dir / "log2"));
   REQUIRE(mid_run);
   CHECK(code == 130);
   // The second JSON may belong to the frame that the second signal cut short (and removed).
@@ -306,8 +301,8 @@ TEST_CASE("mopt run: output files are named after their source; overlays JPEG, P
     f.read(reinterpret_cast<char*>(m), 2);
     CHECK((m[0] == 0xFF && m[1] == 0xD8));  // JPEG
   }
-  CHECK(nlohmann::json::parse(read_text(dir / "o1" / "segments" / "street_000001.json"))["frame"] ==
-        1);
+  CHECK(nlohmann::json::parse(mopt::test::read_file_bytes(dir / "o1" / "segments" /
+                                                          "street_000001.json"))["frame"] == 1);
   // Numbered names keep their name, and the number is the frame number.
   fs::create_directories(dir / "numbered");
   for (int i : {7, 12})
@@ -319,7 +314,8 @@ TEST_CASE("mopt run: output files are named after their source; overlays JPEG, P
   REQUIRE(r.code == 0);
   CHECK(stems(dir / "o2", ".png") == std::set<std::string>{"img_007", "img_012"});
   CHECK(stems(dir / "o2" / "overlay", ".png") == std::set<std::string>{"img_007", "img_012"});
-  CHECK(nlohmann::json::parse(read_text(dir / "o2" / "segments" / "img_012.json"))["frame"] == 12);
+  CHECK(nlohmann::json::parse(
+            mopt::test::read_file_bytes(dir / "o2" / "segments" / "img_012.json"))["frame"] == 12);
   // A video: <video stem>_<frame>.
   {
     cv::VideoWriter w((dir / "clip.avi").string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 10,

@@ -23,16 +23,8 @@ namespace {
 // forward).
 std::string generate_b5() {
   if (const char* reuse = std::getenv("MOPT_PARITY_B5_FIXTURES")) return reuse;
-  const std::string dir = std::string(MOPT_BINARY_DIR) + "/parity_b5";
-  const std::string cmd =
-      "PYTHONPATH='" + std::string(MOPT_SOURCE_DIR) + "/exporter' MOPT_FB_PYTHON='" +
-      std::string(MOPT_BINARY_DIR) + "/generated/python' " +
-      "/usr/bin/python3 -m mopt_export.fixtures --arch b5 --classes vkitti2 --size 1248x384 "
-      "--random-seed 0 --input-seed 0 --out '" +
-      dir + "'";
-  INFO("command: " << cmd);
-  REQUIRE(std::system(cmd.c_str()) == 0);
-  return dir;
+  return generate_fixtures(
+      "parity_b5", "--arch b5 --classes vkitti2 --size 1248x384 --random-seed 0 --input-seed 0");
 }
 
 // Issue 4's bounds (boxes 1e-3 px, scores 1e-5, mask logits and embeddings 1e-4 of max |torch|).

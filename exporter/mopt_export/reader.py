@@ -2,6 +2,7 @@
 interpreter of the ops (graphs/README.md semantics). Used by the tests to check the exporter's wiring,
 weight layouts and padding against the model; it is not a runtime."""
 
+import functools
 import zlib
 
 import numpy as np
@@ -15,6 +16,7 @@ from .schema import op_fields, schema
 _DTYPES = {0: "F32", 1: "BF16", 2: "I8", 3: "I32"}
 
 
+@functools.lru_cache(maxsize=None)
 def _enum_names(name):
     cls = getattr(fbmod(name), name)
     return {v: k.rstrip("_") for k, v in vars(cls).items() if not k.startswith("__")}

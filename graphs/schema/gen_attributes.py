@@ -47,6 +47,28 @@ def members(table):
     return out
 
 
+def member_code(schema, table, m):
+    """(struct declaration, attributes_from_fb line, attributes_to_fb arguments) of one member."""
+    if m.kind == "pad":
+        return ("Padding pad;", "r.pad = pad(a->pad_top(), a->pad_left(), a->pad_bottom(), a->pad_right());",
+                ["a.pad.top", "a.pad.left", "a.pad.bottom", "a.pad.right"])
+    if m.kind == "act":
+        return ("FusedActivation act;", "r.act = act(a->activation(), a->leaky_slope());",
+                ["static_cast<fb::Activation>(a.act.kind)", "a.act.leaky_slope"])
+    f = m.fields[0]
+    comment = f"  // {f.comment}" if f.comment else ""
+    decl = f"{cpp_type(schema, f.type)} {f.name}{default_init(schema, f)};{comment}"
+    where = f"{table.name}.{f.name}"
+    if f.is_vector:
+        guard = f"if (a->{f.name}()) " if f.attrs.get("mopt_default") else ""
+        return decl, f'{guard}r.{f.name} = vec(a->{f.name}(), "{where}");', [f"fbb.CreateVector(a.{f.name})"]
+    if f.type in schema.enums:
+        hi = max(v for _, v in schema.enums[f.type].values)
+        return (decl, f'r.{f.name} = enum_value<{f.type}>(static_cast<int>(a->{f.name}()), {hi}, "{where}");',
+                [f"static_cast<fb::{f.type}>(a.{f.name})"])
+    return decl, f"r.{f.name} = a->{f.name}();", [f"a.{f.name}"]
+
+
 def struct_name(table):
     return table.attrs.get("mopt_struct", table.name + "Attrs")
 
@@ -107,16 +129,7 @@ def gen_attributes_h(schema):
         if name in done:
             continue
         done.add(name)
-        body = []
-        for m in members(t):
-            if m.kind == "pad":
-                body.append("  Padding pad;")
-            elif m.kind == "act":
-                body.append("  FusedActivation act;")
-            else:
-                f = m.fields[0]
-                comment = f"  // {f.comment}" if f.comment else ""
-                body.append(f"  {cpp_type(schema, f.type)} {f.name}{default_init(schema, f)};{comment}")
+        body = ["  " + member_code(schema, t, m)[0] for m in members(t)]
         out.append(f"struct {name} {{" + ("\n" + "\n".join(body) + "\n" if body else "") + "};")
     out.append("\n}  // namespace mopt")
     return "\n".join(out) + "\n"
@@ -148,22 +161,7 @@ def gen_fb_inc(schema):
         out.append(f"    case fb::OpAttributes::{t.name}: {{")
         out.append(f"      [[maybe_unused]] const auto* a = node.attributes_as_{t.name}();")
         out.append(f"      {s} r;")
-        for m in members(t):
-            if m.kind == "pad":
-                out.append("      r.pad = pad(a->pad_top(), a->pad_left(), a->pad_bottom(), a->pad_right());")
-            elif m.kind == "act":
-                out.append("      r.act = act(a->activation(), a->leaky_slope());")
-            else:
-                f = m.fields[0]
-                if f.is_vector:
-                    guard = f"if (a->{f.name}()) " if f.attrs.get("mopt_default") else ""
-                    out.append(f'      {guard}r.{f.name} = vec(a->{f.name}(), "{t.name}.{f.name}");')
-                elif f.type in schema.enums:
-                    hi = max(v for _, v in schema.enums[f.type].values)
-                    out.append(f'      r.{f.name} = enum_value<{f.type}>(static_cast<int>(a->{f.name}()), {hi}, '
-                               f'"{t.name}.{f.name}");')
-                else:
-                    out.append(f"      r.{f.name} = a->{f.name}();")
+        out += ["      " + member_code(schema, t, m)[1] for m in members(t)]
         out.append(f"      return Attributes(std::in_place_index<static_cast<size_t>(OpType::{t.name})>, r);")
         out.append("    }")
     out += ["    default:", "      break;", "  }",
@@ -172,20 +170,7 @@ def gen_fb_inc(schema):
     out += ["flatbuffers::Offset<void> attributes_to_fb(flatbuffers::FlatBufferBuilder& fbb, const Attributes& attrs,",
             "                                           fb::OpAttributes& type) {", "  switch (op_type_of(attrs)) {"]
     for t in tables:
-        args = ["fbb"]
-        for m in members(t):
-            if m.kind == "pad":
-                args += ["a.pad.top", "a.pad.left", "a.pad.bottom", "a.pad.right"]
-            elif m.kind == "act":
-                args += ["static_cast<fb::Activation>(a.act.kind)", "a.act.leaky_slope"]
-            else:
-                f = m.fields[0]
-                if f.is_vector:
-                    args.append(f"fbb.CreateVector(a.{f.name})")
-                elif f.type in schema.enums:
-                    args.append(f"static_cast<fb::{f.type}>(a.{f.name})")
-                else:
-                    args.append(f"a.{f.name}")
+        args = ["fbb"] + [arg for m in members(t) for arg in member_code(schema, t, m)[2]]
         out.append(f"    case OpType::{t.name}: {{")
         out.append(f"      [[maybe_unused]] const auto& a = std::get<static_cast<size_t>(OpType::{t.name})>(attrs);")
         out.append(f"      type = fb::OpAttributes::{t.name};")

@@ -121,6 +121,9 @@ StopSignals::StopSignals() {
 }
 
 StopSignals::~StopSignals() {
+  // Once a stop signal came, the process is on its way out with 128 + signal: a second signal
+  // during the exit must end it the same way (the handler's path), not by the default action.
+  if (g_signal != 0) return;
   if (g_int_installed) ::sigaction(SIGINT, &g_old_int, nullptr);
   if (g_term_installed) ::sigaction(SIGTERM, &g_old_term, nullptr);
   g_int_installed = g_term_installed = false;
