@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "kernels/cpu/conv2d.h"
+#include "kernels/cpu/conv2d_winograd.h"
 #include "kernels/cpu/depthwise_conv2d.h"
 #include "kernels/cpu/gemm_eigen.h"
 #include "kernels/isa.h"
@@ -361,6 +362,29 @@ void BM_Conv(benchmark::State& state, ConvCase c, Isa isa) {
   }
 }
 
+// Winograd F(4x4, 3x3) on the dense 3x3 cases. GFLOP/s counts the direct conv's FLOPs, so the rate
+// beside conv/<case> is the speed-up; %peak above 100 % is what the transform saves.
+void BM_Winograd(benchmark::State& state, ConvCase c, Isa isa) {
+  const Conv2dParams p = params_of(c);
+  AlignedBuf x(filled(size_t(p.h * p.w * p.cin), 1.f));
+  auto w = filled(size_t(p.cout * p.kh * p.kw * p.cin), 0.1f);
+  auto b = filled(size_t(p.cout), 0.1f);
+  AlignedBuf y(std::vector<float>(size_t(p.oh * p.ow * p.cout)));
+  const int nt = threads();
+  kernels::cpu::Conv2dWinograd k(p, w.data(), isa);
+  std::vector<float> scratch(k.scratch_bytes() / sizeof(float) + 16);
+  k.run(p, x.data(), b.data(), nullptr, y.data(), nt, scratch.data());
+  IterationTimes it;
+  for (auto _ : state) {
+    it.start();
+    k.run(p, x.data(), b.data(), nullptr, y.data(), nt, scratch.data());
+    benchmark::ClobberMemory();
+    it.stop();
+  }
+  set_rates(state, it, "GFLOP/s", conv_flops(p) * 1e-9, fma_peak_of(isa),
+            [isa] { return fma_now(isa); });
+}
+
 void BM_Eigen(benchmark::State& state, ConvCase c, Isa isa) {
   const Conv2dParams p = params_of(c);
   const int64_t m = p.oh * p.ow, n = p.cout, k = int64_t(p.kh) * p.kw * p.cin;
@@ -405,6 +429,14 @@ int main(int argc, char** argv) {
           ->Unit(benchmark::kMillisecond)
           ->Repetitions(3)
           ->ReportAggregatesOnly(true);
+    if (!c.depthwise && kernels::cpu::Conv2dWinograd::applies(params_of(c)))
+      for (Isa isa : kernels::supported_isas())
+        timed(benchmark::RegisterBenchmark(
+                  (std::string("winograd/") + c.name + "/" + kernels::isa_name(isa)).c_str(),
+                  BM_Winograd, c, isa))
+            ->Unit(benchmark::kMillisecond)
+            ->Repetitions(3)
+            ->ReportAggregatesOnly(true);
     if (!c.depthwise)
       for (Isa isa : isas)
         timed(benchmark::RegisterBenchmark(

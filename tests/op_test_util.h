@@ -276,11 +276,12 @@ inline std::vector<OpHarness::Output> check_fast_matches_reference(
 // receives the reference's outputs.
 inline double worst_fast_rel_diff(OpHarness& h, const std::vector<std::vector<float>>& data,
                                   const std::vector<std::vector<int64_t>>& shapes = {},
-                                  std::vector<OpHarness::Output>* ref = nullptr) {
+                                  std::vector<OpHarness::Output>* ref = nullptr,
+                                  const std::vector<KernelConfig>& configs = fast_configs()) {
   const auto want = h.run(kReference, data, shapes);
   double worst = 0;
-  for (const KernelConfig& config : fast_configs()) {
-    INFO("kernel " << config_name(config));
+  for (const KernelConfig& config : configs) {
+    INFO("kernel " << config_name(config) << (config.winograd ? "" : ", no Winograd"));
     const auto got = h.run(config, data, shapes);
     REQUIRE(got[0].shape == want[0].shape);
     worst = std::max(worst, max_rel_diff(got[0].f32, want[0].f32));

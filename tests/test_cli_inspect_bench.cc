@@ -6,6 +6,7 @@
 #include <sstream>
 #include <string>
 
+#include "format/npy.h"
 #include "graph_builder.h"
 #include "mopt_generated.h"
 
@@ -143,6 +144,43 @@ TEST_CASE("bench prints stable labels and writes JSON, CSV and a Chrome trace") 
   CHECK(t["traceEvents"][0]["ph"] == "X");
   CHECK(t["traceEvents"][0]["args"].contains("shape"));
   CHECK_THAT(slurp(csv), Catch::StartsWith("index,node,op,shape,mean_ms"));
+}
+
+TEST_CASE(
+    "bench --no-winograd runs the stride-1 3x3 convs directly; both agree with the reference") {
+  std::system(("mkdir -p " + dir()).c_str());
+  GraphBuilder b(3);
+  int x = b.input("image", {1, 13, 18, 16});
+  b.output(b.conv("rpn_conv", x, 24, 3, 1, 1, 1, Padding{1, 1, 1, 1}));
+  const std::string path = dir() + "/conv3x3.mopt";
+  format::save_graph(b.graph, path);
+  auto output_of = [&](const std::string& flags, const std::string& name) {
+    const std::string out = dir() + "/winograd_" + name;
+    std::system(("rm -rf " + out).c_str());
+    auto r = run("bench " + path + " --runs 1 --min-secs 0 --warmup-min-secs 0 --save-outputs " +
+                 out + " --json " + out + ".json " + flags);
+    REQUIRE(r.code == 0);
+    auto j = nlohmann::json::parse(slurp(out + ".json"));
+    INFO(r.out);
+    CHECK(j["winograd"] == (name == "on"));
+    CHECK_THAT(r.out, Catch::Contains(name == "on"    ? "3x3 convs by Winograd"
+                                      : name == "off" ? "3x3 convs direct"
+                                                      : "(reference)"));
+    return format::read_npy(out + "/rpn_conv.npy").as_f32();
+  };
+  const auto on = output_of("", "on"), off = output_of("--no-winograd", "off"),
+             ref = output_of("--reference", "reference");
+  REQUIRE(on.size() == ref.size());
+  REQUIRE(off.size() == ref.size());
+  double scale = 0, d_on = 0, d_off = 0;
+  for (size_t i = 0; i < ref.size(); ++i) {
+    scale = std::max(scale, double(std::fabs(ref[i])));
+    d_on = std::max(d_on, double(std::fabs(on[i] - ref[i])));
+    d_off = std::max(d_off, double(std::fabs(off[i] - ref[i])));
+  }
+  CHECK(on != off);  // different kernels: different rounding
+  CHECK(d_on <= 3e-5 * scale);
+  CHECK(d_off <= 1e-5 * scale);
 }
 
 TEST_CASE("bench reads inputs from .npy files and rejects bad ones") {

@@ -40,7 +40,8 @@ struct Case {
 
 // Runs the case with the reference and with the fast kernel at every ISA; returns the worst
 // relative error.
-double worst_error(const Case& c, uint32_t seed) {
+double worst_error(const Case& c, uint32_t seed,
+                   const std::vector<KernelConfig>& configs = fast_configs()) {
   OpHarness h;
   const int64_t cin_g = c.cin / c.a.groups;
   int x = h.input("x", {c.n, c.h, c.w, c.cin}, DType::F32, c.variable ? 0 : -1);
@@ -73,7 +74,7 @@ double worst_error(const Case& c, uint32_t seed) {
   }
   if (!c.variable) shapes.clear();
   std::vector<OpHarness::Output> ref;
-  const double worst = worst_fast_rel_diff(h, data, shapes, &ref);
+  const double worst = worst_fast_rel_diff(h, data, shapes, &ref, configs);
   REQUIRE(ref[0].shape[0] == n);
   return worst;
 }
@@ -157,6 +158,47 @@ TEST_CASE("conv2d fast kernels match the reference: 1x1 and dense k x k") {
     INFO("case " << seed);
     CHECK(worst_error(c, seed) <= 2e-5);
     seed += 10;
+  }
+}
+
+// Stride-1 3x3 dense convs run by Winograd F(4x4, 3x3) unless LoadOptions::winograd is off: tile
+// tails (oh, ow not multiples of 4), asymmetric padding, channel tails, K > kKc, fused activations,
+// residuals and batches, against the reference, with Winograd on and off at every ISA. The bound:
+// the transforms scale values by up to 100 before the sums, so Winograd rounds 20-50x worse than
+// the direct kernel; measured worst here (inputs and weights uniform in [-1, 1]) 1.2e-5 of max |y|
+// at Cin 256 (the direct kernel: 4.4e-7), checked at 3e-5.
+TEST_CASE("conv2d fast kernels match the reference: Winograd F(4x4, 3x3) and the direct kernel") {
+  std::vector<KernelConfig> configs;
+  for (KernelConfig c : fast_configs()) {
+    configs.push_back(c);
+    c.winograd = false;
+    configs.push_back(c);
+  }
+  std::vector<Case> cases{
+      {1, 4, 4, 16, 16, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1})},
+      {1, 1, 1, 16, 16, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1})},  // one pixel, all padding
+      {1, 13, 11, 17, 23, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1}, 1, Activation::Relu)},
+      {2, 9, 14, 33, 40, 3, 3, attrs(1, 1, 1, 1, Padding{0, 1, 2, 1}, 1, Activation::LeakyRelu),
+       true, true},
+      {1, 7, 10, 24, 64, 3, 3, attrs(1, 1, 1, 1, Padding{0, 0, 0, 0}), false},  // valid conv
+      {1, 6, 5, 16, 17, 3, 3, attrs(1, 1, 1, 1, Padding{2, 0, 0, 2}, 1, Activation::Sigmoid)},
+      {3, 14, 14, 64, 48, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1}, 1, Activation::Relu), true,
+       true},  // the mask head's shape: a batch of 14x14 RoIs
+      {1, 5, 9, 600, 24, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1})},  // K split into chunks
+      {1, 9, 31, 256, 256, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1}, 1, Activation::Relu)},
+  };
+  uint32_t seed = 900;
+  for (const auto& c : cases) {
+    INFO("case " << seed << ": " << c.n << "x" << c.h << "x" << c.w << "x" << c.cin << " -> "
+                 << c.cout);
+    const double worst = worst_error(c, seed, configs);
+    CHECK(worst <= 3e-5);
+    seed += 10;
+  }
+  for (int64_t n : {0, 1, 3}) {  // variable batch
+    Case c{4, 6, 9, 16, 32, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1}), true, true, true, n};
+    INFO("variable batch n = " << n);
+    CHECK(worst_error(c, 990 + uint32_t(n), configs) <= 3e-5);
   }
 }
 

@@ -39,7 +39,7 @@ struct BenchOptions {
   bool per_op = false;
   int per_op_runs = 5;
   std::string csv, json, trace, isa, save_outputs;
-  bool no_optimize = false, reference = false, no_verify_weights = false;
+  bool no_optimize = false, reference = false, no_verify_weights = false, no_winograd = false;
 };
 
 struct Stats {
@@ -147,6 +147,7 @@ int run_bench(const BenchOptions& o) {
   lo.reference_kernels = o.reference;
   lo.isa = o.isa;
   lo.verify_weights = !o.no_verify_weights;
+  lo.winograd = !o.no_winograd;
   auto t0 = clock::now();
   auto model = mopt::Model::load(o.model, lo);
   double load_ms = ms_since(t0);
@@ -186,7 +187,9 @@ int run_bench(const BenchOptions& o) {
 
   std::printf("model: %s\n", o.model.c_str());
   std::printf("kernels: %s%s\n", mopt::kernels::isa_name(st.config.isa),
-              st.config.reference ? " (reference)" : "");
+              st.config.reference  ? " (reference)"
+              : st.config.winograd ? ", 3x3 convs by Winograd F(4x4, 3x3)"
+                                   : ", 3x3 convs direct");
   std::printf("threads: %d\n", o.threads > 0 ? o.threads : omp_get_max_threads());
   std::printf("load_ms: %.3f\n", load_ms);
   std::printf("session_ms: %.3f\n", session_ms);
@@ -210,6 +213,7 @@ int run_bench(const BenchOptions& o) {
   nlohmann::json j;
   j["model"] = o.model;
   j["kernels"] = mopt::kernels::isa_name(st.config.isa);
+  j["winograd"] = st.config.winograd && !st.config.reference;
   j["threads"] = o.threads > 0 ? o.threads : omp_get_max_threads();
   j["load_ms"] = load_ms;
   j["first_run_ms"] = first_ms;
@@ -336,6 +340,8 @@ std::function<int()> setup(CLI::App& app) {
                   "write the last run's outputs to this folder as <output>.npy");
   cmd->add_flag("--no-optimize", o->no_optimize, "skip the load-time graph passes");
   cmd->add_flag("--reference", o->reference, "use the reference kernels");
+  cmd->add_flag("--no-winograd", o->no_winograd,
+                "run the stride-1 3x3 convs directly, not by Winograd F(4x4, 3x3)");
   cmd->add_flag("--no-verify-weights", o->no_verify_weights,
                 "skip the weight checksums at load (Buffer.crc32)");
   return [o]() {

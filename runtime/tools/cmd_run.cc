@@ -63,6 +63,7 @@ int run_run(const RunArgs& a) {
   mopt::LoadOptions lo;
   lo.reference_kernels = a.reference;
   lo.verify_weights = !a.no_verify_weights;
+  lo.winograd = !a.no_winograd;
   auto model = mopt::Model::load(a.model, lo);
   if (model->info().modality == mopt::Modality::Lidar) {
     if (!mopt::io::is_scan_input(a.input)) {
@@ -386,6 +387,8 @@ std::function<int()> setup_run(CLI::App& app) {
                 "each frame is its own sequence: the tracker starts again on every image (a "
                 "folder of unrelated photos); track ids still count up, so they stay unique");
   cmd->add_flag("--reference-kernels", a->reference, "use the reference kernels (slow; testing)");
+  cmd->add_flag("--no-winograd", a->no_winograd,
+                "run the stride-1 3x3 convs directly, not by Winograd F(4x4, 3x3)");
   cmd->add_flag("--no-verify-weights", a->no_verify_weights,
                 "skip the weight checksums at load (Buffer.crc32)");
   return [a]() { return run_run(*a); };

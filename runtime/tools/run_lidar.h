@@ -20,7 +20,7 @@ struct RunArgs {
   int threads = 0, camera = 0;
   int64_t max_frames = -1;
   bool no_overlay = false, no_segments = false, reference = false, overwrite = false;
-  bool no_verify_weights = false, sequence_per_image = false;
+  bool no_verify_weights = false, sequence_per_image = false, no_winograd = false;
 };
 
 // "embedding tracker" or "embedding tracker, preset paper", for the run's first line.

@@ -67,6 +67,10 @@ struct LoadOptions {
   bool optimize = true;  // run the graph passes (BN folding, activation and residual fusion)
   bool reference_kernels = false;  // use the plain reference kernels (the test oracle)
   std::string isa;  // "", "scalar", "avx2", "avx512": cap the kernel ISA ("" = best, or MOPT_ISA)
+  // Run the dense stride-1 3x3 convs (RPN, regular FPN, mask head) by Winograd F(4x4, 3x3): about
+  // 3x faster there, and off the direct sum by rounding (up to 1.2e-5 of max |y| at 256 input
+  // channels in the tests, against 4e-7 direct). false: the direct kernels.
+  bool winograd = true;
   // Check every constant buffer's CRC-32 (Buffer.crc32) against its bytes; a mismatch is an error
   // naming the tensor. Buffers without a checksum (older files) load unverified either way.
   bool verify_weights = true;

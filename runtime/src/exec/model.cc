@@ -59,6 +59,7 @@ std::shared_ptr<const Model> finish_load(std::shared_ptr<Model> model,
   if (options.optimize) optimize_graph(st.graph);
 
   st.config.reference = options.reference_kernels;
+  st.config.winograd = options.winograd;
   st.config.isa = kernels::default_isa();
   if (!options.isa.empty()) {
     auto cap = kernels::parse_isa(options.isa);

@@ -8,6 +8,7 @@
 #include <memory>
 #include <string>
 
+#include "kernels/cpu/conv2d_winograd.h"
 #include "kernels/cpu/depthwise_conv2d.h"
 #include "kernels/reference/conv2d.h"
 #include "mopt/error.h"
@@ -162,6 +163,25 @@ class GemmConv2d : public OpKernel {
   kernels::cpu::Conv2dGemm impl_;
 };
 
+class WinogradConv2d : public OpKernel {
+ public:
+  WinogradConv2d(const Conv2dParams& p, const float* w, kernels::Isa isa)
+      : p_(p), impl_(p, w, isa) {}
+  size_t scratch_bytes() const override { return impl_.scratch_bytes(); }
+  void run(const RunContext& ctx, const std::vector<const TensorData*>& in,
+           const std::vector<TensorData*>& out) const override {
+    Conv2dParams p = actual(p_, *in[0]);
+    out[0]->shape[0] = p.n;
+    impl_.run(p, in[0]->f32(), in.size() > 2 && in[2] ? in[2]->f32() : nullptr,
+              in.size() > 3 && in[3] ? in[3]->f32() : nullptr, out[0]->f32(), ctx.num_threads,
+              ctx.scratch);
+  }
+
+ private:
+  Conv2dParams p_;
+  kernels::cpu::Conv2dWinograd impl_;
+};
+
 class DepthwiseKernel : public OpKernel {
  public:
   DepthwiseKernel(const Conv2dParams& p, const float* w, const float* bias, kernels::Isa isa)
@@ -189,6 +209,8 @@ std::unique_ptr<OpKernel> create(const Node& node, const Graph& graph, const Ker
   if (node.inputs.size() > 2 && node.inputs[2] >= 0) bias = graph.tensors.at(node.inputs[2]).f32();
   if (p.groups == p.cin && p.groups == p.cout && p.groups > 1)
     return std::make_unique<DepthwiseKernel>(p, w.f32(), bias, config.isa);
+  if (config.winograd && kernels::cpu::Conv2dWinograd::applies(p))
+    return std::make_unique<WinogradConv2d>(p, w.f32(), config.isa);
   return std::make_unique<GemmConv2d>(p, w.f32(), config.isa);
 }
 

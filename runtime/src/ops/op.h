@@ -39,6 +39,7 @@ struct TensorData {
 struct KernelConfig {
   kernels::Isa isa = kernels::Isa::Scalar;
   bool reference = false;  // use kernels/reference
+  bool winograd = true;    // stride-1 3x3 dense convs by Winograd F(4x4, 3x3)
 };
 
 // A float attribute in an error message: %g, not std::to_string's fixed notation (3.4e38 must not
