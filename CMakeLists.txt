@@ -148,7 +148,7 @@ set_property(SOURCE ${MOPT_PROJECTION_SRCS} APPEND PROPERTY COMPILE_OPTIONS -fno
 mopt_module(mopt_io DIRS runtime/src/io DEPS mopt_util)
 # libjpeg directly: OpenCV hides its warnings about corrupt JPEG data (see io/image_file.cc).
 target_link_libraries(mopt_io PRIVATE JPEG::JPEG)
-mopt_module(mopt_postops DIRS runtime/src/postops)
+mopt_module(mopt_postops DIRS runtime/src/postops DEPS mopt_util)
 mopt_module(mopt_eval DIRS runtime/src/eval DEPS mopt_io mopt_postops)
 mopt_module(mopt_pipeline DIRS runtime/src/pipeline DEPS mopt_core mopt_io mopt_postops)
 add_library(mopt INTERFACE)

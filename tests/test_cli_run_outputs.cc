@@ -406,21 +406,19 @@ TEST_CASE("mopt --version prints the version, git revision, kernel ISA and compi
   CHECK_THAT(s.out, Catch::Contains("kernels: scalar"));
 }
 
-// libgomp takes its spin budget from the environment at start: mopt sets it and re-executes
-// itself; what the user set in the environment wins.
-TEST_CASE("mopt starts its OpenMP threads with a short spin, --spin-count or the environment") {
-  const std::string clean = "env -u GOMP_SPINCOUNT -u OMP_WAIT_POLICY ";
-  CHECK_THAT(sh(clean + kCli + " --version").out,
-             Catch::Contains("idle threads spin 1000 iterations (GOMP_SPINCOUNT)"));
-  CHECK_THAT(sh(clean + kCli + " --version --spin-count 50").out,
-             Catch::Contains("idle threads spin 50 iterations"));
-  CHECK_THAT(sh(clean + "OMP_WAIT_POLICY=passive " + kCli + " --version --spin-count 50").out,
-             Catch::Contains("as OMP_WAIT_POLICY=passive"));
-  CHECK_THAT(sh(clean + "GOMP_SPINCOUNT=7 " + kCli + " --version").out,
-             Catch::Contains("idle threads spin 7 iterations"));
-  const Result bad = sh(clean + kCli + " bench " + q(tiny_graph()) + " --spin-count x");
-  CHECK(bad.code != 0);
-  CHECK_THAT(bad.out, Catch::Contains("--spin-count"));
+// The kernel threads' spin budget is a global option (SessionOptions::spin_us); --version says it.
+TEST_CASE("mopt --spin-us sets how long idle kernel threads spin; bad values are refused") {
+  CHECK_THAT(sh(kCli + " --version").out, Catch::Contains("an idle thread spins 50 us"));
+  CHECK_THAT(sh(kCli + " --spin-us 7 --version").out, Catch::Contains("an idle thread spins 7 us"));
+  const Result ok = sh(kCli + " bench " + q(tiny_graph()) +
+                       " --runs 1 --min-secs 0 --warmup-min-secs 0 --spin-us 0");
+  INFO(ok.out);
+  CHECK(ok.code == 0);
+  for (const char* bad : {" --spin-us x", " --spin-us -1"}) {
+    const Result r = sh(kCli + " bench " + q(tiny_graph()) + bad);
+    CHECK(r.code != 0);
+    CHECK_THAT(r.out, Catch::Contains("--spin-us"));
+  }
 }
 
 TEST_CASE("mopt inspect --json has the metadata and node table of the text output") {

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "mopt/thread_pool.h"
+
 namespace mopt::kernels::cpu {
 
 namespace {
@@ -30,27 +32,22 @@ void sigmoid_chunk(Isa isa, const float* x, float* y, int64_t count) {
 }  // namespace
 
 void relu(const float* x, float* y, int64_t count, int num_threads) {
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t b = 0; b < count; b += kChunk) {
-    int64_t e = std::min(count, b + kChunk);
+  parallel_chunks(count, num_threads, kChunk, [&](int64_t b, int64_t e, int) {
     for (int64_t i = b; i < e; ++i) y[i] = x[i] > 0.f ? x[i] : 0.f;
-  }
+  });
 }
 
 void leaky_relu(const float* x, float* y, int64_t count, float slope, int num_threads) {
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t b = 0; b < count; b += kChunk) {
-    int64_t e = std::min(count, b + kChunk);
+  parallel_chunks(count, num_threads, kChunk, [&](int64_t b, int64_t e, int) {
     // max(v, 0) + slope * min(v, 0) is exactly v >= 0 ? v : slope * v, and GCC vectorises it (with
     // -ftrapping-math it will not if-convert the conditional multiply).
     for (int64_t i = b; i < e; ++i) y[i] = std::max(x[i], 0.f) + slope * std::min(x[i], 0.f);
-  }
+  });
 }
 
 void sigmoid(Isa isa, const float* x, float* y, int64_t count, int num_threads) {
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t b = 0; b < count; b += kChunk)
-    sigmoid_chunk(isa, x + b, y + b, std::min(kChunk, count - b));
+  parallel_chunks(count, num_threads, kChunk,
+                  [&](int64_t b, int64_t e, int) { sigmoid_chunk(isa, x + b, y + b, e - b); });
 }
 
 void activate_inplace(Isa isa, float* y, int64_t count, Activation act, float slope) {

@@ -4,6 +4,7 @@
 
 #include "kernels/cpu/activations.h"
 #include "kernels/cpu/add_impl.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
@@ -21,12 +22,10 @@ void add(Isa isa, const float* a, const float* b, float* y, int64_t count, Activ
       IsaVariants<decltype(&detail::add_chunk_scalar)>{
           detail::add_chunk_scalar, detail::add_chunk_avx2, detail::add_chunk_avx512}
           .at(isa);
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t i = 0; i < count; i += kChunk) {
-    int64_t n = std::min(kChunk, count - i);
-    fn(a + i, b + i, y + i, n, act, slope);
-    if (act == Activation::Sigmoid) activate_inplace(isa, y + i, n, act, slope);
-  }
+  parallel_chunks(count, num_threads, kChunk, [&](int64_t i, int64_t end, int) {
+    fn(a + i, b + i, y + i, end - i, act, slope);
+    if (act == Activation::Sigmoid) activate_inplace(isa, y + i, end - i, act, slope);
+  });
 }
 
 }  // namespace mopt::kernels::cpu

@@ -4,6 +4,7 @@
 #include <numeric>
 
 #include "kernels/cpu/nms.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
@@ -56,8 +57,8 @@ int AnchorProposals::run(const float* const* objectness, const float* const* del
   int64_t level_offset[16] = {};
   for (int l = 1; l < L && l < 16; ++l) level_offset[l] = level_offset[l - 1] + levels_[l - 1].n;
 
-#pragma omp parallel for schedule(dynamic, 1) num_threads(num_threads)
-  for (int l = 0; l < L; ++l) {
+  parallel_for_each_item(L, num_threads, [&](int64_t l_index, int) {
+    const int l = static_cast<int>(l_index);
     const Level& lv = levels_[l];
     const float* logit = objectness[l];
     int32_t* order = reinterpret_cast<int32_t*>(s + lv.order);
@@ -100,7 +101,7 @@ int AnchorProposals::run(const float* const* objectness, const float* const* del
     kept_count[l] =
         nms_sorted({x1, y1, x2, y2, area}, m, off, attrs_.nms_iou, attrs_.nms_strict, cap_,
                    reinterpret_cast<uint8_t*>(s + lv.sup), reinterpret_cast<int32_t*>(s + lv.keep));
-  }
+  });
 
   // Merge: (level, position-in-level) of every kept box, ranked by score then flat index.
   int32_t* pairs = kept_count + L;

@@ -4,6 +4,7 @@
 
 #include "kernels/cpu/activations.h"
 #include "kernels/cpu/batch_norm_impl.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
@@ -26,13 +27,12 @@ void batch_norm(Isa isa, const float* x, float* y, int64_t rows, int64_t channel
                                                              detail::batch_norm_rows_avx2,
                                                              detail::batch_norm_rows_avx512}
           .at(isa);
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t b = 0; b < blocks; ++b) {
+  parallel_for(blocks, num_threads, [&](int64_t b) {
     int64_t r0 = b * block, nr = std::min(block, rows - r0);
     rows_fn(x + r0 * channels, y + r0 * channels, nr, channels, scale, shift, act, slope);
     if (act == Activation::Sigmoid)
       activate_inplace(isa, y + r0 * channels, nr * channels, act, slope);
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <cstdint>
 
+#include "mopt/thread_pool.h"
+
 namespace mopt::kernels::cpu {
 
 namespace {
@@ -45,14 +47,12 @@ void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const flo
   const size_t out_bytes = size_t(p.n * p.oh * p.ow * p.cout) * sizeof(float);
   const bool stream = out_bytes >= kStreamBytes && reinterpret_cast<uintptr_t>(y) % 64 == 0 &&
                       cout_g % 16 == 0 && p.cout % 16 == 0;
-#pragma omp parallel num_threads(threads)
-  {
-    // One contiguous share of the rows per thread: its input is one long stream for the hardware
-    // prefetchers (single items taken in turn interleave the threads' streams: the 1x1 convs at
-    // 96x312 ran about 14 % slower so).
-#pragma omp for schedule(static) nowait
-    for (int64_t item = 0; item < items; ++item) {
-      float* buf = scratch + buf_floats * omp_get_thread_num();
+  // Contiguous runs of rows per chunk: each is one long stream for the hardware prefetchers (single
+  // items taken in turn interleave the threads' streams: the 1x1 convs at 96x312 ran about 14 %
+  // slower so).
+  parallel_chunks(items, threads, 0, [&](int64_t item_begin, int64_t item_end, int thread) {
+    float* buf = scratch + buf_floats * thread;
+    for (int64_t item = item_begin; item < item_end; ++item) {
       const int64_t n = item / (p.oh * bx), oy = (item / bx) % p.oh, xb = item % bx;
       const int64_t ox_begin = xb * block_w, ox_end = std::min(p.ow, ox_begin + block_w);
       float* yrow = y + (n * p.oh + oy) * p.ow * p.cout;
@@ -147,7 +147,7 @@ void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const flo
       }
     }
     if (stream) _mm_sfence();  // the non-temporal stores are visible before the region ends
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

@@ -7,6 +7,7 @@
 
 #include "kernels/cpu/activations.h"
 #include "kernels/cpu/conv2d_winograd_impl.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
@@ -91,9 +92,8 @@ void Conv2dWinograd::run(const reference::Conv2dParams& p, const float* x, const
       std::min(block_, std::max<int64_t>(g_.mr, (share + g_.mr - 1) / g_.mr * g_.mr));
   const int64_t blocks = (tiles + block - 1) / block;
   const size_t buf_floats = per_thread_floats(block_, p_);
-#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
-  for (int64_t bi = 0; bi < blocks; ++bi) {
-    float* v = scratch + buf_floats * omp_get_thread_num();
+  parallel_for_each_item(blocks, threads, [&](int64_t bi, int thread) {
+    float* v = scratch + buf_floats * thread;
     detail::WinogradBlock blk{&p,
                               x,
                               zeros_.data(),
@@ -123,7 +123,7 @@ void Conv2dWinograd::run(const reference::Conv2dParams& p, const float* x, const
       }
     }
     output(blk, bias, y);
-    if (p.act == Activation::None && !residual) continue;
+    if (p.act == Activation::None && !residual) return;
     for (int64_t i = 0; i < blk.count; ++i) {
       const int64_t t = blk.t0 + i, n = t / blk.tiles_per_image;
       const int64_t oy0 = (t % blk.tiles_per_image) / tiles_w * 4, ox0 = t % tiles_w * 4;
@@ -135,7 +135,7 @@ void Conv2dWinograd::run(const reference::Conv2dParams& p, const float* x, const
           for (int64_t k = 0; k < len; ++k) y[offset + k] += residual[offset + k];
       }
     }
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

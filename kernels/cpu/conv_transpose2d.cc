@@ -4,6 +4,8 @@
 
 #include <algorithm>
 
+#include "mopt/thread_pool.h"
+
 namespace mopt::kernels::cpu {
 
 namespace {
@@ -34,11 +36,10 @@ void ConvTranspose2dGemm::run(const reference::ConvTranspose2dParams& p, const f
   const int64_t items = p.n * p.oh * sw;
   const size_t buf_floats = per_thread_floats(mr, p.cin);
   const PackedB& pb = packed_;
-#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
-  for (int64_t item = 0; item < items; ++item) {
-    float* buf = scratch + buf_floats * omp_get_thread_num();
+  parallel_for_each_item(items, threads, [&](int64_t item, int thread) {
+    float* buf = scratch + buf_floats * thread;
     const int64_t n = item / (p.oh * sw), oy = (item / sw) % p.oh, q = item % sw;
-    if (q >= p.ow) continue;
+    if (q >= p.ow) return;
     const int64_t count = (p.ow - q + sw - 1) / sw;  // output pixels ox = q + j*sw of this phase
     float* yrow = y + (n * p.oh + oy) * p.ow * p.cout;
     for (int64_t pi = 0; pi < pb.num_panels(); ++pi) {
@@ -102,7 +103,7 @@ void ConvTranspose2dGemm::run(const reference::ConvTranspose2dParams& p, const f
         }
       }
     }
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

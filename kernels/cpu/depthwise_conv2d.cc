@@ -1,12 +1,12 @@
 #include "kernels/cpu/depthwise_conv2d.h"
 
 #include <immintrin.h>
-#include <omp.h>
 
 #include <algorithm>
 #include <cstdint>
 
 #include "kernels/cpu/gemm.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
@@ -90,17 +90,14 @@ void DepthwiseConv2d::run(const reference::Conv2dParams& p, const float* x, cons
     return extra + j / base + j % base * d;
   };
   const int threads = static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(num_threads, rows)));
-#pragma omp parallel num_threads(threads)
-  {
-    // A contiguous band of rows (in walking order) per thread, walked strip by strip.
-    const int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
-    const int64_t r0 = rows * t / nt, r1 = rows * (t + 1) / nt;
+  // Contiguous bands of rows (in walking order), each walked strip by strip.
+  parallel_chunks(rows, threads, 0, [&](int64_t r0, int64_t r1, int) {
     for (int64_t ox0 = 0; ox0 < p.ow; ox0 += strip) {
       const int64_t ox1 = std::min(p.ow, ox0 + strip);
       for (int64_t r = r0; r < r1; ++r) row_(a, r / p.oh, output_row(r % p.oh), ox0, ox1);
     }
-    if (a.stream) _mm_sfence();  // make the non-temporal stores visible before the barrier
-  }
+    if (a.stream) _mm_sfence();  // make the non-temporal stores visible before the join
+  });
 }
 
 }  // namespace mopt::kernels::cpu

@@ -4,6 +4,7 @@
 #include <cstring>
 
 #include "kernels/reference/conv2d.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
@@ -99,8 +100,7 @@ void gemm(const GemmKernel& g, int64_t m, const float* a, int64_t lda, const Pac
   const int64_t rows_per_block = int64_t(g.mr) * 8;
   const int64_t row_blocks = (m + rows_per_block - 1) / rows_per_block;
   const int64_t items = row_blocks * panels;
-#pragma omp parallel for schedule(dynamic, 1) num_threads(num_threads)
-  for (int64_t item = 0; item < items; ++item) {
+  parallel_for_each_item(items, num_threads, [&](int64_t item, int) {
     const int64_t rb = item / panels, p = item % panels;
     const int64_t r0 = rb * rows_per_block, r1 = std::min(m, r0 + rows_per_block);
     const int pw = b.panel_width(p);
@@ -123,7 +123,7 @@ void gemm(const GemmKernel& g, int64_t m, const float* a, int64_t lda, const Pac
       }
       if (b.k == 0) break;
     }
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

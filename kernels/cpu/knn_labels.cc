@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "kernels/reference/knn_labels.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
@@ -32,8 +33,8 @@ void knn_labels(const float* range_image, const int32_t* labels, int height, int
   // Per pixel, over its window: the smallest label (void, -1, as unsigned never lowers it) and the
   // largest (-1 when all void). A pixel without a return counts as void: it is never a neighbour.
   // Columns wrap at the azimuth seam; rows are clipped.
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int r = 0; r < height; ++r) {
+  parallel_for(height, num_threads, [&](int64_t r_index) {
+    const int r = static_cast<int>(r_index);
     const float* rr = range_image + static_cast<int64_t>(r) * width;
     const int32_t* ll = labels + static_cast<int64_t>(r) * width;
     uint32_t* lo = s.row_lo.data() + static_cast<size_t>(r) * width;
@@ -51,9 +52,9 @@ void knn_labels(const float* range_image, const int32_t* labels, int height, int
       lo[c] = l;
       hi[c] = u;
     }
-  }
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int r = 0; r < height; ++r) {
+  });
+  parallel_for(height, num_threads, [&](int64_t r_index) {
+    const int r = static_cast<int>(r_index);
     uint32_t* lo = s.lo.data() + static_cast<size_t>(r) * width;
     int32_t* hi = s.hi.data() + static_cast<size_t>(r) * width;
     std::fill(lo, lo + width, 0xFFFFFFFFu);
@@ -66,20 +67,19 @@ void knn_labels(const float* range_image, const int32_t* labels, int height, int
         hi[c] = std::max(hi[c], rh[c]);
       }
     }
-  }
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t i = 0; i < n; ++i) {
+  });
+  parallel_for(n, num_threads, [&](int64_t i) {
     const int32_t px = pixel_of_point[i];
     if (px < 0) {
       point_label[i] = -1;
-      continue;
+      return;
     }
     // Inside a segment every neighbour with a return has the same label: whichever of them vote,
     // or the nearest if none does, it is that label.
     const int32_t hi = s.hi[px];
     if (hi < 0 || static_cast<int32_t>(s.lo[px]) == hi) {
       point_label[i] = hi;
-      continue;
+      return;
     }
     const int row = px / width, col = px % width;
     const float ri = point_range[i];
@@ -136,7 +136,7 @@ void knn_labels(const float* range_image, const int32_t* labels, int height, int
         best = label, best_count = count, best_key = first;
     }
     point_label[i] = best >= 0 ? best : nearest_label;
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

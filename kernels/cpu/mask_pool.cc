@@ -3,14 +3,14 @@
 #include <algorithm>
 
 #include "kernels/reference/box_coding.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
 void mask_pool(const float* mask, const float* features, int64_t num_det, int height, int width,
                int channels, float epsilon, float* out, int num_threads) {
   const int MW = 2 * width;
-#pragma omp parallel for schedule(static) num_threads(num_threads)
-  for (int64_t d = 0; d < num_det; ++d) {
+  parallel_for(num_det, num_threads, [&](int64_t d) {
     const float* m = mask + d * (4 * height * width);
     const float* f = features + d * height * width * channels;
     float* __restrict o = out + d * channels;
@@ -30,7 +30,7 @@ void mask_pool(const float* mask, const float* features, int64_t num_det, int he
     }
     const float denom = wsum + epsilon;
     for (int c = 0; c < channels; ++c) o[c] /= denom;
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

@@ -3,12 +3,13 @@
 #include <algorithm>
 #include <limits>
 
+#include "mopt/thread_pool.h"
+
 namespace mopt::kernels::cpu {
 
 void max_pool2d(const reference::MaxPool2dParams& p, const float* x, float* y, int num_threads) {
   const int64_t C = p.channels, rows = p.n * p.out_h;
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t r = 0; r < rows; ++r) {
+  parallel_for(rows, num_threads, [&](int64_t r) {
     const int64_t n = r / p.out_h, oy = r % p.out_h;
     const int64_t y_begin = std::max<int64_t>(0, oy * p.stride_h - p.pad_top);
     const int64_t y_end = std::min<int64_t>(p.in_h, oy * p.stride_h - p.pad_top + p.kernel_h);
@@ -23,7 +24,7 @@ void max_pool2d(const reference::MaxPool2dParams& p, const float* x, float* y, i
           for (int64_t c = 0; c < C; ++c) out[c] = in[c] > out[c] ? in[c] : out[c];
         }
     }
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

@@ -1,6 +1,7 @@
 #include "kernels/cpu/multi_level_roi_align.h"
 
 #include "kernels/cpu/multi_level_roi_align_impl.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
@@ -17,8 +18,7 @@ void multi_level_roi_align(Isa isa, const MultiLevelRoIAlignAttrs& attrs,
   const int OH = attrs.output_h, OW = attrs.output_w;
   const int64_t rows = num_boxes * OH;
   const int64_t row_size = static_cast<int64_t>(OW) * channels;
-#pragma omp parallel for schedule(static) num_threads(num_threads)
-  for (int64_t t = 0; t < rows; ++t) {
+  parallel_for(rows, num_threads, [&](int64_t t) {
     const int64_t r = t / OH;
     const int ph = static_cast<int>(t % OH);
     const reference::Box box{boxes[r * 4], boxes[r * 4 + 1], boxes[r * 4 + 2], boxes[r * 4 + 3]};
@@ -26,7 +26,7 @@ void multi_level_roi_align(Isa isa, const MultiLevelRoIAlignAttrs& attrs,
     const reference::RoIGeometry g =
         reference::roi_geometry(attrs, attrs.strides[l], box, levels[l].height, levels[l].width);
     row(levels[l], channels, g, ph, OW, output + t * row_size);
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

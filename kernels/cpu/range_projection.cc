@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "kernels/cpu/range_projection_impl.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
@@ -23,9 +24,9 @@ void range_projection(Isa isa, const float* points, int64_t n, int64_t stride,
           detail::project_points_scalar, detail::project_points_avx2, detail::project_points_avx512}
           .at(isa);
   constexpr int64_t kChunk = 4096;
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t i = 0; i < n; i += kChunk)
-    project(points, i, std::min(n, i + kChunk), stride, p, out.pixel_of_point, out.point_range);
+  parallel_chunks(n, num_threads, kChunk, [&](int64_t begin, int64_t end, int) {
+    project(points, begin, end, stride, p, out.pixel_of_point, out.point_range);
+  });
   std::fill(out.point_of_pixel, out.point_of_pixel + pixels, -1);
   std::fill(out.range_image, out.range_image + pixels, 0.0f);
   for (int64_t i = 0; i < n; ++i) {
@@ -39,11 +40,11 @@ void range_projection(Isa isa, const float* points, int64_t n, int64_t stride,
     }
   }
   if (!out.image) return;
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int row = 0; row < out.image_rows; ++row) {
+  parallel_for(out.image_rows, num_threads, [&](int64_t row_index) {
+    const int row = static_cast<int>(row_index);
     float* dst_row = out.image + row * out.image_row_floats;
     std::fill(dst_row, dst_row + out.image_row_floats, 0.0f);
-    if (row >= p.height) continue;
+    if (row >= p.height) return;
     const int32_t* owner = out.point_of_pixel + static_cast<int64_t>(row) * p.width;
     for (int col = 0; col < p.width; ++col) {
       const int32_t i = owner[col];
@@ -53,7 +54,7 @@ void range_projection(Isa isa, const float* points, int64_t n, int64_t stride,
       float* dst = dst_row + col * 5;
       for (int c = 0; c < 5; ++c) dst[c] = (v[c] - p.mean[c]) / p.std[c];
     }
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

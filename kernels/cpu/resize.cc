@@ -3,6 +3,7 @@
 #include <cstring>
 
 #include "kernels/cpu/resize_impl.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
@@ -19,14 +20,13 @@ void resize_nearest(const ResizeParams& p, const NearestTables& t, const float* 
                     int num_threads) {
   const int64_t C = p.channels, rows = p.n * p.out_h;
   const size_t pixel_bytes = static_cast<size_t>(C) * sizeof(float);
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t r = 0; r < rows; ++r) {
+  parallel_for(rows, num_threads, [&](int64_t r) {
     int64_t n = r / p.out_h, oy = r % p.out_h;
     const float* in = x + (n * p.in_h + t.src_y[oy]) * p.in_w * C;
     float* out = y + r * p.out_w * C;
     for (int64_t ox = 0; ox < p.out_w; ++ox)
       std::memcpy(out + ox * C, in + t.src_x[ox] * C, pixel_bytes);
-  }
+  });
 }
 
 BilinearTables make_bilinear_tables(const ResizeParams& p) {
@@ -58,8 +58,7 @@ void resize_bilinear(Isa isa, const ResizeParams& p, const BilinearTables& t, co
                                          detail::bilinear_row_avx512}
           .at(isa);
   const int64_t rows = p.n * p.out_h;
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t r = 0; r < rows; ++r) fn(p, t, x, y, r / p.out_h, r % p.out_h);
+  parallel_for(rows, num_threads, [&](int64_t r) { fn(p, t, x, y, r / p.out_h, r % p.out_h); });
 }
 
 }  // namespace mopt::kernels::cpu

@@ -2,6 +2,8 @@
 
 #include <cstring>
 
+#include "mopt/thread_pool.h"
+
 namespace mopt::kernels::cpu {
 
 void slice(const reference::SliceParams& p, const void* x, void* y, int num_threads) {
@@ -17,8 +19,7 @@ void slice(const reference::SliceParams& p, const void* x, void* y, int num_thre
   const auto* in = static_cast<const unsigned char*>(x);
   auto* out = static_cast<unsigned char*>(y);
   const size_t es = p.element_size;
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t r = 0; r < runs; ++r) {
+  parallel_for(runs, num_threads, [&](int64_t r) {
     // Decode the run's index over dimensions 0..k-1 into an input offset.
     int64_t rest = r, offset = p.begin[k] * in_stride_k, stride = in_stride_k * p.in_shape[k];
     for (int d = k - 1; d >= 0; --d) {
@@ -28,7 +29,7 @@ void slice(const reference::SliceParams& p, const void* x, void* y, int num_thre
       stride *= p.in_shape[d];
     }
     std::memcpy(out + r * run * es, in + offset * es, static_cast<size_t>(run) * es);
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

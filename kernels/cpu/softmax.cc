@@ -2,11 +2,12 @@
 
 #include <cmath>
 
+#include "mopt/thread_pool.h"
+
 namespace mopt::kernels::cpu {
 
 void softmax(const float* x, float* y, int64_t rows, int64_t cols, int num_threads) {
-#pragma omp parallel for num_threads(num_threads) schedule(static)
-  for (int64_t r = 0; r < rows; ++r) {
+  parallel_for(rows, num_threads, [&](int64_t r) {
     const float* in = x + r * cols;
     float* out = y + r * cols;
     float m = in[0];
@@ -18,7 +19,7 @@ void softmax(const float* x, float* y, int64_t rows, int64_t cols, int num_threa
     }
     const float inv = 1.f / sum;
     for (int64_t c = 0; c < cols; ++c) out[c] *= inv;
-  }
+  });
 }
 
 }  // namespace mopt::kernels::cpu

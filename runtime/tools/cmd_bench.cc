@@ -153,6 +153,7 @@ int run_bench(const BenchOptions& o) {
   double load_ms = ms_since(t0);
   mopt::SessionOptions so;
   so.num_threads = o.threads;
+  so.spin_us = mopt::cli::global_options().spin_us;
   t0 = clock::now();
   mopt::Session session(model, so);
   double session_ms = ms_since(t0);

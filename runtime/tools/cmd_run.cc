@@ -95,6 +95,7 @@ int run_run(const RunArgs& a) {
 
   mopt::PipelineOptions po;
   po.num_threads = a.threads;
+  po.spin_us = mopt::cli::global_options().spin_us;
   po.tracker = tracker;
   po.preset = a.preset;
   po.overrides = a.params;

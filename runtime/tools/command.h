@@ -6,6 +6,8 @@
 #include <functional>
 #include <vector>
 
+#include "mopt/thread_pool.h"
+
 namespace mopt::cli {
 
 // Adds a sub-command to `app`. The returned callback runs it and returns the exit code.
@@ -17,6 +19,15 @@ struct CommandRegistry {
     return commands;
   }
 };
+
+// Options every sub-command takes, accepted anywhere on the command line (main.cc).
+struct GlobalOptions {
+  int spin_us = kDefaultSpinMicroseconds;  // SessionOptions::spin_us
+};
+inline GlobalOptions& global_options() {
+  static GlobalOptions options;
+  return options;
+}
 
 struct CommandRegistrar {
   explicit CommandRegistrar(CommandSetup setup) {

@@ -1,10 +1,5 @@
 // The `mopt` command-line program: sub-commands live in cmd_*.cc.
-#include <unistd.h>
-
-#include <cctype>
 #include <cstdio>
-#include <cstdlib>
-#include <cstring>
 #include <exception>
 #include <functional>
 #include <string>
@@ -17,14 +12,6 @@
 
 namespace {
 
-// What this process's libgomp was started with (see apply_spin_count).
-std::string spin_text() {
-  if (const char* p = std::getenv("OMP_WAIT_POLICY")) return std::string("as OMP_WAIT_POLICY=") + p;
-  if (const char* c = std::getenv("GOMP_SPINCOUNT"))
-    return std::string(c) + " iterations (GOMP_SPINCOUNT)";
-  return "libgomp's default";
-}
-
 // Version, git revision at configure time, the kernel ISA this process uses, compiler, build.
 std::string version_text() {
   namespace k = mopt::kernels;
@@ -36,51 +23,21 @@ std::string version_text() {
   }
   return std::string("mopt ") + MOPT_VERSION + " (git " + MOPT_GIT_REVISION + ")\n" +
          "kernels: " + isa + " (this CPU: up to " + k::isa_name(k::detected_isa()) +
-         "; MOPT_ISA caps it)\n" + "threads: OpenMP, idle threads spin " + spin_text() +
-         "\ncompiler: " + MOPT_COMPILER + ", C++" + std::to_string(__cplusplus / 100 % 100) + ", " +
-         MOPT_BUILD_TYPE + " build";
-}
-
-// How long an idle OpenMP thread spins before it sleeps, in libgomp's spin iterations. libgomp's
-// own default (300 000) lets a waiting thread hold its core for a scheduler slice: when another
-// program wants the cores, 2 threads ran 20 times slower than 1. 1000 keeps the idle speed.
-constexpr const char* kDefaultSpinCount = "1000";
-
-// libgomp reads its spin budget once, when it is loaded, and has no call to change it later: the
-// only way to set it for this process is its environment at start. So mopt sets GOMP_SPINCOUNT
-// (from --spin-count, else the default) and executes itself again, once. A GOMP_SPINCOUNT or
-// OMP_WAIT_POLICY the user set wins and nothing is re-executed.
-void apply_spin_count(int argc, char** argv) {
-  if (std::getenv("GOMP_SPINCOUNT") || std::getenv("OMP_WAIT_POLICY")) return;
-  std::string count = kDefaultSpinCount;
-  for (int i = 1; i < argc; ++i) {
-    const char* a = argv[i];
-    if (std::strcmp(a, "--spin-count") == 0 && i + 1 < argc)
-      count = argv[i + 1];
-    else if (std::strncmp(a, "--spin-count=", 13) == 0)
-      count = a + 13;
-  }
-  for (char c : count)
-    if (!std::isdigit(static_cast<unsigned char>(c))) return;  // CLI11 reports the bad value
-  if (count.empty()) return;
-  ::setenv("GOMP_SPINCOUNT", count.c_str(), 1);
-  ::execv("/proc/self/exe", argv);  // returns only on failure: go on with libgomp's default
+         "; MOPT_ISA caps it)\n" + "threads: mopt's pool; an idle thread spins " +
+         std::to_string(mopt::cli::global_options().spin_us) +
+         " us before it sleeps (--spin-us before --version sets it)\ncompiler: " + MOPT_COMPILER +
+         ", C++" + std::to_string(__cplusplus / 100 % 100) + ", " + MOPT_BUILD_TYPE + " build";
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  apply_spin_count(argc, argv);
   CLI::App app{"mopt: Multi-Object Panoptic Tracking runtime"};
-  // Accepted anywhere on the command line (the value was used before parsing, above).
-  app.fallthrough();
-  unsigned long spin_count = 0;
-  app.add_option(
-      "--spin-count", spin_count,
-      std::string("OpenMP spin iterations of an idle thread before it sleeps (default ") +
-          kDefaultSpinCount +
-          "; 0 sleeps at once; GOMP_SPINCOUNT or OMP_WAIT_POLICY in the environment "
-          "win)");
+  app.fallthrough();  // the global options are accepted after the sub-command too
+  app.add_option("--spin-us", mopt::cli::global_options().spin_us,
+                 "microseconds an idle kernel thread polls for work before it sleeps (default " +
+                     std::to_string(mopt::kDefaultSpinMicroseconds) + "; 0 sleeps at once)")
+      ->check(CLI::NonNegativeNumber);
   app.require_subcommand(1);
   app.set_version_flag("--version", std::function<std::string()>(version_text),
                        "print the version, git revision, kernel ISA and compiler");

@@ -7,6 +7,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "command.h"
 #include "io/lidar_render.h"
 #include "io/scan_source.h"
 #include "io/semantickitti.h"
@@ -77,6 +78,7 @@ int run_lidar(const RunArgs& a, std::shared_ptr<const Model> model, OutputDirs& 
 
   PipelineOptions po;
   po.num_threads = a.threads;
+  po.spin_us = mopt::cli::global_options().spin_us;
   po.tracker = parse_tracker_kind(a.tracker);
   po.preset = a.preset;
   po.overrides = a.params;

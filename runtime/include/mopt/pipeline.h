@@ -20,6 +20,7 @@
 #include "mopt/model.h"
 #include "mopt/panoptic.h"
 #include "mopt/postops.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt {
 
@@ -43,7 +44,8 @@ enum class SizePolicy {
 SizePolicy parse_size_policy(const std::string& name);
 
 struct PipelineOptions {
-  int num_threads = 0;  // kernel threads; 0 = OpenMP's default
+  int num_threads = 0;  // kernel threads; 0 = every core (OMP_NUM_THREADS caps it)
+  int spin_us = kDefaultSpinMicroseconds;  // SessionOptions::spin_us
   TrackerKind tracker = TrackerKind::Embedding;
   // A post-op preset (apply_postops_preset): "" (the graph's params) or "paper" (the MOPT paper's
   // settings as written; embedding tracker only). Applied after the graph's params.
@@ -132,7 +134,8 @@ class Pipeline {
   PipelineOptions options_;
   PostopsParams params_;
   std::unique_ptr<Session> session_;
-  struct LidarBuffers;  // reused from scan to scan
+  std::shared_ptr<ThreadPool> pool_;  // the session's: the host-side loops run on it too
+  struct LidarBuffers;                // reused from scan to scan
   std::unique_ptr<LidarBuffers> lidar_;
   std::unique_ptr<Fusion> fusion_;
   std::unique_ptr<Tracker> tracker_;

@@ -8,14 +8,17 @@
 
 #include "mopt/model.h"
 #include "mopt/tensor.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt {
 
 struct SessionOptions {
-  // 0 = OpenMP's default. How long idle threads spin is libgomp's, read from the environment when
-  // the program starts (GOMP_SPINCOUNT, OMP_WAIT_POLICY); on a shared machine set
-  // GOMP_SPINCOUNT=1000 before starting (the `mopt` program does it itself).
+  // Kernel threads, the caller's included; 0 = every core (OMP_NUM_THREADS caps it).
   int num_threads = 0;
+  // How long an idle kernel thread polls for the next node's work before it sleeps, in
+  // microseconds (0: sleep at once, like ONNX Runtime's allow_spinning = 0). Sessions with the same
+  // threads and spin share one ThreadPool (mopt/thread_pool.h).
+  int spin_us = kDefaultSpinMicroseconds;
 };
 
 // Per-node timings of one profiled run.

@@ -1,6 +1,5 @@
 #include "mopt/session.h"
 
-#include <omp.h>
 #include <sys/mman.h>
 
 #include <chrono>
@@ -42,6 +41,7 @@ struct Session::Impl {
   // Per node: the input whose leading dim an output with a variable dim follows (or -1).
   std::vector<int> variable_source;
   RunContext ctx;
+  std::shared_ptr<ThreadPool> pool;
 
   int tensor_index(const std::string& name, const char* what) const {
     int t = state->graph.find_tensor(name);
@@ -59,7 +59,9 @@ Session::Session(std::shared_ptr<const Model> model, const SessionOptions& optio
   const Graph& g = s.state->graph;
   s.arena = allocate_touched(s.state->plan.arena_bytes);
   s.scratch = allocate_touched(s.state->scratch_bytes);
-  s.ctx.num_threads = options.num_threads > 0 ? options.num_threads : omp_get_max_threads();
+  if (options.spin_us < 0) throw Error("SessionOptions: spin_us must be >= 0");
+  s.pool = shared_thread_pool(options.num_threads, options.spin_us);
+  s.ctx.num_threads = s.pool->threads();
   s.ctx.scratch = reinterpret_cast<float*>(s.scratch.get());
   s.ctx.scratch_bytes = s.state->scratch_bytes;
 
@@ -124,6 +126,7 @@ void Session::run(std::vector<NodeProfile>* profile) {
   const Graph& g = s.state->graph;
   using clock = std::chrono::steady_clock;
   const auto run_start = clock::now();
+  ThreadPoolScope threads(*s.pool);
   if (profile) profile->clear();
   for (size_t i = 0; i < g.nodes.size(); ++i) {
     const Node& n = g.nodes[i];

@@ -1,7 +1,5 @@
 #include "mopt/pipeline.h"
 
-#include <omp.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -119,7 +117,9 @@ Pipeline::Pipeline(std::shared_ptr<const Model> model, const PipelineOptions& op
 
   SessionOptions so;
   so.num_threads = options_.num_threads;
+  so.spin_us = options_.spin_us;
   session_ = std::make_unique<Session>(model_, so);
+  pool_ = shared_thread_pool(options_.num_threads, options_.spin_us);
   fusion_ = std::make_unique<Fusion>(params_.fusion);
   if (options_.tracker == TrackerKind::Embedding)
     tracker_ = std::make_unique<EmbeddingTracker>(params_.tracker);
@@ -132,6 +132,7 @@ Pipeline::~Pipeline() = default;
 void Pipeline::reset() { tracker_->reset(); }
 
 PanopticFrame Pipeline::step(const cv::Mat& image) {
+  ThreadPoolScope threads(*pool_);
   const auto t0 = Clock::now();
   const ModelInfo& info = model_->info();
   if (info.modality == Modality::Lidar)
@@ -247,6 +248,7 @@ void Pipeline::map_back(PanopticFrame& f, cv::Size size, cv::Rect roi, cv::Rect 
 
 PanopticFrame Pipeline::step(const uint8_t* data, int height, int width, ChannelOrder order,
                              size_t row_stride) {
+  ThreadPoolScope threads(*pool_);
   if (!data) throw Error("Pipeline::step: null buffer");
   if (order != ChannelOrder::RGB && order != ChannelOrder::BGR)
     throw Error("Pipeline::step: a raw buffer must be RGB or BGR");
@@ -285,6 +287,7 @@ PointCloud::PointCloud(const cv::Mat& points) {
 }
 
 LidarFrame Pipeline::step(const PointCloud& cloud) {
+  ThreadPoolScope threads(*pool_);
   const auto t0 = Clock::now();
   const ModelInfo& info = model_->info();
   if (info.modality != Modality::Lidar)
@@ -327,9 +330,8 @@ LidarFrame Pipeline::step(const PointCloud& cloud) {
   o.image = session_->input_data("image");
   o.image_rows = static_cast<int>(input_->shape[1]);
   o.image_row_floats = input_->shape[2] * 5;
-  const int threads = options_.num_threads > 0 ? options_.num_threads : omp_get_max_threads();
   kernels::cpu::range_projection(model_state(*model_).config.isa, cloud.data, n, stride, p, o,
-                                 threads);
+                                 pool_->threads());
   timings_.preprocess_ms = ms_since(t0);
 
   out.range_frame = run_network_and_postops();
@@ -343,7 +345,7 @@ LidarFrame Pipeline::step(const PointCloud& cloud) {
   b.point_segment.resize(n);
   kernels::cpu::knn_labels(o.range_image, result_.segment_map.ptr<int32_t>(0), rp.height, rp.width,
                            b.pixel_of_point.data(), b.point_range.data(), n, kp,
-                           b.point_segment.data(), threads, &b.knn);
+                           b.point_segment.data(), pool_->threads(), &b.knn);
   out.point_class.resize(n);
   out.point_track.resize(n);
   const auto& segments = out.range_frame.segments;

@@ -4,6 +4,7 @@
 #include <string>
 
 #include "mopt/error.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt {
 
@@ -35,12 +36,12 @@ void preprocess_image(const uint8_t* src, int height, int width, size_t row_stri
   for (int c = 0; c < 3; ++c)
     for (int v = 0; v < 256; ++v) table[c][v] = (static_cast<float>(v) - mean[c]) * inv_std[c];
   const size_t stride = row_stride ? row_stride : static_cast<size_t>(width) * 3;
-#pragma omp parallel for schedule(static)
-  for (int y = 0; y < hp; ++y) {
+  parallel_for(hp, current_thread_pool().threads(), [&](int64_t y_index) {
+    const int y = static_cast<int>(y_index);
     float* d = dst + static_cast<size_t>(y) * wp * 3;
     if (y >= height) {
       std::memset(d, 0, sizeof(float) * wp * 3);
-      continue;
+      return;
     }
     const uint8_t* s = src + y * stride;
     for (int x = 0; x < width; ++x, s += 3, d += 3) {
@@ -49,7 +50,7 @@ void preprocess_image(const uint8_t* src, int height, int width, size_t row_stri
       d[2] = table[2][s[src_index[2]]];
     }
     if (width < wp) std::memset(d, 0, sizeof(float) * (wp - width) * 3);
-  }
+  });
 }
 
 }  // namespace mopt

@@ -9,6 +9,7 @@
 
 #include "mopt/error.h"
 #include "mopt/postops.h"
+#include "mopt/thread_pool.h"
 
 namespace mopt {
 namespace {
@@ -108,8 +109,8 @@ void Fusion::run(const SemanticLogits& sem, int height, int width, const Detecti
   // argmax, which gives the class of the pixels that stuff wins. The logits are cropped, not
   // resized.
   uint8_t* cls = frame.class_map.ptr<uint8_t>();
-#pragma omp parallel for schedule(static)
-  for (int i = 0; i < H; ++i) {
+  parallel_for(H, current_thread_pool().threads(), [&](int64_t i_index) {
+    const int i = static_cast<int>(i_index);
     const float* row = sem.data + static_cast<size_t>(i) * sem.width * C;
     for (int j = 0; j < W; ++j) {
       const float* l = row + static_cast<size_t>(j) * C;
@@ -126,7 +127,7 @@ void Fusion::run(const SemanticLogits& sem, int height, int width, const Detecti
       winner_[p] = -1;
       cls[p] = static_cast<uint8_t>(arg);
     }
-  }
+  });
 
   // Candidates: score > u_p and a box of positive width and height, by descending score (ties:
   // lower index).
