@@ -39,22 +39,28 @@ bool spin_until(Done done, int spin_us) {
 
 }  // namespace
 
+// A job's chunks are claimed from `state`, which holds the job's generation (high 32 bits) and the
+// next chunk (low 32 bits). A claim succeeds only while the generation is the one the claimer read
+// the job under, so a worker that wakes late, after its job finished, cannot run a chunk of it, and
+// the caller waits for the chunks to be done, never for a worker to wake: a worker that lost its
+// core to another program costs nothing unless it holds a chunk.
 struct ThreadPool::Impl {
+  struct Job {  // two slots, by generation parity: the next job's set-up never overwrites the one a
+                // late worker may still be reading (its claims fail anyway)
+    std::atomic<ChunkFn> fn{nullptr};
+    std::atomic<void*> ctx{nullptr};
+    std::atomic<int64_t> n{0}, grain{1}, chunks{0};
+    std::atomic<int> threads{1};
+  };
+
   int threads = 1, spin_us = 0;
   std::vector<std::thread> workers;
   std::mutex busy;  // one run() at a time
 
-  // The job. Written by run() before `generation` moves on; read by a worker after it sees the
-  // new generation (and checked again after, so a worker that reads during the next job's set-up
-  // retries).
-  std::atomic<ChunkFn> fn{nullptr};
-  std::atomic<void*> ctx{nullptr};
-  std::atomic<int64_t> n{0}, grain{1};
-  std::atomic<int> participants{0};  // workers 1 .. participants take part
-  std::atomic<int64_t> next_chunk{0};
-  std::atomic<int> pending{0};  // participating workers not yet done
+  Job jobs[2];
+  std::atomic<uint64_t> state{0};
+  std::atomic<int64_t> done_chunks{0};
 
-  std::atomic<uint64_t> generation{0};
   std::atomic<int> sleepers{0};
   std::atomic<bool> stop{false};
   std::mutex m;
@@ -62,46 +68,59 @@ struct ThreadPool::Impl {
   std::mutex error_m;
   std::exception_ptr error;
 
-  void do_chunks(int thread) {
-    const ChunkFn f = fn.load(std::memory_order_relaxed);
-    void* c = ctx.load(std::memory_order_relaxed);
-    const int64_t total = n.load(std::memory_order_relaxed),
-                  g = grain.load(std::memory_order_relaxed);
+  static uint32_t generation_of(uint64_t s) { return static_cast<uint32_t>(s >> 32); }
+
+  // Runs chunks of the job of `generation` until none is left to claim.
+  void do_chunks(uint32_t generation, int thread) {
+    const Job& job = jobs[generation & 1];
+    const ChunkFn f = job.fn.load(std::memory_order_relaxed);
+    void* c = job.ctx.load(std::memory_order_relaxed);
+    const int64_t total = job.n.load(std::memory_order_relaxed),
+                  g = job.grain.load(std::memory_order_relaxed),
+                  chunks = job.chunks.load(std::memory_order_relaxed);
+    if (thread >= job.threads.load(std::memory_order_relaxed)) return;
     tls_in_chunk = true;
+    uint64_t s = state.load(std::memory_order_acquire);
     for (;;) {
-      const int64_t begin = next_chunk.fetch_add(1, std::memory_order_relaxed) * g;
-      if (begin >= total) break;
+      if (generation_of(s) != generation || static_cast<int64_t>(s & 0xffffffffu) >= chunks) break;
+      if (!state.compare_exchange_weak(s, s + 1, std::memory_order_acq_rel)) continue;
+      const int64_t begin = static_cast<int64_t>(s & 0xffffffffu) * g;
       try {
         f(c, begin, std::min(total, begin + g), thread);
       } catch (...) {
         std::lock_guard<std::mutex> lock(error_m);
         if (!error) error = std::current_exception();
       }
+      if (done_chunks.fetch_add(1, std::memory_order_acq_rel) + 1 == chunks) {
+        std::lock_guard<std::mutex> lock(m);
+        done_cv.notify_one();
+      }
+      s = state.load(std::memory_order_acquire);
     }
     tls_in_chunk = false;
   }
 
   void worker(int id) {
-    uint64_t seen = 0;
+    uint32_t seen = 0;
     for (;;) {
-      auto moved = [&] { return generation.load(std::memory_order_acquire) != seen; };
+      auto moved = [&] { return generation_of(state.load(std::memory_order_acquire)) != seen; };
       if (!spin_until(moved, spin_us)) {
         std::unique_lock<std::mutex> lock(m);
         sleepers.fetch_add(1);
-        work_cv.wait(lock, [&] { return generation.load() != seen; });
+        work_cv.wait(lock, moved);
         sleepers.fetch_sub(1);
       }
       if (stop.load()) return;
-      const uint64_t g = generation.load(std::memory_order_acquire);
-      const int parts = participants.load(std::memory_order_acquire);
-      if (generation.load(std::memory_order_acquire) != g) continue;  // read during a set-up
-      seen = g;
-      if (id > parts) continue;
-      do_chunks(id);
-      if (pending.fetch_sub(1, std::memory_order_acq_rel) == 1) {
-        std::lock_guard<std::mutex> lock(m);
-        done_cv.notify_one();
-      }
+      seen = generation_of(state.load(std::memory_order_acquire));
+      do_chunks(seen, id);
+    }
+  }
+
+  void publish(uint64_t next_state) {
+    state.store(next_state);  // seq_cst, against a worker's sleepers / state check
+    if (sleepers.load() > 0) {
+      { std::lock_guard<std::mutex> lock(m); }
+      work_cv.notify_all();
     }
   }
 };
@@ -115,11 +134,7 @@ ThreadPool::ThreadPool(int threads, int spin_us) : impl_(std::make_unique<Impl>(
 
 ThreadPool::~ThreadPool() {
   impl_->stop.store(true);
-  {
-    std::lock_guard<std::mutex> lock(impl_->m);
-    impl_->generation.fetch_add(1);
-  }
-  impl_->work_cv.notify_all();
+  impl_->publish((uint64_t{Impl::generation_of(impl_->state.load()) + 1u}) << 32);
   for (std::thread& t : impl_->workers) t.join();
 }
 
@@ -131,33 +146,37 @@ void ThreadPool::run(int64_t n, int max_threads, int64_t grain, ChunkFn fn, void
   Impl& s = *impl_;
   int64_t threads = std::clamp<int64_t>(max_threads, 1, s.threads);
   if (grain <= 0) grain = std::max<int64_t>(1, (n + 4 * threads - 1) / (4 * threads));
-  threads = std::min(threads, (n + grain - 1) / grain);
+  grain =
+      std::max<int64_t>(grain, (n + (int64_t{1} << 30) - 1) >> 30);  // chunk indices fit 32 bits
+  const int64_t chunks = (n + grain - 1) / grain;
+  threads = std::min(threads, chunks);
   std::unique_lock<std::mutex> busy(s.busy, std::defer_lock);
   if (threads == 1 || tls_in_chunk || !busy.try_lock()) {
     for (int64_t begin = 0; begin < n; begin += grain)
       fn(ctx, begin, std::min(n, begin + grain), 0);
     return;
   }
-  s.fn.store(fn, std::memory_order_relaxed);
-  s.ctx.store(ctx, std::memory_order_relaxed);
-  s.n.store(n, std::memory_order_relaxed);
-  s.grain.store(grain, std::memory_order_relaxed);
-  s.next_chunk.store(0, std::memory_order_relaxed);
-  s.pending.store(static_cast<int>(threads - 1), std::memory_order_relaxed);
-  s.participants.store(static_cast<int>(threads - 1), std::memory_order_release);
-  s.generation.fetch_add(1);  // seq_cst, against a worker's sleepers / generation check
-  if (s.sleepers.load() > 0) {
-    { std::lock_guard<std::mutex> lock(s.m); }
-    s.work_cv.notify_all();
-  }
-  s.do_chunks(0);
-  auto finished = [&] { return s.pending.load(std::memory_order_acquire) == 0; };
+  const uint32_t generation = Impl::generation_of(s.state.load()) + 1u;
+  Impl::Job& job = s.jobs[generation & 1];
+  job.fn.store(fn, std::memory_order_relaxed);
+  job.ctx.store(ctx, std::memory_order_relaxed);
+  job.n.store(n, std::memory_order_relaxed);
+  job.grain.store(grain, std::memory_order_relaxed);
+  job.chunks.store(chunks, std::memory_order_relaxed);
+  job.threads.store(static_cast<int>(threads), std::memory_order_relaxed);
+  s.done_chunks.store(0, std::memory_order_relaxed);
+  s.publish(uint64_t{generation} << 32);
+  s.do_chunks(generation, 0);
+  auto finished = [&] { return s.done_chunks.load(std::memory_order_acquire) == chunks; };
   if (!spin_until(finished, s.spin_us)) {
     std::unique_lock<std::mutex> lock(s.m);
     s.done_cv.wait(lock, finished);
   }
   std::exception_ptr error;
-  std::swap(error, s.error);
+  {
+    std::lock_guard<std::mutex> lock(s.error_m);
+    std::swap(error, s.error);
+  }
   busy.unlock();
   if (error) std::rethrow_exception(error);
 }
