@@ -84,6 +84,17 @@ TEST_CASE("conv_transpose2d fast kernel matches the reference") {
   CHECK(worst_error(1, 3, 5, 8, 9, 3, 2, attrs(3, 1, Padding{0, 1, 2, 0}, Activation::LeakyRelu),
                     true, seed++) <= 2e-5);
   CHECK(worst_error(1, 3, 3, 600, 16, 2, 2, attrs(2, 2), false, seed++) <= 2e-5);  // K chunks
+  // Kernel = stride, no crop: one GEMM over taps * cout columns; panels that straddle two taps, the
+  // paired layouts (taps * cout = 8, 24, 40), a 3x3 stride 3, a 1x1 stride 1, K chunks.
+  for (int64_t cout : {1, 2, 5, 6, 10, 12, 13, 100}) {
+    INFO("Cout " << cout);
+    CHECK(worst_error(2, 3, 7, 19, cout, 2, 2, attrs(2, 2), cout % 2, seed++) <= 2e-5);
+  }
+  CHECK(worst_error(2, 5, 4, 33, 7, 3, 3, attrs(3, 3, {}, Activation::Relu), true, seed++) <= 2e-5);
+  CHECK(worst_error(1, 6, 5, 24, 17, 3, 2, attrs(3, 2), true, seed++) <= 2e-5);
+  CHECK(worst_error(3, 5, 5, 16, 24, 1, 1, attrs(1, 1, {}, Activation::LeakyRelu), true, seed++) <=
+        2e-5);
+  CHECK(worst_error(1, 9, 11, 1030, 20, 2, 2, attrs(2, 2), true, seed++) <= 2e-5);
   // The mask head: 256 -> 256 at 14x14 on a variable detection count.
   for (int64_t n : {0, 1, 3})
     CHECK(worst_error(4, 14, 14, 64, 64, 2, 2, attrs(2, 2, {}, Activation::Relu), true, 50, true,
