@@ -152,6 +152,10 @@ TEST_CASE("conv2d fast kernels match the reference: 1x1 and dense k x k") {
       {1, 3, 13, 24, 64, 1, 1, attrs(1, 1, 1, 1, none)},  // one 64-wide panel
       {1, 3, 3, 16, 16, 3, 3,
        attrs(1, 1, 4, 4, Padding{4, 4, 4, 4})},  // taps landing only on padding
+      // 1x1 stride 1 over a batch runs as one GEMM over every pixel: tiles across rows and images
+      {3, 14, 14, 64, 48, 1, 1, attrs(1, 1, 1, 1, none, 1, Activation::Relu), true, true},
+      {2, 3, 5, 48, 40, 1, 1, attrs(1, 1, 1, 1, none, 2), true, true},  // groups
+      {1, 7, 3, 33, 17, 1, 1, attrs(1, 1, 1, 1, none, 1, Activation::Sigmoid), false, true},
   };
   uint32_t seed = 10;
   for (const auto& c : cases) {
@@ -199,6 +203,11 @@ TEST_CASE("conv2d fast kernels match the reference: Winograd F(4x4, 3x3) and the
     Case c{4, 6, 9, 16, 32, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1}), true, true, true, n};
     INFO("variable batch n = " << n);
     CHECK(worst_error(c, 990 + uint32_t(n), configs) <= 3e-5);
+  }
+  for (int64_t n : {0, 1, 3}) {  // variable batch, 1x1 (flattened over the batch)
+    Case c{4, 5, 3, 16, 17, 1, 1, attrs(1, 1, 1, 1, Padding{0, 0, 0, 0}), true, true, true, n};
+    INFO("variable batch 1x1 n = " << n);
+    CHECK(worst_error(c, 995 + uint32_t(n), configs) <= 2e-5);
   }
 }
 

@@ -35,6 +35,17 @@ size_t Conv2dGemm::scratch_bytes() const {
 void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const float* bias,
                      const float* residual, float* y, int num_threads, float* scratch) const {
   if (p.n <= 0) return;
+  // A 1x1 stride-1 conv reads and writes the same pixel order, so short rows that end in a
+  // part-filled tile (the RoI heads' 14 pixels) run as one long row over every image. (Flattening
+  // the backbone's rows too measured no gain.)
+  if (p.kh == 1 && p.kw == 1 && p.stride_h == 1 && p.stride_w == 1 && p.pad_top == 0 &&
+      p.pad_left == 0 && p.oh == p.h && p.ow == p.w && p.ow < 4 * g_.mr && p.ow % g_.mr != 0 &&
+      p.n * p.h > 1) {
+    reference::Conv2dParams flat = p;
+    flat.w = flat.ow = p.n * p.h * p.w;
+    flat.n = flat.h = flat.oh = 1;
+    return run(flat, x, bias, residual, y, num_threads, scratch);
+  }
   const int threads = std::max(1, std::min(num_threads, max_threads_));
   const int64_t cin_g = p.cin / p.groups, cout_g = p.cout / p.groups;
   const int mr = g_.mr;
