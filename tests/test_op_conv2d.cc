@@ -255,6 +255,11 @@ TEST_CASE(
                      attrs(1, 1, 1, 1, Padding{1, 1, 1, 1}, int(c), Activation::LeakyRelu)});
     cases.push_back(
         {2, 11, 13, c, c, 5, 5, attrs(2, 2, 1, 1, Padding{1, 1, 2, 2}, int(c)), false, true});
+    // 5x5 stride 1 (EfficientNet's stages 3, 5, 6): rows long enough for 8-pixel steps, and
+    // asymmetric padding
+    cases.push_back({1, 7, 29, c, c, 5, 5,
+                     attrs(1, 1, 1, 1, Padding{2, 2, 2, 2}, int(c), Activation::Relu), true, true});
+    cases.push_back({2, 6, 21, c, c, 5, 5, attrs(1, 1, 1, 1, Padding{1, 3, 3, 1}, int(c))});
   }
   // The DPC rates (row, col) = padding, on small maps where most pixels are borders.
   const int rates[][2] = {{1, 6}, {6, 21}, {18, 15}, {6, 3}};
@@ -274,6 +279,8 @@ TEST_CASE(
   cases.push_back(
       {1, 64, 130, 256, 256, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1}, 256, Activation::Relu)});
   cases.push_back({1, 65, 129, 256, 256, 5, 5, attrs(2, 2, 1, 1, Padding{2, 2, 1, 2}, 256)});
+  cases.push_back(
+      {1, 48, 156, 384, 384, 5, 5, attrs(1, 1, 1, 1, Padding{2, 2, 2, 2}, 384, Activation::Relu)});
   // Channel counts that are multiples of 256 pad the packed weight rows: the DPC's (6, 21) at its
   // B5 size, and 512 channels with a residual.
   cases.push_back({1, 24, 78, 256, 256, 3, 3,

@@ -61,7 +61,7 @@ struct NextRowPrefetch {
 // KH, KW > 0: unrolled taps with weights in registers; 0: generic sizes (weights loaded per tap).
 // SW, DW > 0 (the row's stride and dilation, known at compile time, AVX-512 only: it needs the
 // registers): the interior takes 8 pixels per step and loads each input vector under them once
-// (10 loads per kernel row for 3x3, not 24), as the quads are load-bound.
+// (10 loads per kernel row for 3x3, not 24; 12 for 5x5, not 40), as the quads are load-bound.
 template <class V, int KH, int KW, int SW = 0, int DW = 0>
 inline void dw_row(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t n, int64_t oy,
                    int64_t ox_begin, int64_t ox_end) {
@@ -204,6 +204,8 @@ inline void dw_row_dispatch(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t 
     dw_row<V, 3, 3, 1, 1>(a, n, oy, ox_begin, ox_end);
   else if (a.p.kh == 3 && a.p.kw == 3)
     dw_row<V, 3, 3>(a, n, oy, ox_begin, ox_end);
+  else if (a.p.kh == 5 && a.p.kw == 5 && unit)
+    dw_row<V, 5, 5, 1, 1>(a, n, oy, ox_begin, ox_end);
   else if (a.p.kh == 5 && a.p.kw == 5 && a.p.stride_w == 2 && a.p.dilation_w == 1)
     dw_row<V, 5, 5, 2, 1>(a, n, oy, ox_begin, ox_end);
   else if (a.p.kh == 5 && a.p.kw == 5)
