@@ -247,6 +247,7 @@ struct ConvCase {
 const ConvCase kCases[] = {
     {"pw_240to40_96x312", 96, 312, 240, 40, 1, 1, 1, 1, {0, 0, 0, 0}, false},
     {"pw_40to240_96x312", 96, 312, 40, 240, 1, 1, 1, 1, {0, 0, 0, 0}, false},
+    {"pw_40to256_96x312", 96, 312, 40, 256, 1, 1, 1, 1, {0, 0, 0, 0}, false},
     // The same 1x1 convs at a size that stays in the caches: compute-bound, unlike the 96x312 ones.
     {"pw_240to40_24x78_cached", 24, 78, 240, 40, 1, 1, 1, 1, {0, 0, 0, 0}, false},
     {"pw_40to240_24x78_cached", 24, 78, 40, 240, 1, 1, 1, 1, {0, 0, 0, 0}, false},

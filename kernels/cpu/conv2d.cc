@@ -98,6 +98,14 @@ void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const flo
                     __builtin_prefetch(q + off, 0, 3);
                 }
               }
+              // The residual too (all channels: the block's later panels read them): its rows
+              // are 1 KB and more apart per tile, which the prefetchers do not follow.
+              if (rrow && g == 0) {
+                const int rows_next = static_cast<int>(std::min<int64_t>(mr, ox_end - ox0 - mr));
+                const char* q = reinterpret_cast<const char*>(rrow + (ox0 + mr) * p.cout);
+                for (int64_t off = 0; off < rows_next * p.cout * int64_t(sizeof(float)); off += 64)
+                  __builtin_prefetch(q + off, 0, 2);
+              }
             }
             Epilogue epi;
             epi.bias = bias ? bias + col0 : nullptr;
