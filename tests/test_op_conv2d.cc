@@ -156,6 +156,10 @@ TEST_CASE("conv2d fast kernels match the reference: 1x1 and dense k x k") {
       {3, 14, 14, 64, 48, 1, 1, attrs(1, 1, 1, 1, none, 1, Activation::Relu), true, true},
       {2, 3, 5, 48, 40, 1, 1, attrs(1, 1, 1, 1, none, 2), true, true},  // groups
       {1, 7, 3, 33, 17, 1, 1, attrs(1, 1, 1, 1, none, 1, Activation::Sigmoid), false, true},
+      // The stems (3 or 5 input channels): taps gathered into one K run per tile
+      {2, 9, 37, 5, 48, 3, 3, attrs(2, 2, 1, 1, Padding{0, 0, 1, 1}, 1, Activation::LeakyRelu),
+       true, true},
+      {1, 8, 29, 3, 40, 3, 3, attrs(1, 1, 1, 1, Padding{1, 1, 1, 1}), true, false},
   };
   uint32_t seed = 10;
   for (const auto& c : cases) {

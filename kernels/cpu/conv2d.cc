@@ -13,8 +13,16 @@ namespace mopt::kernels::cpu {
 namespace {
 constexpr int64_t kTilesPerBlock = 8;  // micro-tiles along a row per work item
 int64_t kc_max(int64_t cin_g) { return std::min(cin_g, kKc); }
-size_t per_thread_floats(int mr, int64_t cin_g) {
-  return (static_cast<size_t>(mr) * kc_max(cin_g) + 15) / 16 * 16;  // 64-byte multiples
+// Few input channels (the stem's 3 or 5): a tile's taps are gathered into one K = taps * cin run
+// (im2col of the tile), so the micro-kernel runs once over K 27 instead of 9 times over K 3.
+bool gathers_taps(const reference::Conv2dParams& p) {
+  const int64_t cin_g = p.cin / p.groups, taps = int64_t(p.kh) * p.kw;
+  return cin_g <= 8 && taps > 1 && taps * cin_g <= kKc;
+}
+size_t per_thread_floats(const reference::Conv2dParams& p, int mr) {
+  const int64_t cin_g = p.cin / p.groups;
+  const int64_t k = gathers_taps(p) ? int64_t(p.kh) * p.kw * cin_g : kc_max(cin_g);
+  return (static_cast<size_t>(mr) * k + 15) / 16 * 16;  // 64-byte multiples
 }
 }  // namespace
 
@@ -29,7 +37,7 @@ Conv2dGemm::Conv2dGemm(const reference::Conv2dParams& p, const float* w, Isa isa
 }
 
 size_t Conv2dGemm::scratch_bytes() const {
-  return per_thread_floats(g_.mr, p_.cin / p_.groups) * max_threads_ * sizeof(float);
+  return per_thread_floats(p_, g_.mr) * max_threads_ * sizeof(float);
 }
 
 void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const float* bias,
@@ -52,7 +60,9 @@ void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const flo
   const int64_t block_w = mr * kTilesPerBlock;
   const int64_t bx = (p.ow + block_w - 1) / block_w;
   const int64_t items = p.n * p.oh * bx;
-  const size_t buf_floats = per_thread_floats(mr, cin_g);
+  const size_t buf_floats = per_thread_floats(p, mr);
+  const bool gather = gathers_taps(p);
+  const int64_t gather_k = int64_t(p.kh) * p.kw * cin_g;
   // Large outputs skip the caches (non-temporal stores) where every vector of a row tile is a whole
   // aligned cache line: 64-byte aligned y and 16-channel multiples.
   const size_t out_bytes = size_t(p.n * p.oh * p.ow * p.cout) * sizeof(float);
@@ -76,6 +86,7 @@ void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const flo
         // cycling through it.
         const int64_t panels = pb.num_panels(), tiles = (ox_end - ox_begin + mr - 1) / mr;
         const bool small_b = panels == 1 || pb.data.size() * sizeof(float) <= (size_t(16) << 10);
+        int64_t gathered_ox = -1;  // the tile whose taps buf holds
         for (int64_t j = 0; j < panels * tiles; ++j) {
           const int64_t pi = small_b ? j % panels : j / tiles;
           const int64_t ox0 = ox_begin + (small_b ? j / panels : j % tiles) * mr;
@@ -115,6 +126,27 @@ void Conv2dGemm::run(const reference::Conv2dParams& p, const float* x, const flo
             epi.slope = p.leaky_slope;
             epi.stream = stream;
             float* c = yrow + ox0 * p.cout + col0;
+            if (gather) {
+              if (gathered_ox != ox0) {
+                for (int r = 0; r < rows; ++r) {
+                  const int64_t ox = ox0 + r;
+                  for (int ky = 0; ky < p.kh; ++ky) {
+                    const int64_t iy = oy * p.stride_h + ky * p.dilation_h - p.pad_top;
+                    for (int kx = 0; kx < p.kw; ++kx) {
+                      const int64_t ix = ox * p.stride_w + kx * p.dilation_w - p.pad_left;
+                      float* d = buf + r * gather_k + (ky * p.kw + kx) * cin_g;
+                      if (iy >= 0 && iy < p.h && ix >= 0 && ix < p.w)
+                        std::copy_n(x + ((n * p.h + iy) * p.w + ix) * p.cin + g * cin_g, cin_g, d);
+                      else
+                        std::fill_n(d, cin_g, 0.f);
+                    }
+                  }
+                }
+                gathered_ox = ox0;
+              }
+              g_.ukernel(rows, nr, gather_k, buf, gather_k, pb.panel(pi), c, p.cout, true, &epi);
+              continue;
+            }
             // Taps that touch no input pixel of this tile are skipped; first/last mark the
             // accumulation.
             auto valid = [&](int tap) {
