@@ -419,6 +419,8 @@ TEST_CASE("mopt --spin-us sets how long idle kernel threads spin; bad values are
     CHECK(r.code != 0);
     CHECK_THAT(r.out, Catch::Contains("--spin-us"));
   }
+  CHECK_THAT(sh(kCli + " bench " + q(tiny_graph()) + " --spin-us -1").out,
+             Catch::Contains("not in range 0 to 10000000"));
 }
 
 TEST_CASE("mopt inspect --json has the metadata and node table of the text output") {

@@ -37,7 +37,7 @@ int main(int argc, char** argv) {
   app.add_option("--spin-us", mopt::cli::global_options().spin_us,
                  "microseconds an idle kernel thread polls for work before it sleeps (default " +
                      std::to_string(mopt::kDefaultSpinMicroseconds) + "; 0 sleeps at once)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(CLI::Range(0, 10000000));
   app.require_subcommand(1);
   app.set_version_flag("--version", std::function<std::string()>(version_text),
                        "print the version, git revision, kernel ISA and compiler");
