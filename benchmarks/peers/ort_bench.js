@@ -4,8 +4,7 @@
 // line: {"version", "times_ms": [...]}; OUT.npy gets the first output (semantic_logits, NCHW).
 "use strict";
 const fs = require("fs");
-const path = require("path");
-const ort = require("onnxruntime-node");
+const { ort, createSession, ortVersion } = require("./ort_session");
 
 function readNpy(file) {
   const buf = fs.readFileSync(file);
@@ -41,13 +40,7 @@ async function main() {
   for (let y = 0; y < h; ++y)
     for (let xx = 0; xx < w; ++xx)
       for (let k = 0; k < c; ++k) nchw[(k * h + y) * w + xx] = x.data[(y * w + xx) * c + k];
-  const session = await ort.InferenceSession.create(model, {
-    executionProviders: ["cpu"],
-    graphOptimizationLevel: "all",
-    intraOpNumThreads: Number(threads),
-    interOpNumThreads: 1,
-    executionMode: "sequential",
-  });
+  const session = await createSession(model, threads);
   const feeds = { [session.inputNames[0]]: new ort.Tensor("float32", nchw, [n, c, h, w]) };
   let result;
   for (let i = 0; i < Number(warmup); ++i) result = await session.run(feeds);
@@ -61,8 +54,7 @@ async function main() {
     const y = result[session.outputNames[0]];
     writeNpy(out, y.dims, y.data);
   }
-  const version = require(path.join(path.dirname(require.resolve("onnxruntime-node")), "..", "package.json")).version;
-  console.log(JSON.stringify({ version, times_ms: times }));
+  console.log(JSON.stringify({ version: ortVersion(), times_ms: times }));
 }
 
 main().catch((e) => {

@@ -6,18 +6,13 @@
 const fs = require("fs");
 const os = require("os");
 const path = require("path");
-const ort = require("onnxruntime-node");
+const { ort, createSession, ortVersion } = require("./ort_session");
 
 async function main() {
   const [model, threads = "2", runs = "5"] = process.argv.slice(2);
   if (!model) throw new Error("usage: ort_profile.js MODEL.onnx [THREADS] [RUNS]");
   const dir = fs.mkdtempSync(path.join(os.tmpdir(), "ort-profile-"));
-  const session = await ort.InferenceSession.create(model, {
-    executionProviders: ["cpu"],
-    graphOptimizationLevel: "all",
-    intraOpNumThreads: Number(threads),
-    interOpNumThreads: 1,
-    executionMode: "sequential",
+  const session = await createSession(model, threads, {
     enableProfiling: true,
     profileFilePrefix: path.join(dir, "profile"),
   });
@@ -44,7 +39,7 @@ async function main() {
     if (op === "Conv" && e.name.startsWith("/rpn_head/")) rpn += ms;
     total += ms;
   }
-  console.log(`onnxruntime-node ${require("onnxruntime-node/package.json").version}, ${model}, ` +
+  console.log(`onnxruntime-node ${ortVersion()}, ${model}, ` +
               `${threads} threads, mean of ${runs} runs after ${warmup} warm-ups (ms per run)`);
   for (const [op, ms] of Object.entries(byOp).sort((a, b) => b[1] - a[1]))
     console.log(`${op.padEnd(16)} ${ms.toFixed(2)}`);
