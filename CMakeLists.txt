@@ -68,13 +68,17 @@ set(MOPT_AVX512_FLAGS -mavx512f -mavx512bw -mavx512dq -mavx512vl -mavx2 -mfma -m
 set(MOPT_AVX2_FLAGS -mavx2 -mfma -mf16c)
 
 # Module libraries. Each links only what it needs, so a test of one module builds without the others.
-#   mopt_util:    atomic file writes, CRC-32 (runtime/src/util): below every other module, so that
-#                 mopt_core and mopt_io share one implementation without depending on each other
-#   mopt_core:    format, graph, exec, ops (runtime/src/{format,graph,exec,ops}) and kernels/
-#   mopt_io:      images, video, scans, datasets, synthetic data (runtime/src/io)
-#   mopt_postops: fusion and tracking (runtime/src/postops)
-#   mopt_eval:    metrics (runtime/src/eval)
-#   mopt_pipeline: Session + post-ops + tracker (runtime/src/pipeline)
+# One library per folder of runtime/src (docs/architecture.md draws the graph):
+#   mopt_util:     atomic file writes, CRC-32, the thread pool: below every other module
+#   mopt_core:     core/{format,graph,exec,ops} and kernels/
+#   mopt_io:       image decoding with its size checks, atomic image writes
+#   mopt_datasets: one file per dataset format: layout, reader, writer, classes
+#   mopt_sources:  what `mopt run` reads: image folders, videos, cameras, scans
+#   mopt_postops:  fusion and tracking
+#   mopt_pipeline: Session + post-ops + tracker
+#   mopt_run:      the sequence runner (mopt::Runner): sources -> Pipeline -> writers
+#   mopt_eval:     metrics
+#   mopt_synth:    the synthetic-data generator (not part of libmopt)
 function(mopt_module name)
   cmake_parse_arguments(M "" "" "DIRS;DEPS" ${ARGN})
   set(srcs)
@@ -127,9 +131,9 @@ endfunction()
 include(cmake/check_layout.cmake)
 mopt_check_layout(${CMAKE_SOURCE_DIR})
 
-# Every runtime/src/ops/<file>.cc (but registry.cc) defines `void register_ops_<file>(OpTable&)`;
+# Every runtime/src/core/ops/<file>.cc (but registry.cc) defines `void register_ops_<file>(OpTable&)`;
 # ops/registry.cc calls the list generated here.
-file(GLOB MOPT_OP_FILES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/runtime/src/ops/*.cc)
+file(GLOB MOPT_OP_FILES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/runtime/src/core/ops/*.cc)
 set(MOPT_OPS_LIST "")
 foreach(f ${MOPT_OP_FILES})
   get_filename_component(op_file ${f} NAME_WE)
@@ -140,7 +144,7 @@ endforeach()
 file(CONFIGURE OUTPUT ${MOPT_GEN_DIR}/ops_list.inc CONTENT "${MOPT_OPS_LIST}")
 
 mopt_module(mopt_util DIRS runtime/src/util)
-mopt_module(mopt_core DIRS runtime/src/format runtime/src/graph runtime/src/exec runtime/src/ops kernels
+mopt_module(mopt_core DIRS runtime/src/core kernels
   DEPS mopt_util)
 # The projection's square roots must vectorise; nothing reads errno after them.
 file(GLOB MOPT_PROJECTION_SRCS ${CMAKE_SOURCE_DIR}/kernels/cpu/range_projection*.cc)
@@ -148,11 +152,17 @@ set_property(SOURCE ${MOPT_PROJECTION_SRCS} APPEND PROPERTY COMPILE_OPTIONS -fno
 mopt_module(mopt_io DIRS runtime/src/io DEPS mopt_util)
 # libjpeg directly: OpenCV hides its warnings about corrupt JPEG data (see io/image_file.cc).
 target_link_libraries(mopt_io PRIVATE JPEG::JPEG)
+mopt_module(mopt_datasets DIRS runtime/src/datasets DEPS mopt_io)
+mopt_module(mopt_sources DIRS runtime/src/sources DEPS mopt_datasets mopt_io)
 mopt_module(mopt_postops DIRS runtime/src/postops DEPS mopt_util)
-mopt_module(mopt_eval DIRS runtime/src/eval DEPS mopt_io mopt_postops)
 mopt_module(mopt_pipeline DIRS runtime/src/pipeline DEPS mopt_core mopt_io mopt_postops)
+mopt_module(mopt_run DIRS runtime/src/run DEPS mopt_pipeline mopt_sources mopt_datasets)
+mopt_module(mopt_eval DIRS runtime/src/eval DEPS mopt_datasets mopt_postops)
+# The synthetic-data generator: linked by the mopt program and the tests, not part of libmopt.
+mopt_module(mopt_synth DIRS runtime/src/synth DEPS mopt_datasets mopt_io)
 add_library(mopt INTERFACE)
-target_link_libraries(mopt INTERFACE mopt_pipeline mopt_eval mopt_postops mopt_io mopt_core)
+target_link_libraries(mopt INTERFACE mopt_run mopt_eval mopt_pipeline mopt_postops mopt_sources mopt_datasets
+  mopt_io mopt_core mopt_util)
 
 # `mopt --version`: the project version, the git revision at configure time (with -dirty when
 # tracked files differed), the compiler and the build type.
@@ -178,7 +188,7 @@ add_executable(mopt_cli ${MOPT_TOOL_SOURCES})
 set_target_properties(mopt_cli PROPERTIES OUTPUT_NAME mopt)
 target_include_directories(mopt_cli PRIVATE ${CMAKE_SOURCE_DIR}/runtime/src ${CMAKE_SOURCE_DIR} ${MOPT_GEN_DIR})
 add_dependencies(mopt_cli mopt_schema)
-target_link_libraries(mopt_cli PRIVATE mopt CLI11::CLI11 nlohmann_json::nlohmann_json Eigen3::Eigen flatbuffers::flatbuffers)
+target_link_libraries(mopt_cli PRIVATE mopt mopt_synth CLI11::CLI11 nlohmann_json::nlohmann_json Eigen3::Eigen flatbuffers::flatbuffers)
 
 if(MOPT_FUZZ)
   foreach(target fuzz_loader fuzz_execute)
@@ -203,7 +213,8 @@ if(MOPT_BUILD_BENCHMARKS)
 endif()
 
 include(GNUInstallDirs)
-install(TARGETS mopt mopt_util mopt_core mopt_io mopt_postops mopt_eval mopt_pipeline mopt_cli EXPORT moptTargets
+install(TARGETS mopt mopt_util mopt_core mopt_io mopt_datasets mopt_sources mopt_postops mopt_pipeline mopt_run
+  mopt_eval mopt_cli EXPORT moptTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY runtime/include/mopt DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})

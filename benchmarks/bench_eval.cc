@@ -9,10 +9,11 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "datasets/readers.h"
 #include "eval/metrics.h"
-#include "eval/readers.h"
 
 using namespace mopt::eval;
+using namespace mopt::datasets;
 
 namespace {
 

@@ -8,7 +8,7 @@
 #include <random>
 #include <vector>
 
-#include "graph/attributes.h"
+#include "core/graph/attributes.h"
 #include "kernels/cpu/anchor_proposals.h"
 #include "kernels/cpu/class_slice.h"
 #include "kernels/cpu/detection_output.h"

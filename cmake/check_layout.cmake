@@ -1,6 +1,6 @@
 # The source layout rules, checked at configure time (and by the ctest layout_check_rejects, which
 # runs this file with `cmake -DMOPT_LAYOUT_ROOT=<tree> -P` on broken trees):
-#  1. every op of graphs/schema/mopt.fbs's OpAttributes union has runtime/src/ops/<op>.cc,
+#  1. every op of graphs/schema/mopt.fbs's OpAttributes union has runtime/src/core/ops/<op>.cc,
 #     kernels/reference/<op>.*, kernels/cpu/<op>* and tests/test_op_<op>.cc, where <op> is the op's
 #     snake_case name or, for files holding several ops, the file named in MOPT_MULTI_OP_FILES;
 #  2. nothing under kernels/ includes a header of runtime/src: kernels take their parameters from
@@ -40,7 +40,7 @@ function(mopt_check_layout root)
         list(GET parts 0 stem)
       endif()
     endforeach()
-    foreach(pattern "runtime/src/ops/${stem}.cc" "kernels/reference/${stem}.*" "kernels/cpu/${stem}*"
+    foreach(pattern "runtime/src/core/ops/${stem}.cc" "kernels/reference/${stem}.*" "kernels/cpu/${stem}*"
             "tests/test_op_${stem}.cc")
       file(GLOB hits "${root}/${pattern}")
       if(NOT hits)

@@ -6,9 +6,9 @@
 #include <string>
 #include <vector>
 
-#include "format/loader.h"
-#include "graph/graph.h"
-#include "ops/op.h"
+#include "core/format/loader.h"
+#include "core/graph/graph.h"
+#include "core/ops/op.h"
 
 namespace mopt::test {
 

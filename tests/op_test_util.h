@@ -14,9 +14,9 @@
 #include <string>
 #include <vector>
 
-#include "graph/graph.h"
+#include "core/graph/graph.h"
+#include "core/ops/op.h"
 #include "mopt/error.h"
-#include "ops/op.h"
 
 // A case's name from its parameters, as a stream expression: MOPT_CASE("C " << C << " axis " << a).
 #define MOPT_CASE(...) \

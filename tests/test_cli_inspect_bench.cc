@@ -6,7 +6,7 @@
 #include <sstream>
 #include <string>
 
-#include "format/npy.h"
+#include "core/format/npy.h"
 #include "graph_builder.h"
 #include "mopt_generated.h"
 

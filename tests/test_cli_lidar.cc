@@ -16,12 +16,12 @@
 #include <vector>
 
 #include "command_util.h"
-#include "eval/readers.h"
+#include "datasets/readers.h"
 #include "exported_graphs.h"
-#include "io/scan_source.h"
-#include "io/semantickitti.h"
+#include "mopt/datasets.h"
 #include "mopt/error.h"
 #include "mopt/pipeline.h"
+#include "sources/scan_source.h"
 
 namespace fs = std::filesystem;
 using namespace mopt;
@@ -62,7 +62,7 @@ TEST_CASE("mopt run on a SemanticKITTI sequence, then mopt eval on the points") 
   fs::remove_all(out);
   Result r = sh(std::string(MOPT_CLI) + " run " + q(graph) + " --input " +
                 q(data / "sequences" / "00") + " --output " + q(out) + " --video " +
-                q(out / "bev.avi") + " --threads 2 --progress lines");
+                q(out / "bev.AVI") + " --threads 2 --progress lines");
   INFO(r.out);
   REQUIRE(r.code == 0);
   CHECK_THAT(r.out, Catch::Contains("5 scans"));
@@ -83,7 +83,7 @@ TEST_CASE("mopt run on a SemanticKITTI sequence, then mopt eval on the points") 
         cv::imread((out / "sequences" / "00" / "bev" / (std::string(stem) + ".png")).string());
     CHECK(bev.rows == 800);
   }
-  CHECK(fs::file_size(out / "bev.avi") > 1000);
+  CHECK(fs::file_size(out / "bev.AVI") > 1000);
   CHECK(!fs::exists(out / "bev.tmp.avi"));
 
   // The whole dataset root: the same sequence found under sequences/.
@@ -162,7 +162,7 @@ TEST_CASE("a .label written by mopt run reads back as the Pipeline's per-point r
   REQUIRE(seqs.size() == 1);
   std::vector<std::string> names;
   for (const auto& c : model->info().classes) names.push_back(c.name);
-  const auto raw = io::semantickitti_raw_ids(names);
+  const auto raw = datasets::semantickitti_raw_ids(names);
   std::vector<float> pts;
   for (const auto& scan : seqs[0].scans) {
     REQUIRE(io::read_scan(scan.path, pts).empty());
@@ -173,11 +173,11 @@ TEST_CASE("a .label written by mopt run reads back as the Pipeline's per-point r
     const fs::path label = kWork / ("rt." + std::to_string(::getpid()) + ".label");
     {
       const std::string bytes =
-          io::encode_semantickitti_label(f.point_class, f.point_track, raw, scan.path);
+          datasets::encode_semantickitti_label(f.point_class, f.point_track, raw, scan.path);
       std::ofstream(label, std::ios::binary).write(bytes.data(), bytes.size());
     }
     const PanopticFrame back =
-        eval::read_semantickitti_label(label.string(), eval::builtin_semantickitti_map());
+        datasets::read_semantickitti_label(label.string(), datasets::builtin_semantickitti_map());
     REQUIRE(back.class_map.cols == static_cast<int>(f.point_class.size()));
     int64_t class_diff = 0, track_diff = 0;
     for (size_t i = 0; i < f.point_class.size(); ++i) {

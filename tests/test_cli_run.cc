@@ -14,11 +14,11 @@
 #include <sstream>
 
 #include "command_util.h"
-#include "eval/readers.h"
+#include "datasets/readers.h"
 #include "exported_graphs.h"
 #include "graph_builder.h"
-#include "io/frame_source.h"
 #include "mopt/pipeline.h"
+#include "sources/frame_source.h"
 
 namespace fs = std::filesystem;
 using namespace mopt;
@@ -69,7 +69,7 @@ TEST_CASE("mopt run on a synthetic scene: files agree with the Pipeline's frames
   Pipeline p(model, po);
   std::vector<std::string> names;
   for (const auto& c : model->info().classes) names.push_back(c.name);
-  const eval::KittiMotsTxt txt((out / "kitti-mots" / "Scene01_clone.txt").string());
+  const datasets::KittiMotsTxt txt((out / "kitti-mots" / "Scene01_clone.txt").string());
   int things_seen = 0;
   for (int i = 0; i < 4; ++i) {
     char rgb[32], stem[32];
@@ -78,7 +78,8 @@ TEST_CASE("mopt run on a synthetic scene: files agree with the Pipeline's frames
     const cv::Mat img = cv::imread((scene / "frames" / "rgb" / "Camera_0" / rgb).string());
     const PanopticFrame mem = p.step(img);
 
-    const PanopticFrame disk = eval::read_mopt_png((out / (std::string(stem) + ".png")).string());
+    const PanopticFrame disk =
+        datasets::read_mopt_png((out / (std::string(stem) + ".png")).string());
     REQUIRE(disk.class_map.size() == img.size());
     CHECK(cv::countNonZero(disk.class_map != mem.class_map) == 0);
     CHECK(cv::countNonZero(disk.track_map != mem.track_map) == 0);
@@ -99,7 +100,7 @@ TEST_CASE("mopt run on a synthetic scene: files agree with the Pipeline's frames
     }
 
     // KITTI-MOTS PNG and txt: the thing pixels, with class Car = 1, Truck = 3, Van = 4.
-    const PanopticFrame kpng = eval::read_kitti_mots_png(
+    const PanopticFrame kpng = datasets::read_kitti_mots_png(
         (out / "kitti-mots" / "Scene01_clone" / (std::string(stem) + ".png")).string());
     const PanopticFrame ktxt = txt.frame(i, img.rows, img.cols);
     for (const PanopticFrame* k : {&kpng, &ktxt}) {
@@ -308,11 +309,20 @@ TEST_CASE("mopt run: a folder of sequences runs each one on its own, and mopt ev
   INFO(r.out);
   REQUIRE(r.code == 0);
   CHECK(read_json(kWork / "multi_eval.json")["sequences"] == 2);
-  // --video takes one sequence.
+  // A video holds every sequence, one after the other (as for LiDAR sequences); the extension's
+  // case does not matter.
+  fs::remove_all(kWork / "multi_out2");
+  fs::remove(kWork / "multi.AVI");
   r = sh(std::string(MOPT_CLI) + " run " + q(graph) + " --input " + q(ds) + " --output " +
-         q(kWork / "multi_out2") + " --video " + q(kWork / "multi.avi"));
-  CHECK(r.code == 1);
-  CHECK_THAT(r.out, Catch::Contains("--video writes one sequence"));
+         q(kWork / "multi_out2") + " --video " + q(kWork / "multi.AVI"));
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("and all of them, one after the other, to"));
+  cv::VideoCapture cap((kWork / "multi.AVI").string());
+  REQUIRE(cap.isOpened());
+  int video_frames = 0;
+  while (cap.grab()) ++video_frames;
+  CHECK(video_frames == 4);
 }
 
 TEST_CASE("mopt run: a stream URL is opened with OpenCV (a file:// URL here)") {

@@ -19,7 +19,7 @@
 #include <thread>
 
 #include "command_util.h"
-#include "eval/readers.h"
+#include "datasets/readers.h"
 #include "exported_graphs.h"
 
 namespace fs = std::filesystem;
@@ -104,14 +104,14 @@ void check_whole_frames(const fs::path& out, size_t at_least) {
   CHECK(stems(out / "overlay", ".jpg") == labels);
   CHECK(stems(out / "segments", ".json") == labels);
   CHECK(stems(out / "kitti-mots" / "Scene01_clone", ".png") == labels);
-  const eval::KittiMotsTxt txt((out / "kitti-mots" / "Scene01_clone.txt").string());
+  const datasets::KittiMotsTxt txt((out / "kitti-mots" / "Scene01_clone.txt").string());
   for (int64_t t : txt.frames()) {
     char stem[16];
     std::snprintf(stem, sizeof(stem), "%06lld", static_cast<long long>(t));
     CHECK(labels.count(stem) == 1);
   }
   for (const auto& stem : labels) {
-    const PanopticFrame png = eval::read_kitti_mots_png(
+    const PanopticFrame png = datasets::read_kitti_mots_png(
         (out / "kitti-mots" / "Scene01_clone" / (stem + ".png")).string());
     const PanopticFrame lines = txt.frame(std::stoll(stem), png.class_map.rows, png.class_map.cols);
     CHECK(cv::countNonZero(png.track_map != lines.track_map) == 0);

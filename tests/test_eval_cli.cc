@@ -10,7 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <vector>
 
-#include "eval/rle.h"
+#include "datasets/rle.h"
 
 namespace fs = std::filesystem;
 
@@ -158,7 +158,7 @@ TEST_CASE("mopt eval: KITTI-MOTS txt where a prediction file has no line for a f
   fs::create_directories(d / "pred");
   cv::Mat car(6, 8, CV_8UC1, cv::Scalar(0));
   car(cv::Rect(1, 1, 3, 3)).setTo(1);
-  const std::string rle = mopt::eval::rle_encode(car);
+  const std::string rle = mopt::datasets::rle_encode(car);
   std::ofstream(d / "gt" / "0002.txt")
       << "0 1003 1 6 8 " << rle << "\n1 1003 1 6 8 " << rle << "\n";
   // Frame 1 has no line: the tracker saw nothing there, an empty prediction rather than a missing

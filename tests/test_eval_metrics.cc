@@ -12,6 +12,7 @@
 
 using mopt::PanopticFrame;
 using namespace mopt::eval;
+using namespace mopt::datasets;
 
 namespace {
 

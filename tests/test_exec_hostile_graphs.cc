@@ -11,7 +11,7 @@
 #include <opencv2/core.hpp>
 #include <random>
 
-#include "format/loader.h"
+#include "core/format/loader.h"
 #include "graph_builder.h"
 #include "kernels/isa.h"
 #include "kernels/reference/multi_level_roi_align.h"

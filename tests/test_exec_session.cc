@@ -4,8 +4,8 @@
 #include <cmath>
 #include <thread>
 
-#include "exec/model_state.h"
-#include "exec/planner.h"
+#include "core/exec/model_state.h"
+#include "core/exec/planner.h"
 #include "graph_builder.h"
 #include "mopt/error.h"
 #include "mopt/model.h"

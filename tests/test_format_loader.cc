@@ -9,7 +9,7 @@
 #include <iterator>
 #include <random>
 
-#include "exec/model_state.h"
+#include "core/exec/model_state.h"
 #include "graph_builder.h"
 #include "mopt/error.h"
 #include "mopt/model.h"

@@ -3,9 +3,9 @@
 #include <catch2/catch.hpp>
 #include <cmath>
 
-#include "format/loader.h"
-#include "graph/passes/passes.h"
-#include "graph/validate.h"
+#include "core/format/loader.h"
+#include "core/graph/passes/passes.h"
+#include "core/graph/validate.h"
 #include "graph_builder.h"
 #include "mopt/model.h"
 #include "mopt/session.h"

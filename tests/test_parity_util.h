@@ -13,9 +13,9 @@
 #include <string>
 #include <vector>
 
-#include "format/loader.h"
-#include "format/npy.h"
-#include "graph/attributes.h"
+#include "core/format/loader.h"
+#include "core/format/npy.h"
+#include "core/graph/attributes.h"
 #include "kernels/isa.h"
 #include "mopt/error.h"
 #include "mopt/model.h"

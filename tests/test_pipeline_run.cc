@@ -4,11 +4,11 @@
 #include <map>
 #include <opencv2/imgproc.hpp>
 
-#include "io/synth.h"
 #include "mopt/error.h"
 #include "mopt/pipeline.h"
 #include "mopt/session.h"
 #include "pipeline/preprocess.h"
+#include "synth/synth.h"
 
 using namespace mopt;
 

@@ -7,7 +7,7 @@
 #include <thread>
 #include <vector>
 
-#include "format/loader.h"
+#include "core/format/loader.h"
 #include "graph_builder.h"
 #include "mopt/model.h"
 #include "mopt/session.h"

@@ -17,8 +17,8 @@
 #include <vector>
 
 #include "command.h"
-#include "exec/model_state.h"
-#include "format/npy.h"
+#include "core/exec/model_state.h"
+#include "core/format/npy.h"
 #include "mopt/error.h"
 #include "mopt/model.h"
 #include "mopt/session.h"

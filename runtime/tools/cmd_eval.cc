@@ -12,15 +12,17 @@
 #include <sstream>
 
 #include "command.h"
+#include "datasets/readers.h"
 #include "eval/metrics.h"
+#include "eval/pairing.h"
 #include "eval/partial.h"
-#include "eval/readers.h"
 #include "eval/report.h"
 #include "mopt/error.h"
 #include "util/atomic_file.h"
 
 namespace fs = std::filesystem;
 using namespace mopt::eval;
+using namespace mopt::datasets;
 
 namespace {
 

@@ -6,7 +6,7 @@
 #include <string>
 
 #include "command.h"
-#include "exec/model_state.h"
+#include "core/exec/model_state.h"
 #include "mopt/model.h"
 #include "mopt_version.h"
 

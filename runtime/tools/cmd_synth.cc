@@ -6,9 +6,9 @@
 #include <string>
 
 #include "command.h"
-#include "io/synth.h"
-#include "io/synth_lidar.h"
 #include "mopt/error.h"
+#include "synth/synth.h"
+#include "synth/synth_lidar.h"
 
 namespace {
 

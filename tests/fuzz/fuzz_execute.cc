@@ -14,7 +14,7 @@
 #include <utility>
 #include <vector>
 
-#include "exec/model_state.h"
+#include "core/exec/model_state.h"
 #include "mopt/error.h"
 #include "mopt/model.h"
 #include "mopt/session.h"

@@ -27,7 +27,7 @@ function(make_tree root)
   file(WRITE "${root}/graphs/schema/mopt.fbs"
        "table Add {}\nunion OpAttributes {\n  Add,\n  MultiLevelRoIAlign\n}\n")
   foreach(stem add multi_level_roi_align)
-    file(WRITE "${root}/runtime/src/ops/${stem}.cc" "")
+    file(WRITE "${root}/runtime/src/core/ops/${stem}.cc" "")
     file(WRITE "${root}/kernels/reference/${stem}.h" "#include \"kernels/op_params.h\"\n")
     file(WRITE "${root}/kernels/cpu/${stem}.cc" "#include <vector>\n#include \"mopt/error.h\"\n")
     file(WRITE "${root}/tests/test_op_${stem}.cc" "")

@@ -9,11 +9,15 @@
 #include <utility>
 #include <vector>
 
-#include "eval/classes.h"
+#include "datasets/classes.h"
 #include "eval/hota.h"
 #include "mopt/panoptic.h"
 
 namespace mopt::eval {
+
+// The class sets of the datasets (datasets/classes.h).
+using datasets::ClassInfo;
+using datasets::ClassSet;
 
 enum class IdsMode {
   kLastMatched,  // paper / official script: compare with the last matched predicted id, gaps

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
-#include "exec/model_state.h"
+#include "core/exec/model_state.h"
 #include "kernels/cpu/knn_labels.h"
 #include "kernels/cpu/range_projection.h"
 #include "mopt/error.h"

@@ -1,0 +1,166 @@
+#include "sources/scan_source.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <system_error>
+
+#include "mopt/error.h"
+#include "sources/frame_source.h"
+
+namespace fs = std::filesystem;
+
+namespace mopt::io {
+
+namespace {
+
+bool has_bin_extension(const fs::path& p) {
+  std::string ext = p.extension().string();
+  for (auto& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return ext == ".bin";
+}
+
+bool is_dir(const fs::path& p) {
+  std::error_code ec;
+  return fs::is_directory(p, ec);
+}
+
+std::vector<fs::path> bin_files(const fs::path& dir) {
+  std::vector<fs::path> out;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec))
+    if (e.is_regular_file(ec) && has_bin_extension(e.path())) out.push_back(e.path());
+  return out;
+}
+
+bool has_bins(const fs::path& dir) { return !bin_files(dir).empty(); }
+
+// A folder's name, or for .../08/velodyne the sequence's ("08").
+std::string sequence_name(const fs::path& bin_dir) {
+  fs::path d = fs::absolute(bin_dir).lexically_normal();
+  if (d.filename().empty()) d = d.parent_path();
+  if (d.filename() == "velodyne" && !d.parent_path().filename().empty())
+    return d.parent_path().filename().string();
+  return d.filename().string();
+}
+
+ScanSequence sequence_of(const fs::path& bin_dir, const std::vector<fs::path>& files) {
+  ScanSequence seq;
+  seq.name = sequence_name(bin_dir);
+  seq.dir = bin_dir.string();
+  std::map<int64_t, std::string> by_number;
+  for (const auto& f : files) {
+    const int64_t n = last_number(f.stem().string());
+    if (n < 0) throw Error(f.string() + ": no scan number in the file name (e.g. 000042.bin)");
+    const auto [it, fresh] = by_number.emplace(n, f.string());
+    if (!fresh)
+      throw Error(f.string() + " and " + it->second + " have the same scan number " +
+                  std::to_string(n));
+  }
+  if (by_number.empty()) return seq;
+  // A gap in the numbering is a missing scan: it reads as an error naming the file, so
+  // --on-error decides, instead of the sequence silently closing up.
+  const int64_t first = by_number.begin()->first, last = by_number.rbegin()->first;
+  for (int64_t n = first; n <= last; ++n) {
+    const auto it = by_number.find(n);
+    if (it != by_number.end()) {
+      seq.scans.push_back({n, it->second, ""});
+      continue;
+    }
+    char name[32];
+    std::snprintf(name, sizeof(name), "%06lld.bin", static_cast<long long>(n));
+    const std::string path = (bin_dir / name).string();
+    seq.scans.push_back({n, path, path + ": scan missing (a gap in the scan numbers)"});
+  }
+  return seq;
+}
+
+std::vector<fs::path> sequence_dirs(const fs::path& root) {
+  std::vector<fs::path> out;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(root, ec))
+    if (e.is_directory(ec) && is_dir(e.path() / "velodyne")) out.push_back(e.path());
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+}  // namespace
+
+std::string read_scan(const std::string& path, std::vector<float>& points) {
+  points.clear();
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) return path + ": missing or not a regular file";
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  if (!in) return path + ": cannot open the scan";
+  const std::streamoff bytes = in.tellg();
+  if (bytes < 0) return path + ": cannot read the scan";
+  if (bytes % 16 != 0)
+    return path + ": " + std::to_string(bytes) +
+           " bytes is not a multiple of 16 (4 float32 per point): truncated or not a KITTI scan";
+  const int64_t n = bytes / 16;
+  if (n == 0) return path + ": the scan has no points";
+  if (n > kMaxScanPoints)
+    return path + ": " + std::to_string(n) + " points, more than the limit of " +
+           std::to_string(kMaxScanPoints);
+  points.resize(static_cast<size_t>(n) * 4);
+  in.seekg(0);
+  if (!in.read(reinterpret_cast<char*>(points.data()), bytes)) {
+    points.clear();
+    return path + ": read failed";
+  }
+  for (int64_t i = 0; i < n; ++i)
+    for (int c = 0; c < 4; ++c)
+      if (!std::isfinite(points[i * 4 + c])) {
+        points.clear();
+        return path + ": point " + std::to_string(i) + " has a non-finite " +
+               std::string(c == 3 ? "remission" : "coordinate");
+      }
+  return "";
+}
+
+bool is_scan_input(const std::string& path) {
+  const fs::path p(path);
+  if (!is_dir(p)) return has_bin_extension(p);
+  return is_dir(p / "velodyne") || is_dir(p / "sequences") || !sequence_dirs(p).empty() ||
+         has_bins(p);
+}
+
+std::vector<ScanSequence> list_scan_sequences(const std::string& path) {
+  const fs::path p(path);
+  std::error_code ec;
+  if (!fs::exists(p, ec)) throw Error(path + ": no such file or folder");
+  std::vector<ScanSequence> out;
+  if (!is_dir(p)) {
+    if (!has_bin_extension(p)) throw Error(path + ": not a LiDAR scan (.bin)");
+    fs::path dir = p.parent_path();
+    if (dir.empty()) dir = ".";
+    out.push_back(sequence_of(dir, {p}));
+    return out;
+  }
+  if (is_dir(p / "velodyne")) {
+    ScanSequence s = sequence_of(p / "velodyne", bin_files(p / "velodyne"));
+    s.name = sequence_name(p);
+    out.push_back(std::move(s));
+  } else {
+    const fs::path root = is_dir(p / "sequences") ? p / "sequences" : p;
+    for (const auto& d : sequence_dirs(root)) {
+      ScanSequence s = sequence_of(d / "velodyne", bin_files(d / "velodyne"));
+      s.name = d.filename().string();
+      if (!s.scans.empty()) out.push_back(std::move(s));
+    }
+    if (out.empty() && has_bins(p)) out.push_back(sequence_of(p, bin_files(p)));
+  }
+  out.erase(
+      std::remove_if(out.begin(), out.end(), [](const ScanSequence& s) { return s.scans.empty(); }),
+      out.end());
+  if (out.empty())
+    throw Error(path +
+                ": no LiDAR scans (.bin files, a velodyne/ folder, or sequences/NN/velodyne/)");
+  return out;
+}
+
+}  // namespace mopt::io
