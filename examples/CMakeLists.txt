@@ -18,3 +18,6 @@ target_link_libraries(mopt_embed PRIVATE ${MOPT_LIB})
 
 add_executable(mopt_lidar lidar.cc)
 target_link_libraries(mopt_lidar PRIVATE ${MOPT_LIB})
+
+add_executable(mopt_run_sequence run_sequence.cc)
+target_link_libraries(mopt_run_sequence PRIVATE ${MOPT_LIB})

@@ -62,3 +62,21 @@ math(EXPR expect "${scan_bytes} / 4")
 if(NOT label_bytes EQUAL expect)
   message(FATAL_ERROR "the LiDAR example's .label has ${label_bytes} bytes, expected ${expect}")
 endif()
+
+# The runner example: mopt run's outputs from an embedding program, byte-identical to the CLI's.
+run("the runner example" ${WORK}/consumer/mopt_run_sequence
+    ${MOPT_SOURCE}/graphs/models/ptn_tiny_semantickitti.mopt ${WORK}/lidar/sequences/00
+    ${WORK}/runner-out)
+message(STATUS "${LAST_OUTPUT}")
+if(NOT LAST_OUTPUT MATCHES "^2 frames, [0-9]+ tracks")
+  message(FATAL_ERROR "unexpected runner example output:\n${LAST_OUTPUT}")
+endif()
+run("mopt run" ${MOPT_CLI} run ${MOPT_SOURCE}/graphs/models/ptn_tiny_semantickitti.mopt
+    --input ${WORK}/lidar/sequences/00 --output ${WORK}/cli-out --threads 2 --progress none)
+foreach(scan 000000 000001)
+  file(SHA256 ${WORK}/runner-out/sequences/00/predictions/${scan}.label runner_hash)
+  file(SHA256 ${WORK}/cli-out/sequences/00/predictions/${scan}.label cli_hash)
+  if(NOT runner_hash STREQUAL cli_hash)
+    message(FATAL_ERROR "the runner example's ${scan}.label differs from mopt run's")
+  endif()
+endforeach()
