@@ -373,3 +373,42 @@ TEST_CASE("mopt run --preset paper: says so, runs, and refuses what the paper ha
   CHECK_THAT(r.out, Catch::Contains("unknown post-op preset 'cvpr'"));
   CHECK_FALSE(fs::exists(out));
 }
+
+TEST_CASE("mopt run: KITTI-STEP images as they ship, then mopt eval --gt-format kitti-step") {
+  const std::string graph = tiny_graph();
+  const fs::path ds = kWork / "kitti_step", out = kWork / "kitti_step_out";
+  fs::remove_all(ds);
+  fs::remove_all(out);
+  // images/val/<sequence>/<frame>.png beside panoptic_maps/val/<sequence>/<frame>.png.
+  for (const char* seq : {"0002", "0007"})
+    for (int f = 0; f < 2; ++f) {
+      char name[32];
+      std::snprintf(name, sizeof(name), "%06d.png", f);
+      const fs::path img = ds / "images/val" / seq / name,
+                     map = ds / "panoptic_maps/val" / seq / name;
+      fs::create_directories(img.parent_path());
+      fs::create_directories(map.parent_path());
+      REQUIRE(cv::imwrite(img.string(), cv::Mat(60, 124, CV_8UC3, cv::Scalar(90, 120, 60 * f))));
+      cv::Mat panoptic(60, 124, CV_8UC3, cv::Scalar(0, 0, 0));  // road
+      panoptic.rowRange(0, 20).setTo(cv::Scalar(0, 0, 10));     // sky
+      REQUIRE(cv::imwrite(map.string(), panoptic));
+    }
+  Result r = sh(std::string(MOPT_CLI) + " run " + q(graph) + " --input " + q(ds / "images/val") +
+                " --output " + q(out) + " --progress none --no-overlay --no-segments");
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("holds 2 sequences"));
+  for (const char* seq : {"0002", "0007"}) {
+    CHECK(fs::exists(out / seq / "000000.png"));
+    CHECK(fs::exists(out / seq / "000001.png"));
+  }
+  r = sh(std::string(MOPT_CLI) + " eval --gt " + q(ds / "panoptic_maps/val") +
+         " --gt-format kitti-step --pred " + q(out) + " --quiet --json " + q(kWork / "step.json"));
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  const nlohmann::json j = read_json(kWork / "step.json");
+  CHECK(j["sequences"] == 2);
+  CHECK(j["frames"] == 4);
+  CHECK(j["classes"].size() == 19);
+  CHECK(j["STQ"].contains("STQ"));
+}

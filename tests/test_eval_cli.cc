@@ -346,3 +346,69 @@ TEST_CASE("mopt eval: shards written with --partial merge to the same report, bi
   CHECK(r.code != 0);
   CHECK_THAT(r.output, Catch::Contains("'07' is not a sequence"));
 }
+
+namespace {
+
+// A 6x4 KITTI-STEP panoptic map (R semantic, G*256+B instance): road, a car (instance 1) in the
+// top-left 2x2, a person with the same instance id 1 at column 4, rows 2..3, one void pixel.
+void write_kitti_step_gt(const fs::path& file) {
+  fs::create_directories(file.parent_path());
+  cv::Mat m(4, 6, CV_8UC3, cv::Scalar(0, 0, 0));        // road 0, instance 0
+  m(cv::Rect(0, 0, 2, 2)).setTo(cv::Scalar(1, 0, 13));  // car 13, instance 1
+  m(cv::Rect(4, 2, 1, 2)).setTo(cv::Scalar(1, 0, 11));  // person 11, instance 1
+  m.at<cv::Vec3b>(3, 5) = cv::Vec3b(0, 0, 255);         // void
+  REQUIRE(cv::imwrite(file.string(), m));
+}
+
+void write_kitti_step_pred(const fs::path& file, int car_track) {
+  fs::create_directories(file.parent_path());
+  cv::Mat m(4, 6, CV_16UC1, cv::Scalar(0));  // road
+  m(cv::Rect(0, 0, 2, 2)).setTo(13 * 1000 + car_track);
+  m(cv::Rect(4, 2, 1, 2)).setTo(11 * 1000 + 5);
+  REQUIRE(cv::imwrite(file.string(), m));
+}
+
+}  // namespace
+
+TEST_CASE("mopt eval: KITTI-STEP panoptic maps, instance ids repeated across classes") {
+  const fs::path d = fs::path(MOPT_BINARY_DIR) / "test_eval_cli_kitti_step";
+  fs::remove_all(d);
+  for (int f = 0; f < 2; ++f) {
+    char name[32];
+    std::snprintf(name, sizeof(name), "%06d.png", f);
+    write_kitti_step_gt(d / "kitti-step/panoptic_maps/val/0000" / name);
+    // The car's track changes in the second frame; the person's stays.
+    write_kitti_step_pred(d / "pred/0000" / name, f == 0 ? 1 : 2);
+  }
+  const fs::path json = d / "out.json";
+  // The split folder pairs with `mopt run --input kitti-step/images/val`'s output folders.
+  auto r = run("--gt " + (d / "kitti-step/panoptic_maps/val").string() + " --gt-format kitti-step" +
+               " --pred " + (d / "pred").string() + " --json " + json.string());
+  INFO(r.output);
+  REQUIRE(r.code == 0);
+  const auto j = load(json);
+  CHECK(j["classes"].size() == 19);
+  CHECK(j["frames"] == 2);
+  // Two GT tubes, the car (8 pixels) and the person (4): the car is split 4 + 4 between two ids,
+  // IoU_id 4/8 each, the person kept whole. AQ = (1/2) ((1/8)(4*0.5 + 4*0.5) + (1/4)(4*1)) = 0.75
+  // (had the tubes been keyed by the instance id alone, car and person would be one tube: 1/3).
+  CHECK(j["STQ"]["AQ"].get<double>() == Approx(0.75));
+  CHECK(j["STQ"]["SQ"].get<double>() == Approx(1.0));
+  CHECK(j["STQ"]["STQ"].get<double>() == Approx(std::sqrt(0.75)));
+  CHECK(j["classes"][13]["IDS"] == 1);
+  CHECK(j["classes"][11]["IDS"] == 0);
+  // The dataset root works too: its sequences are named <split>/<sequence>.
+  r = run("--gt " + (d / "kitti-step").string() + " --gt-format kitti-step --pred " +
+          (d / "pred").string() + " --json " + json.string());
+  INFO(r.output);
+  REQUIRE(r.code == 0);
+  CHECK(load(json)["STQ"]["AQ"].get<double>() == Approx(0.75));
+  // A semantic id that is not a Cityscapes class is an error naming the file.
+  cv::Mat bad(4, 6, CV_8UC3, cv::Scalar(0, 0, 40));
+  REQUIRE(cv::imwrite((d / "kitti-step/panoptic_maps/val/0000/000001.png").string(), bad));
+  r = run("--gt " + (d / "kitti-step/panoptic_maps/val").string() + " --gt-format kitti-step" +
+          " --pred " + (d / "pred").string());
+  CHECK(r.code != 0);
+  CHECK(r.output.find("000001.png: semantic id 40 is not a class of 'kitti-step'") !=
+        std::string::npos);
+}

@@ -43,6 +43,8 @@ std::string default_classes(Format f) {
       return "kitti-mots";
     case Format::kSemanticKitti:
       return "semantickitti";
+    case Format::kKittiStep:
+      return "kitti-step";
     default:
       return "vkitti2";
   }
@@ -88,6 +90,8 @@ class Side {
         if (min_points_ > 0) drop_small_things(f, classes_, min_points_);
         return f;
       }
+      case Format::kKittiStep:
+        return read_kitti_step_png(r.path, classes_, ground_truth_);
     }
     throw mopt::Error("unreachable");
   }
@@ -318,13 +322,16 @@ std::function<int()> setup_eval(CLI::App& app) {
   cmd->add_option("--gt-format", a->gt_format,
                   "vkitti2 (<scene>/<variation>/frames/classSegmentation/Camera_N/"
                   "classgt_*.png + instanceSegmentation, colors.txt), mopt, kitti-mots-png, "
-                  "kitti-mots-txt, semantickitti (default: semantickitti if the GT folder holds "
-                  ".label files, else vkitti2)");
+                  "kitti-mots-txt, semantickitti, kitti-step (panoptic_maps/<split>/<seq>/*.png: "
+                  "R semantic, G*256+B instance; the dataset root or a split) (default: "
+                  "semantickitti if the GT folder holds .label files, else vkitti2)");
   cmd->add_option("--pred-format", a->pred_format,
                   "mopt (16-bit PNG, class*1000+track, 65535 void; the default), kitti-mots-png, "
-                  "kitti-mots-txt, semantickitti (default for semantickitti/kitti-mots-txt GT)");
+                  "kitti-mots-txt, semantickitti, kitti-step (default for semantickitti/"
+                  "kitti-mots-txt GT)");
   cmd->add_option("--classes", a->classes,
-                  "class set: vkitti2, kitti-mots, semantickitti or a JSON file "
+                  "class set: vkitti2, kitti-mots, semantickitti, cityscapes (19 classes, 8 "
+                  "things), kitti-step (the same, person and car tracked) or a JSON file "
                   "(default: from --gt-format)");
   cmd->add_option("--label-map", a->label_map,
                   "SemanticKITTI raw-label -> class JSON map (default: the MOPT ordering)");

@@ -86,7 +86,23 @@ ClassSet ClassSet::builtin(const std::string& name) {
                      C(16, "person", true, 255, 30, 30), C(17, "bicyclist", true, 255, 40, 200),
                      C(18, "motorcyclist", true, 150, 30, 90)});
   }
-  throw Error("unknown built-in class set '" + name + "' (vkitti2, kitti-mots, semantickitti)");
+  if (name == "cityscapes" || name == "kitti-step") {
+    // Cityscapes train ids and colours; KITTI-STEP tracks only person and car.
+    const bool step = name == "kitti-step";
+    return ClassSet(
+        name, {C(0, "road", false, 128, 64, 128), C(1, "sidewalk", false, 244, 35, 232),
+               C(2, "building", false, 70, 70, 70), C(3, "wall", false, 102, 102, 156),
+               C(4, "fence", false, 190, 153, 153), C(5, "pole", false, 153, 153, 153),
+               C(6, "traffic light", false, 250, 170, 30), C(7, "traffic sign", false, 220, 220, 0),
+               C(8, "vegetation", false, 107, 142, 35), C(9, "terrain", false, 152, 251, 152),
+               C(10, "sky", false, 70, 130, 180), C(11, "person", true, 220, 20, 60),
+               C(12, "rider", !step, 255, 0, 0), C(13, "car", true, 0, 0, 142),
+               C(14, "truck", !step, 0, 0, 70), C(15, "bus", !step, 0, 60, 100),
+               C(16, "train", !step, 0, 80, 100), C(17, "motorcycle", !step, 0, 0, 230),
+               C(18, "bicycle", !step, 119, 11, 32)});
+  }
+  throw Error("unknown built-in class set '" + name +
+              "' (vkitti2, kitti-mots, semantickitti, cityscapes, kitti-step)");
 }
 
 ClassSet ClassSet::load_json(const std::string& path) {
@@ -125,7 +141,9 @@ ClassSet ClassSet::load_json(const std::string& path) {
 }
 
 ClassSet ClassSet::from_spec(const std::string& spec) {
-  if (spec == "vkitti2" || spec == "kitti-mots" || spec == "semantickitti") return builtin(spec);
+  if (spec == "vkitti2" || spec == "kitti-mots" || spec == "semantickitti" ||
+      spec == "cityscapes" || spec == "kitti-step")
+    return builtin(spec);
   return load_json(spec);
 }
 

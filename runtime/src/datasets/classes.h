@@ -24,7 +24,9 @@ class ClassSet {
   ClassSet(std::string name, std::vector<ClassInfo> classes, const std::string& origin = "classes");
 
   // Built-ins: "vkitti2" (11 stuff + Truck, Car, Van), "kitti-mots" (background, car, pedestrian),
-  // "semantickitti" (MOPT ordering: 11 stuff then 8 things).
+  // "semantickitti" (MOPT ordering: 11 stuff then 8 things), "cityscapes" (the 19 train ids;
+  // person, rider, car, truck, bus, train, motorcycle, bicycle are things), "kitti-step" (the same
+  // ids; person and car are the things, as KITTI-STEP tracks only those).
   static ClassSet builtin(const std::string& name);
   // A JSON file: {"name": "...", "classes": [{"id": 0, "name": "Road", "thing": false, "color":
   // [r,g,b]}]}.

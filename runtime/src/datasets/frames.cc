@@ -88,8 +88,9 @@ Format parse_format(const std::string& name) {
   if (name == "kitti-mots-png" || name == "kitti-mots") return Format::kKittiMotsPng;
   if (name == "kitti-mots-txt") return Format::kKittiMotsTxt;
   if (name == "semantickitti") return Format::kSemanticKitti;
+  if (name == "kitti-step") return Format::kKittiStep;
   throw Error("unknown format '" + name +
-              "' (mopt, vkitti2, kitti-mots-png, kitti-mots-txt, semantickitti)");
+              "' (mopt, vkitti2, kitti-mots-png, kitti-mots-txt, semantickitti, kitti-step)");
 }
 
 std::string format_name(Format f) {
@@ -104,6 +105,8 @@ std::string format_name(Format f) {
       return "kitti-mots-txt";
     case Format::kSemanticKitti:
       return "semantickitti";
+    case Format::kKittiStep:
+      return "kitti-step";
   }
   return "?";
 }
@@ -149,6 +152,9 @@ std::vector<FrameRef> list_frames(Format format, const std::string& root, int ca
       break;
     case Format::kSemanticKitti:
       refs = list_semantickitti(root, rootp);
+      break;
+    case Format::kKittiStep:
+      refs = list_kitti_step(root, rootp);
       break;
   }
   sort_and_check(refs);

@@ -33,5 +33,7 @@ std::vector<FrameRef> list_vkitti2(const std::string& root, const fs::path& root
 std::vector<FrameRef> list_kitti_mots_png(const std::string& root, const fs::path& rootp);
 std::vector<FrameRef> list_kitti_mots_txt(const std::string& root, const fs::path& rootp);
 std::vector<FrameRef> list_semantickitti(const std::string& root, const fs::path& rootp);
+// The dataset root (with panoptic_maps/), a split or a sequence folder.
+std::vector<FrameRef> list_kitti_step(const std::string& root, const fs::path& rootp);
 
 }  // namespace mopt::datasets::detail

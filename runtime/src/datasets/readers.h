@@ -15,9 +15,9 @@
 
 namespace mopt::datasets {
 
-enum class Format { kMopt, kVkitti2, kKittiMotsPng, kKittiMotsTxt, kSemanticKitti };
-Format parse_format(
-    const std::string& name);  // mopt, vkitti2, kitti-mots-png, kitti-mots-txt, semantickitti
+enum class Format { kMopt, kVkitti2, kKittiMotsPng, kKittiMotsTxt, kSemanticKitti, kKittiStep };
+Format parse_format(const std::string& name);  // mopt, vkitti2, kitti-mots-png, kitti-mots-txt,
+                                               // semantickitti, kitti-step
 std::string format_name(Format f);
 
 // The format of `root` when none is given: semantickitti if it holds a .label file, else
@@ -93,6 +93,13 @@ constexpr int64_t kMaxLabelPoints = int64_t{1} << 27;
 // points get track 0. Without it (predictions): track = label >> 16 as written.
 PanopticFrame read_semantickitti_label(const std::string& path, const LabelMap& map,
                                        const ClassSet* gt_classes = nullptr);
+
+// KITTI-STEP panoptic map: 8-bit RGB, R = semantic id (255 void), G*256+B = instance id. The
+// instance is the track on thing pixels (0 = none); with `ground_truth` the track is
+// (class << 16) | instance, as instance ids need not be unique across classes. A semantic id that
+// is not a class of `classes` is an error naming the file.
+PanopticFrame read_kitti_step_png(const std::string& path, const ClassSet& classes,
+                                  bool ground_truth);
 
 // An all-void frame of the given size (an empty prediction).
 PanopticFrame void_frame(int rows, int cols);
