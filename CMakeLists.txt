@@ -68,7 +68,8 @@ set(MOPT_AVX512_FLAGS -mavx512f -mavx512bw -mavx512dq -mavx512vl -mavx2 -mfma -m
 set(MOPT_AVX2_FLAGS -mavx2 -mfma -mf16c)
 
 # Module libraries. Each links only what it needs, so a test of one module builds without the others.
-# One library per folder of runtime/src (docs/architecture.md draws the graph):
+# One library per folder of runtime/src (MOPT_MODULES in cmake/check_layout.cmake; docs/architecture.md
+# draws the graph):
 #   mopt_util:     atomic file writes, CRC-32, the thread pool: below every other module
 #   mopt_core:     core/{format,graph,exec,ops} and kernels/
 #   mopt_io:       image decoding with its size checks, atomic image writes
@@ -143,23 +144,24 @@ foreach(f ${MOPT_OP_FILES})
 endforeach()
 file(CONFIGURE OUTPUT ${MOPT_GEN_DIR}/ops_list.inc CONTENT "${MOPT_OPS_LIST}")
 
-mopt_module(mopt_util DIRS runtime/src/util)
-mopt_module(mopt_core DIRS runtime/src/core kernels
-  DEPS mopt_util)
+# One library per entry of MOPT_MODULES (cmake/check_layout.cmake), with its dependencies.
+mopt_module_names(MOPT_MODULE_NAMES)
+foreach(module ${MOPT_MODULE_NAMES})
+  mopt_module_deps(${module} deps)
+  list(TRANSFORM deps PREPEND mopt_)
+  set(dirs runtime/src/${module})
+  if(module STREQUAL "core")
+    list(APPEND dirs kernels)
+  endif()
+  mopt_module(mopt_${module} DIRS ${dirs} DEPS ${deps})
+endforeach()
 # The projection's square roots must vectorise; nothing reads errno after them.
 file(GLOB MOPT_PROJECTION_SRCS ${CMAKE_SOURCE_DIR}/kernels/cpu/range_projection*.cc)
 set_property(SOURCE ${MOPT_PROJECTION_SRCS} APPEND PROPERTY COMPILE_OPTIONS -fno-math-errno)
-mopt_module(mopt_io DIRS runtime/src/io DEPS mopt_util)
 # libjpeg directly: OpenCV hides its warnings about corrupt JPEG data (see io/image_file.cc).
 target_link_libraries(mopt_io PRIVATE JPEG::JPEG)
-mopt_module(mopt_datasets DIRS runtime/src/datasets DEPS mopt_io)
-mopt_module(mopt_sources DIRS runtime/src/sources DEPS mopt_datasets mopt_io)
-mopt_module(mopt_postops DIRS runtime/src/postops DEPS mopt_util)
-mopt_module(mopt_pipeline DIRS runtime/src/pipeline DEPS mopt_core mopt_io mopt_postops)
-mopt_module(mopt_run DIRS runtime/src/run DEPS mopt_pipeline mopt_sources mopt_datasets)
-mopt_module(mopt_eval DIRS runtime/src/eval DEPS mopt_datasets mopt_postops)
-# The synthetic-data generator: linked by the mopt program and the tests, not part of libmopt.
-mopt_module(mopt_synth DIRS runtime/src/synth DEPS mopt_datasets mopt_io)
+# mopt_synth, the synthetic-data generator, is linked by the mopt program and the tests, not part
+# of libmopt.
 add_library(mopt INTERFACE)
 target_link_libraries(mopt INTERFACE mopt_run mopt_eval mopt_pipeline mopt_postops mopt_sources mopt_datasets
   mopt_io mopt_core mopt_util)

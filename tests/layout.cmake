@@ -15,3 +15,5 @@ if(MOPT_CLANG_FORMAT)
     COMMAND ${MOPT_CLANG_FORMAT} --dry-run --Werror --style=file ${MOPT_FORMATTED_SOURCES}
     WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 endif()
+add_test(NAME module_graph_doc
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/layout/module_graph_doc.cmake)

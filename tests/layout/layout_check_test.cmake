@@ -48,3 +48,17 @@ run_check("${WORK}/no_reference" FALSE "op Add: no kernels/reference/add.*")
 make_tree("${WORK}/graph_include")
 file(WRITE "${WORK}/graph_include/kernels/cpu/add.cc" "#include \"graph/attributes.h\"\n")
 run_check("${WORK}/graph_include" FALSE "kernels/cpu/add.cc: includes \"graph/attributes.h\"")
+
+# Modules depend one way: a dataset format may not reach up into the run loop, nor the kernels.
+make_tree("${WORK}/upward_include")
+file(WRITE "${WORK}/upward_include/runtime/src/datasets/vkitti2.cc" "#include \"run/runner.h\"\n")
+run_check("${WORK}/upward_include" FALSE
+          "runtime/src/datasets/vkitti2.cc: includes run/, which module datasets does not depend on")
+make_tree("${WORK}/kernels_from_eval")
+file(WRITE "${WORK}/kernels_from_eval/runtime/src/eval/metrics.cc" "#include \"kernels/isa.h\"\n")
+run_check("${WORK}/kernels_from_eval" FALSE
+          "runtime/src/eval/metrics.cc: includes kernels/, which module eval does not depend on")
+make_tree("${WORK}/downward_include")
+file(WRITE "${WORK}/downward_include/runtime/src/run/runner.cc"
+     "#include \"datasets/readers.h\"\n#include \"io/writers.h\"\n#include \"util/crc32.h\"\n")
+run_check("${WORK}/downward_include" TRUE "")
