@@ -81,8 +81,8 @@ set(MOPT_AVX2_FLAGS -mavx2 -mfma -mf16c)
 #   mopt_eval:     metrics
 #   mopt_synth:    the synthetic-data generator (not part of libmopt)
 function(mopt_module name)
-  cmake_parse_arguments(M "" "" "DIRS;DEPS" ${ARGN})
-  set(srcs)
+  cmake_parse_arguments(M "" "" "DIRS;DEPS;GENERATED" ${ARGN})
+  set(srcs ${M_GENERATED})
   foreach(d ${M_DIRS})
     file(GLOB_RECURSE found CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/${d}/*.cc)
     list(APPEND srcs ${found})
@@ -131,6 +131,7 @@ endfunction()
 # Op file names and the kernels' includes follow cmake/check_layout.cmake's rules.
 include(cmake/check_layout.cmake)
 mopt_check_layout(${CMAKE_SOURCE_DIR})
+include(kernels/cpu/isa_families.cmake)
 
 # Every runtime/src/core/ops/<file>.cc (but registry.cc) defines `void register_ops_<file>(OpTable&)`;
 # ops/registry.cc calls the list generated here.
@@ -150,13 +151,16 @@ foreach(module ${MOPT_MODULE_NAMES})
   mopt_module_deps(${module} deps)
   list(TRANSFORM deps PREPEND mopt_)
   set(dirs runtime/src/${module})
+  set(generated "")
   if(module STREQUAL "core")
     list(APPEND dirs kernels)
+    mopt_isa_sources(${MOPT_GEN_DIR} generated)
   endif()
-  mopt_module(mopt_${module} DIRS ${dirs} DEPS ${deps})
+  mopt_module(mopt_${module} DIRS ${dirs} DEPS ${deps} GENERATED ${generated})
 endforeach()
 # The projection's square roots must vectorise; nothing reads errno after them.
-file(GLOB MOPT_PROJECTION_SRCS ${CMAKE_SOURCE_DIR}/kernels/cpu/range_projection*.cc)
+file(GLOB MOPT_PROJECTION_SRCS ${CMAKE_SOURCE_DIR}/kernels/cpu/range_projection*.cc
+  ${MOPT_GEN_DIR}/kernels/range_projection*.cc)
 set_property(SOURCE ${MOPT_PROJECTION_SRCS} APPEND PROPERTY COMPILE_OPTIONS -fno-math-errno)
 # libjpeg directly: OpenCV hides its warnings about corrupt JPEG data (see io/image_file.cc).
 target_link_libraries(mopt_io PRIVATE JPEG::JPEG)

@@ -36,3 +36,20 @@ struct IsaVariants {
 };
 
 }  // namespace mopt::kernels
+
+// A kernel family's variants are functions `<name>_scalar`, `<name>_avx2` and `<name>_avx512` of
+// one signature. The per-ISA translation units are generated from the list in
+// kernels/cpu/isa_families.cmake: each defines MOPT_ISA_SUFFIX and MOPT_VEC (the ISA's vector
+// traits, kernels/cpu/vec_<isa>.h) and includes the family's kernels/cpu/<family>_impl.h, which
+// defines the entry points once, as MOPT_ISA_SUFFIX(<name>)(...).
+//
+// Declares the three variants: MOPT_DECLARE_ISA_VARIANTS(void, add_chunk, (const float* a, ...));
+#define MOPT_DECLARE_ISA_VARIANTS(ret, name, params) \
+  ret name##_scalar params;                          \
+  ret name##_avx2 params;                            \
+  ret name##_avx512 params
+// Their IsaVariants table: MOPT_ISA_VARIANTS(detail::add_chunk).at(isa)(a, ...).
+#define MOPT_ISA_VARIANTS(name)                            \
+  ::mopt::kernels::IsaVariants<decltype(&name##_scalar)> { \
+    name##_scalar, name##_avx2, name##_avx512              \
+  }

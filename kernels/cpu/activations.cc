@@ -7,10 +7,7 @@
 
 namespace mopt::kernels::cpu {
 
-namespace {
-
-// Chunks of 16K floats: big enough to amortise the OpenMP overhead, small enough to balance.
-constexpr int64_t kChunk = 16384;
+namespace detail {
 
 void sigmoid_scalar(const float* x, float* y, int64_t count) {
   for (int64_t i = 0; i < count; ++i) y[i] = 1.f / (1.f + std::exp(-x[i]));
@@ -20,10 +17,15 @@ void exp_scalar(const float* x, float* y, int64_t count) {
   for (int64_t i = 0; i < count; ++i) y[i] = std::exp(x[i]);
 }
 
-using ElementwiseFn = void (*)(const float*, float*, int64_t);
-constexpr IsaVariants<ElementwiseFn> kSigmoid{sigmoid_scalar, detail::sigmoid_avx2,
-                                              detail::sigmoid_avx512};
-constexpr IsaVariants<ElementwiseFn> kExp{exp_scalar, detail::exp_avx2, detail::exp_avx512};
+}  // namespace detail
+
+namespace {
+
+// Chunks of 16K floats: big enough to amortise the OpenMP overhead, small enough to balance.
+constexpr int64_t kChunk = 16384;
+
+constexpr auto kSigmoid = MOPT_ISA_VARIANTS(detail::sigmoid);
+constexpr auto kExp = MOPT_ISA_VARIANTS(detail::exp);
 
 void sigmoid_chunk(Isa isa, const float* x, float* y, int64_t count) {
   kSigmoid.at(isa)(x, y, count);

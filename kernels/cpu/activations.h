@@ -1,6 +1,6 @@
 // Fast elementwise activations. Relu and LeakyRelu are one portable file (memory-bound; the
 // compiler vectorises them at baseline SSE2). Sigmoid has AVX2 and AVX-512 variants with a vector
-// exp (activations_avx2.cc, activations_avx512.cc); the scalar path uses std::exp. y may alias x
+// exp (activations_impl.h); the scalar path uses std::exp. y may alias x
 // (the ops run in place).
 #pragma once
 
@@ -23,10 +23,8 @@ void activate_inplace(Isa isa, float* y, int64_t count, Activation act, float sl
 void exp_f32(Isa isa, const float* x, float* y, int64_t count);
 
 namespace detail {
-void sigmoid_avx2(const float* x, float* y, int64_t count);
-void sigmoid_avx512(const float* x, float* y, int64_t count);
-void exp_avx2(const float* x, float* y, int64_t count);
-void exp_avx512(const float* x, float* y, int64_t count);
+MOPT_DECLARE_ISA_VARIANTS(void, sigmoid, (const float* x, float* y, int64_t count));
+MOPT_DECLARE_ISA_VARIANTS(void, exp, (const float* x, float* y, int64_t count));
 }  // namespace detail
 
 }  // namespace mopt::kernels::cpu

@@ -14,12 +14,9 @@ void add(Isa isa, const float* a, const float* b, float* y, int64_t count, Activ
          float slope, int num_threads);
 
 namespace detail {
-void add_chunk_scalar(const float* a, const float* b, float* y, int64_t count, Activation act,
-                      float slope);
-void add_chunk_avx2(const float* a, const float* b, float* y, int64_t count, Activation act,
-                    float slope);
-void add_chunk_avx512(const float* a, const float* b, float* y, int64_t count, Activation act,
-                      float slope);
+MOPT_DECLARE_ISA_VARIANTS(void, add_chunk,
+                          (const float* a, const float* b, float* y, int64_t count, Activation act,
+                           float slope));
 }  // namespace detail
 
 }  // namespace mopt::kernels::cpu

@@ -38,3 +38,13 @@ inline void add_impl(const float* a, const float* b, float* y, int64_t count, Ac
 
 }  // namespace
 }  // namespace mopt::kernels::cpu
+
+// The entry points, once for every ISA (kernels/isa.h, MOPT_DECLARE_ISA_VARIANTS).
+#ifdef MOPT_ISA_SUFFIX
+namespace mopt::kernels::cpu::detail {
+void MOPT_ISA_SUFFIX(add_chunk)(const float* a, const float* b, float* y, int64_t count,
+                                Activation act, float slope) {
+  add_impl(a, b, y, count, act, slope);
+}
+}  // namespace mopt::kernels::cpu::detail
+#endif

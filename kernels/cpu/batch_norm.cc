@@ -3,17 +3,12 @@
 #include <algorithm>
 
 #include "kernels/cpu/activations.h"
+#define MOPT_ISA_SUFFIX(name) name##_scalar
 #include "kernels/cpu/batch_norm_impl.h"
+#undef MOPT_ISA_SUFFIX
 #include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
-
-namespace detail {
-void batch_norm_rows_scalar(const float* x, float* y, int64_t rows, int64_t channels,
-                            const float* scale, const float* shift, Activation act, float slope) {
-  batch_norm_rows_impl(x, y, rows, channels, scale, shift, act, slope);
-}
-}  // namespace detail
 
 void batch_norm(Isa isa, const float* x, float* y, int64_t rows, int64_t channels,
                 const float* scale, const float* shift, Activation act, float slope,
@@ -22,11 +17,7 @@ void batch_norm(Isa isa, const float* x, float* y, int64_t rows, int64_t channel
   // Blocks of about 16K elements per task.
   const int64_t block = std::max<int64_t>(1, 16384 / channels);
   const int64_t blocks = (rows + block - 1) / block;
-  const auto rows_fn =
-      IsaVariants<decltype(&detail::batch_norm_rows_scalar)>{detail::batch_norm_rows_scalar,
-                                                             detail::batch_norm_rows_avx2,
-                                                             detail::batch_norm_rows_avx512}
-          .at(isa);
+  const auto rows_fn = MOPT_ISA_VARIANTS(detail::batch_norm_rows).at(isa);
   parallel_for(blocks, num_threads, [&](int64_t b) {
     int64_t r0 = b * block, nr = std::min(block, rows - r0);
     rows_fn(x + r0 * channels, y + r0 * channels, nr, channels, scale, shift, act, slope);

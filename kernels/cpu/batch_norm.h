@@ -16,12 +16,9 @@ void batch_norm(Isa isa, const float* x, float* y, int64_t rows, int64_t channel
                 int num_threads);
 
 namespace detail {
-void batch_norm_rows_scalar(const float* x, float* y, int64_t rows, int64_t channels,
-                            const float* scale, const float* shift, Activation act, float slope);
-void batch_norm_rows_avx2(const float* x, float* y, int64_t rows, int64_t channels,
-                          const float* scale, const float* shift, Activation act, float slope);
-void batch_norm_rows_avx512(const float* x, float* y, int64_t rows, int64_t channels,
-                            const float* scale, const float* shift, Activation act, float slope);
+MOPT_DECLARE_ISA_VARIANTS(void, batch_norm_rows,
+                          (const float* x, float* y, int64_t rows, int64_t channels,
+                           const float* scale, const float* shift, Activation act, float slope));
 }  // namespace detail
 
 }  // namespace mopt::kernels::cpu

@@ -46,3 +46,14 @@ inline void batch_norm_rows_impl(const float* x, float* y, int64_t rows, int64_t
 
 }  // namespace
 }  // namespace mopt::kernels::cpu
+
+// The entry points, once for every ISA (kernels/isa.h, MOPT_DECLARE_ISA_VARIANTS).
+#ifdef MOPT_ISA_SUFFIX
+namespace mopt::kernels::cpu::detail {
+void MOPT_ISA_SUFFIX(batch_norm_rows)(const float* x, float* y, int64_t rows, int64_t channels,
+                                      const float* scale, const float* shift, Activation act,
+                                      float slope) {
+  batch_norm_rows_impl(x, y, rows, channels, scale, shift, act, slope);
+}
+}  // namespace mopt::kernels::cpu::detail
+#endif

@@ -6,17 +6,12 @@
 #include <cstdint>
 
 #include "kernels/cpu/activations.h"
+#define MOPT_ISA_SUFFIX(name) name##_scalar
 #include "kernels/cpu/conv2d_winograd_impl.h"
+#undef MOPT_ISA_SUFFIX
 #include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
-
-namespace detail {
-void winograd_input_scalar(const WinogradBlock& b) { winograd_input(b); }
-void winograd_output_scalar(const WinogradBlock& b, const float* bias, float* y) {
-  winograd_output(b, bias, y);
-}
-}  // namespace detail
 
 namespace {
 
@@ -74,15 +69,8 @@ size_t Conv2dWinograd::scratch_bytes() const {
 void Conv2dWinograd::run(const reference::Conv2dParams& p, const float* x, const float* bias,
                          const float* residual, float* y, int num_threads, float* scratch) const {
   if (p.n <= 0) return;
-  const auto input =
-      IsaVariants<void (*)(const detail::WinogradBlock&)>{
-          detail::winograd_input_scalar, detail::winograd_input_avx2, detail::winograd_input_avx512}
-          .at(isa_);
-  const auto output =
-      IsaVariants<void (*)(const detail::WinogradBlock&, const float*, float*)>{
-          detail::winograd_output_scalar, detail::winograd_output_avx2,
-          detail::winograd_output_avx512}
-          .at(isa_);
+  const auto input = MOPT_ISA_VARIANTS(detail::winograd_input).at(isa_);
+  const auto output = MOPT_ISA_VARIANTS(detail::winograd_output).at(isa_);
   const int threads = std::max(1, std::min(num_threads, max_threads_));
   const int64_t tiles_h = (p.oh + 3) / 4, tiles_w = (p.ow + 3) / 4;
   const int64_t tiles = p.n * tiles_h * tiles_w;

@@ -52,14 +52,11 @@ struct WinogradBlock {
   float* m;  // [36][block][cout]
   int64_t block;
 };
-void winograd_input_scalar(const WinogradBlock& b);
-void winograd_input_avx2(const WinogradBlock& b);
-void winograd_input_avx512(const WinogradBlock& b);
+MOPT_DECLARE_ISA_VARIANTS(void, winograd_input, (const WinogradBlock& b));
 // y = A^T m A + bias for every tile of the block (outputs past oh/ow dropped); the activation and
 // residual are applied by the caller.
-void winograd_output_scalar(const WinogradBlock& b, const float* bias, float* y);
-void winograd_output_avx2(const WinogradBlock& b, const float* bias, float* y);
-void winograd_output_avx512(const WinogradBlock& b, const float* bias, float* y);
+MOPT_DECLARE_ISA_VARIANTS(void, winograd_output,
+                          (const WinogradBlock& b, const float* bias, float* y));
 }  // namespace detail
 
 }  // namespace mopt::kernels::cpu

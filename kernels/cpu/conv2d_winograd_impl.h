@@ -123,3 +123,13 @@ inline void winograd_output(const detail::WinogradBlock& blk, const float* bias,
 
 }  // namespace
 }  // namespace mopt::kernels::cpu
+
+// The entry points, once for every ISA (kernels/isa.h, MOPT_DECLARE_ISA_VARIANTS).
+#ifdef MOPT_ISA_SUFFIX
+namespace mopt::kernels::cpu::detail {
+void MOPT_ISA_SUFFIX(winograd_input)(const WinogradBlock& b) { winograd_input(b); }
+void MOPT_ISA_SUFFIX(winograd_output)(const WinogradBlock& b, const float* bias, float* y) {
+  winograd_output(b, bias, y);
+}
+}  // namespace mopt::kernels::cpu::detail
+#endif

@@ -54,8 +54,7 @@ DepthwiseConv2d::DepthwiseConv2d(const reference::Conv2dParams& p, const float* 
   if (bias) std::copy(bias, bias + C, bias_.begin());
   // The SIMD rows keep at most 16 input row pointers on the stack.
   if (p.kh > 16) isa = Isa::Scalar;
-  row_ = IsaVariants<decltype(row_)>{depthwise_row_scalar, depthwise_row_avx2, depthwise_row_avx512}
-             .at(isa);
+  row_ = MOPT_ISA_VARIANTS(depthwise_row).at(isa);
 }
 
 void DepthwiseConv2d::run(const reference::Conv2dParams& p, const float* x, const float* residual,

@@ -38,12 +38,9 @@ struct DepthwiseArgs {
 // Output pixels [ox_begin, ox_end) of row (n, oy), for each ISA.
 using DepthwiseRowFn = void (*)(const DepthwiseArgs&, int64_t n, int64_t oy, int64_t ox_begin,
                                 int64_t ox_end);
-void depthwise_row_scalar(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
-                          int64_t ox_end);
-void depthwise_row_avx2(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
-                        int64_t ox_end);
-void depthwise_row_avx512(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
-                          int64_t ox_end);
+MOPT_DECLARE_ISA_VARIANTS(void, depthwise_row,
+                          (const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
+                           int64_t ox_end));
 
 class DepthwiseConv2d {
  public:

@@ -213,3 +213,13 @@ inline void dw_row_dispatch(const mopt::kernels::cpu::DepthwiseArgs& a, int64_t 
   else
     dw_row<V, 0, 0>(a, n, oy, ox_begin, ox_end);
 }
+
+// The entry points, once for every ISA (kernels/isa.h, MOPT_DECLARE_ISA_VARIANTS).
+#ifdef MOPT_VEC
+namespace mopt::kernels::cpu {
+void MOPT_ISA_SUFFIX(depthwise_row)(const DepthwiseArgs& a, int64_t n, int64_t oy, int64_t ox_begin,
+                                    int64_t ox_end) {
+  dw_row_dispatch<MOPT_VEC>(a, n, oy, ox_begin, ox_end);
+}
+}  // namespace mopt::kernels::cpu
+#endif

@@ -2,7 +2,7 @@
 // panel.
 #include "kernels/cpu/gemm.h"
 #include "kernels/cpu/gemm_ukernel.h"
-#include "kernels/cpu/gemm_vec_avx2.h"
+#include "kernels/cpu/vec_avx2.h"
 
 namespace {
 

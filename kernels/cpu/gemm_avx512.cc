@@ -6,7 +6,7 @@
 
 #include "kernels/cpu/gemm.h"
 #include "kernels/cpu/gemm_ukernel.h"
-#include "kernels/cpu/gemm_vec_avx512.h"
+#include "kernels/cpu/vec_avx512.h"
 
 namespace {
 

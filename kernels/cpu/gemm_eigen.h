@@ -10,9 +10,8 @@ namespace mopt::kernels::cpu {
 
 void eigen_gemm(Isa isa, int64_t m, int64_t n, int64_t k, const float* a, const float* b, float* c,
                 int num_threads);
-void eigen_gemm_avx2(int64_t m, int64_t n, int64_t k, const float* a, const float* b, float* c,
-                     int num_threads);
-void eigen_gemm_avx512(int64_t m, int64_t n, int64_t k, const float* a, const float* b, float* c,
-                       int num_threads);
+MOPT_DECLARE_ISA_VARIANTS(void, eigen_gemm,
+                          (int64_t m, int64_t n, int64_t k, const float* a, const float* b,
+                           float* c, int num_threads));
 
 }  // namespace mopt::kernels::cpu

@@ -1,20 +1,16 @@
 #include "kernels/cpu/multi_level_roi_align.h"
 
+#define MOPT_ISA_SUFFIX(name) name##_scalar
 #include "kernels/cpu/multi_level_roi_align_impl.h"
+#undef MOPT_ISA_SUFFIX
 #include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
 
-void roi_align_row_scalar(const reference::RoIFeatureLevel& f, int channels,
-                          const reference::RoIGeometry& g, int ph, int out_w, float* out) {
-  roi_align_row_impl(f, channels, g, ph, out_w, out);
-}
-
 void multi_level_roi_align(Isa isa, const MultiLevelRoIAlignAttrs& attrs,
                            const reference::RoIFeatureLevel* levels, int num_levels, int channels,
                            const float* boxes, int64_t num_boxes, float* output, int num_threads) {
-  const RoIRowFn row =
-      IsaVariants<RoIRowFn>{roi_align_row_scalar, roi_align_row_avx2, roi_align_row_avx512}.at(isa);
+  const RoIRowFn row = MOPT_ISA_VARIANTS(roi_align_row).at(isa);
   const int OH = attrs.output_h, OW = attrs.output_w;
   const int64_t rows = num_boxes * OH;
   const int64_t row_size = static_cast<int64_t>(OW) * channels;

@@ -20,11 +20,8 @@ void multi_level_roi_align(Isa isa, const MultiLevelRoIAlignAttrs& attrs,
 // (multi_level_roi_align_impl.h).
 using RoIRowFn = void (*)(const reference::RoIFeatureLevel& f, int channels,
                           const reference::RoIGeometry& g, int ph, int out_w, float* out);
-void roi_align_row_scalar(const reference::RoIFeatureLevel& f, int channels,
-                          const reference::RoIGeometry& g, int ph, int out_w, float* out);
-void roi_align_row_avx2(const reference::RoIFeatureLevel& f, int channels,
-                        const reference::RoIGeometry& g, int ph, int out_w, float* out);
-void roi_align_row_avx512(const reference::RoIFeatureLevel& f, int channels,
-                          const reference::RoIGeometry& g, int ph, int out_w, float* out);
+MOPT_DECLARE_ISA_VARIANTS(void, roi_align_row,
+                          (const reference::RoIFeatureLevel& f, int channels,
+                           const reference::RoIGeometry& g, int ph, int out_w, float* out));
 
 }  // namespace mopt::kernels::cpu

@@ -43,3 +43,14 @@ inline void roi_align_row_impl(const mopt::kernels::reference::RoIFeatureLevel& 
 }
 
 }  // namespace
+
+// The entry points, once for every ISA (kernels/isa.h, MOPT_DECLARE_ISA_VARIANTS).
+#ifdef MOPT_ISA_SUFFIX
+namespace mopt::kernels::cpu {
+void MOPT_ISA_SUFFIX(roi_align_row)(const reference::RoIFeatureLevel& f, int channels,
+                                    const reference::RoIGeometry& g, int ph, int out_w,
+                                    float* out) {
+  roi_align_row_impl(f, channels, g, ph, out_w, out);
+}
+}  // namespace mopt::kernels::cpu
+#endif

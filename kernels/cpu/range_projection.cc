@@ -2,27 +2,18 @@
 
 #include <algorithm>
 
+#define MOPT_ISA_SUFFIX(name) name##_scalar
 #include "kernels/cpu/range_projection_impl.h"
+#undef MOPT_ISA_SUFFIX
 #include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
-
-namespace detail {
-void project_points_scalar(const float* points, int64_t begin, int64_t end, int64_t stride,
-                           const RangeProjectionParams& p, int32_t* pixel_of_point,
-                           float* point_range) {
-  project_points_impl(points, begin, end, stride, p, pixel_of_point, point_range);
-}
-}  // namespace detail
 
 void range_projection(Isa isa, const float* points, int64_t n, int64_t stride,
                       const RangeProjectionParams& p, const RangeProjectionOutput& out,
                       int num_threads) {
   const int64_t pixels = static_cast<int64_t>(p.height) * p.width;
-  const detail::ProjectPointsFn project =
-      IsaVariants<detail::ProjectPointsFn>{
-          detail::project_points_scalar, detail::project_points_avx2, detail::project_points_avx512}
-          .at(isa);
+  const detail::ProjectPointsFn project = MOPT_ISA_VARIANTS(detail::project_points).at(isa);
   constexpr int64_t kChunk = 4096;
   parallel_chunks(n, num_threads, kChunk, [&](int64_t begin, int64_t end, int) {
     project(points, begin, end, stride, p, out.pixel_of_point, out.point_range);

@@ -18,15 +18,10 @@ namespace detail {
 // pixel_of_point and point_range of points [begin, end), one per ISA.
 using ProjectPointsFn = void (*)(const float*, int64_t, int64_t, int64_t,
                                  const RangeProjectionParams&, int32_t*, float*);
-void project_points_scalar(const float* points, int64_t begin, int64_t end, int64_t stride,
+MOPT_DECLARE_ISA_VARIANTS(void, project_points,
+                          (const float* points, int64_t begin, int64_t end, int64_t stride,
                            const RangeProjectionParams& p, int32_t* pixel_of_point,
-                           float* point_range);
-void project_points_avx2(const float* points, int64_t begin, int64_t end, int64_t stride,
-                         const RangeProjectionParams& p, int32_t* pixel_of_point,
-                         float* point_range);
-void project_points_avx512(const float* points, int64_t begin, int64_t end, int64_t stride,
-                           const RangeProjectionParams& p, int32_t* pixel_of_point,
-                           float* point_range);
+                           float* point_range));
 }  // namespace detail
 
 }  // namespace mopt::kernels::cpu

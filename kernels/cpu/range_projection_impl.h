@@ -76,3 +76,14 @@ inline void project_points_impl(const float* points, int64_t begin, int64_t end,
 
 }  // namespace
 }  // namespace mopt::kernels::cpu
+
+// The entry points, once for every ISA (kernels/isa.h, MOPT_DECLARE_ISA_VARIANTS).
+#ifdef MOPT_ISA_SUFFIX
+namespace mopt::kernels::cpu::detail {
+void MOPT_ISA_SUFFIX(project_points)(const float* points, int64_t begin, int64_t end,
+                                     int64_t stride, const RangeProjectionParams& p,
+                                     int32_t* pixel_of_point, float* point_range) {
+  project_points_impl(points, begin, end, stride, p, pixel_of_point, point_range);
+}
+}  // namespace mopt::kernels::cpu::detail
+#endif

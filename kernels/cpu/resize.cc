@@ -2,7 +2,9 @@
 
 #include <cstring>
 
+#define MOPT_ISA_SUFFIX(name) name##_scalar
 #include "kernels/cpu/resize_impl.h"
+#undef MOPT_ISA_SUFFIX
 #include "mopt/thread_pool.h"
 
 namespace mopt::kernels::cpu {
@@ -44,19 +46,9 @@ BilinearTables make_bilinear_tables(const ResizeParams& p) {
   return t;
 }
 
-namespace detail {
-void bilinear_row_scalar(const ResizeParams& p, const BilinearTables& t, const float* x, float* y,
-                         int64_t n, int64_t oy) {
-  bilinear_row_impl(p, t, x, y, n, oy);
-}
-}  // namespace detail
-
 void resize_bilinear(Isa isa, const ResizeParams& p, const BilinearTables& t, const float* x,
                      float* y, int num_threads) {
-  const detail::BilinearRowFn fn =
-      IsaVariants<detail::BilinearRowFn>{detail::bilinear_row_scalar, detail::bilinear_row_avx2,
-                                         detail::bilinear_row_avx512}
-          .at(isa);
+  const detail::BilinearRowFn fn = MOPT_ISA_VARIANTS(detail::bilinear_row).at(isa);
   const int64_t rows = p.n * p.out_h;
   parallel_for(rows, num_threads, [&](int64_t r) { fn(p, t, x, y, r / p.out_h, r % p.out_h); });
 }

@@ -34,12 +34,9 @@ void resize_bilinear(Isa isa, const ResizeParams& p, const BilinearTables& t, co
 namespace detail {
 using BilinearRowFn = void (*)(const ResizeParams& p, const BilinearTables& t, const float* x,
                                float* y, int64_t n, int64_t oy);
-void bilinear_row_scalar(const ResizeParams& p, const BilinearTables& t, const float* x, float* y,
-                         int64_t n, int64_t oy);
-void bilinear_row_avx2(const ResizeParams& p, const BilinearTables& t, const float* x, float* y,
-                       int64_t n, int64_t oy);
-void bilinear_row_avx512(const ResizeParams& p, const BilinearTables& t, const float* x, float* y,
-                         int64_t n, int64_t oy);
+MOPT_DECLARE_ISA_VARIANTS(void, bilinear_row,
+                          (const ResizeParams& p, const BilinearTables& t, const float* x, float* y,
+                           int64_t n, int64_t oy));
 }  // namespace detail
 
 }  // namespace mopt::kernels::cpu

@@ -28,3 +28,13 @@ inline void bilinear_row_impl(const ResizeParams& p, const BilinearTables& t, co
 
 }  // namespace
 }  // namespace mopt::kernels::cpu
+
+// The entry points, once for every ISA (kernels/isa.h, MOPT_DECLARE_ISA_VARIANTS).
+#ifdef MOPT_ISA_SUFFIX
+namespace mopt::kernels::cpu::detail {
+void MOPT_ISA_SUFFIX(bilinear_row)(const ResizeParams& p, const BilinearTables& t, const float* x,
+                                   float* y, int64_t n, int64_t oy) {
+  bilinear_row_impl(p, t, x, y, n, oy);
+}
+}  // namespace mopt::kernels::cpu::detail
+#endif

@@ -1,5 +1,5 @@
-// The avx2 vector traits used by the GEMM and depthwise templates. Include only from *_avx2.cc
-// files.
+// The AVX2 vector traits (8 floats) that the kernel templates are written over (GEMM, depthwise,
+// exp). Include only from *_avx2.cc files (the generated per-ISA units among them).
 #pragma once
 
 #include <immintrin.h>
@@ -26,6 +26,16 @@ struct V8 {
   static T add(T a, T b) { return _mm256_add_ps(a, b); }
   static T max(T a, T b) { return _mm256_max_ps(a, b); }
   static T min(T a, T b) { return _mm256_min_ps(a, b); }
+  static T sub(T a, T b) { return _mm256_sub_ps(a, b); }
+  static T mul(T a, T b) { return _mm256_mul_ps(a, b); }
+  static T div(T a, T b) { return _mm256_div_ps(a, b); }
+  static T fnma(T a, T b, T c) { return _mm256_fnmadd_ps(a, b, c); }  // c - a * b
+  static T floor(T a) { return _mm256_floor_ps(a); }
+  // 2^n for integral n in [-126, 127], through the exponent bits.
+  static T pow2i(T n) {
+    return _mm256_castsi256_ps(
+        _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvttps_epi32(n), _mm256_set1_epi32(127)), 23));
+  }
 };
 
 }  // namespace

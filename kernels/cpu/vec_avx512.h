@@ -1,5 +1,5 @@
-// The avx512 vector traits used by the GEMM and depthwise templates. Include only from *_avx512.cc
-// files.
+// The AVX-512 vector traits (16 floats) that the kernel templates are written over (GEMM,
+// depthwise, exp). Include only from *_avx512.cc files (the generated per-ISA units among them).
 #pragma once
 
 #include <immintrin.h>
@@ -31,6 +31,16 @@ struct V16 {
   static T add(T a, T b) { return _mm512_add_ps(a, b); }
   static T max(T a, T b) { return _mm512_max_ps(a, b); }
   static T min(T a, T b) { return _mm512_min_ps(a, b); }
+  static T sub(T a, T b) { return _mm512_sub_ps(a, b); }
+  static T mul(T a, T b) { return _mm512_mul_ps(a, b); }
+  static T div(T a, T b) { return _mm512_div_ps(a, b); }
+  static T fnma(T a, T b, T c) { return _mm512_fnmadd_ps(a, b, c); }  // c - a * b
+  static T floor(T a) { return _mm512_roundscale_ps(a, _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC); }
+  // 2^n for integral n in [-126, 127], through the exponent bits.
+  static T pow2i(T n) {
+    return _mm512_castsi512_ps(
+        _mm512_slli_epi32(_mm512_add_epi32(_mm512_cvttps_epi32(n), _mm512_set1_epi32(127)), 23));
+  }
 };
 
 }  // namespace
