@@ -54,15 +54,56 @@ class InPlaceABN(nn.Module):
         self.register_buffer("running_mean", torch.zeros(num_features))
         self.register_buffer("running_var", torch.ones(num_features))
 
+    # Set by enable_bn_sync (train.py under torchrun): the batch statistics of training mode are taken over
+    # the frames of every rank (an all_reduce), not only this rank's. None: this process's batch only.
+    sync_group = None
+
     def forward(self, x):
-        x = F.batch_norm(x, self.running_mean, self.running_var, self.weight.abs() + self.eps, self.bias,
-                         self.training, self.momentum, self.eps)
+        if self.training and self.sync_group is not None:
+            x = self._synced_batch_norm(x)
+        else:
+            x = F.batch_norm(x, self.running_mean, self.running_var, self.weight.abs() + self.eps, self.bias,
+                             self.training, self.momentum, self.eps)
         if self.activation == "leaky_relu":
             x = F.leaky_relu(x, self.activation_param)
         return x
 
+    def _synced_batch_norm(self, x):
+        """Training-mode batch norm with the mean and (biased) variance of all ranks' inputs: torch 1.13's
+        SyncBatchNorm takes CUDA tensors only (and is a plain BatchNorm, not iABN), so this does the same with
+        two autograd-aware all_reduces (sum, then the sum of squared deviations: no E[x^2] - E[x]^2
+        cancellation). The gradient flows back through both sums to every rank."""
+        from torch.distributed.nn.functional import all_reduce
+        dims = [0] + list(range(2, x.dim()))
+        # float32 statistics under autocast (bf16/fp16 sums of many pixels lose digits).
+        xf = x.float()
+        count = torch.tensor([float(xf.numel() // xf.shape[1])], dtype=torch.float32, device=x.device)
+        sums = all_reduce(torch.cat([xf.sum(dims), count]), group=self.sync_group)
+        n = sums[-1]
+        mean = sums[:-1] / n
+        shape = [1, -1] + [1] * (x.dim() - 2)
+        dev = xf - mean.view(shape)
+        var = all_reduce(dev.pow(2).sum(dims), group=self.sync_group) / n
+        with torch.no_grad():  # running statistics as F.batch_norm keeps them (unbiased variance)
+            m = self.momentum
+            self.running_mean.mul_(1 - m).add_(mean.detach() * m)
+            self.running_var.mul_(1 - m).add_(var.detach() * (n / (n - 1).clamp(min=1)) * m)
+        scale = (self.weight.abs() + self.eps) / torch.sqrt(var + self.eps)
+        return (dev * scale.view(shape) + self.bias.view(shape)).to(x.dtype)
+
     def extra_repr(self):
         return f"{self.num_features}, eps={self.eps}, activation={self.activation}"
+
+
+def enable_bn_sync(module: nn.Module, group) -> int:
+    """Synchronised batch statistics (over `group`, None for none) for every InPlaceABN under `module`.
+    Returns how many."""
+    n = 0
+    for m in module.modules():
+        if isinstance(m, InPlaceABN):
+            m.sync_group = group
+            n += 1
+    return n
 
 
 def tf_same_pads(in_h, in_w, k, s, d=1):
