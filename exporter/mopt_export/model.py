@@ -76,8 +76,8 @@ class InPlaceABN(nn.Module):
         from torch.distributed.nn.functional import all_reduce
         dims = [0] + list(range(2, x.dim()))
         # float32 statistics under autocast (bf16/fp16 sums of many pixels lose digits).
-        xf = x.float()
-        count = torch.tensor([float(xf.numel() // xf.shape[1])], dtype=torch.float32, device=x.device)
+        xf = x.float() if x.dtype in (torch.float16, torch.bfloat16) else x
+        count = torch.tensor([float(xf.numel() // xf.shape[1])], dtype=xf.dtype, device=x.device)
         sums = all_reduce(torch.cat([xf.sum(dims), count]), group=self.sync_group)
         n = sums[-1]
         mean = sums[:-1] / n

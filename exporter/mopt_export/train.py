@@ -1,32 +1,42 @@
-"""Train PanopticTrackNet on Virtual KITTI 2-layout sequences (e.g. `mopt synth` output), or on SemanticKITTI-
-layout LiDAR sequences (`--classes semantickitti`: 5-channel range images, lidar_data.py), on the CPU.
+"""Train PanopticTrackNet: on the CPU of a small box, on a GPU, or on many GPUs and machines with PyTorch's own
+DistributedDataParallel under torchrun; on Virtual KITTI 2, SemanticKITTI (range images) or KITTI-STEP, read
+from disk as it ships (datasets.py).
 
     cd exporter
     /usr/bin/python3 -m mopt_export.train --data /tmp/synth/train --arch tiny --size 624x188 \
         --steps 900 --seed 0 --out /tmp/ptn_train
-    /usr/bin/python3 -m mopt_export.train --data /tmp/lidar/train --classes semantickitti --size 2048x64 \
-        --crop-w 512 --arch tiny --steps 900 --seed 0 --out /tmp/ptn_lidar
+    /usr/bin/python3 -m torch.distributed.run --nproc_per_node 2 -m mopt_export.train --data /tmp/synth/train \
+        --arch tiny --size 624x188 --batch 2 --threads 1 --steps 900 --out /tmp/ptn_ddp      # 2 CPU ranks (gloo)
+    torchrun --nproc_per_node 8 -m mopt_export.train --data VKITTI2 --arch b5 --size 1248x384 --device cuda \
+        --amp bf16 --recipe paper --batch 8 --backbone-weights efficientnet_b5.pth --out /ckpt/vkitti2
 
 Losses (MOPT paper, section III; L = L_semantic + L_instance + L_track):
 * semantic: weighted per-pixel log loss, as loss max-pooling over the worst 25 % of the pixels of each image;
 * instance: torchvision's RPN losses (objectness, proposal boxes) and RoIHeads losses (class, box, mask);
 * tracking: batch-hard triplet loss, margin 0.2, over mini-sequences of t_w = 3 frames; the mask pooling uses
   the ground-truth masks (resampled to 28x28 on the GT boxes), as the paper does in training.
+A step takes --batch mini-sequences (the global batch, split over the ranks); each loss is their mean.
 
-Optimiser: AdamW (lr 2e-3, weight decay 1e-4), linear warm-up then cosine decay; gradient norm clipped at 5.
-Why: the paper's SGD schedule (lr 0.007, 90 epochs of 124K+ iterations) is for a pretrained B5 on a GPU; here a
-randomly initialised tiny model has under an hour of CPU time. Adam's per-parameter step sizes converge much
-faster from scratch on a short schedule, the warm-up keeps the first, large RPN/box losses from blowing up the
-randomly initialised heads, and the cosine decay ends at a small lr so the last weights are the settled ones.
+Recipes (--recipe): `cpu` (default): AdamW (lr 2e-3, weight decay 1e-4), linear warm-up then cosine decay,
+for a randomly initialised tiny model on a CPU (Adam's per-parameter steps converge much faster from scratch on a
+short schedule; the warm-up keeps the first large RPN/box losses from wrecking the random heads; the cosine ends
+at a small lr). `paper`: SGD, momentum 0.9, lr 0.007, weight decay 1e-4, x0.1 at 100K and 124K iterations
+(Virtual KITTI 2) or 31K and 38K (SemanticKITTI), 90 epochs, for an ImageNet-initialised B5 on GPUs. Gradient
+norm clipped at 5 in both.
 
-iABN runs in training mode with batch statistics (the 3 frames of a mini-sequence); at the end the running
-statistics are re-estimated as exact averages over calibration batches (train-mode passes without gradients), so
-the exported inference graph sees the statistics of the final weights. Checkpoints (model, optimiser, step,
-random states) go to OUT/checkpoint.pt every --ckpt-every steps; --resume continues from it bit-for-bit in the
-batch order. OUT/weights.pt is the calibrated state dict for `python3 -m mopt_export --weights`.
+iABN runs in training mode with batch statistics: the frames of the whole global batch (synchronised over the
+ranks for the backbone, FPN and semantic head; the mask head's over the RoIs of one mini-sequence). At the end
+the running statistics are re-estimated as exact averages over calibration batches with the final weights, so
+the exported inference graph sees the statistics of the final weights. Checkpoints (model, optimiser, AMP
+scaler, step, random states; the data order is a function of the step) go to OUT/checkpoint.pt every
+--ckpt-every steps; --resume continues from it exactly. OUT/weights.pt is the calibrated state dict for
+`python3 -m mopt_export --weights`. Only rank 0 writes files.
 """
 import argparse
+import contextlib
+import copy
 import ctypes
+import datetime
 import json
 import math
 import os
@@ -34,23 +44,32 @@ import random
 import sys
 import time
 from collections import OrderedDict
+from types import SimpleNamespace
 
 # torch's own OpenMP threads do the parallel work; OpenBLAS threads started from inside them oversubscribe the
 # cores (a training step took 0.68 s instead of 0.51 s on 2 cores). Read when the BLAS loads, so before torch.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import numpy as np  # noqa: E402
 import torch  # noqa: E402
-import torch.nn as nn
-from torchvision.models.detection.image_list import ImageList
-from torchvision.models.detection.roi_heads import RoIHeads, project_masks_on_boxes
+import torch.distributed as dist  # noqa: E402
+import torch.nn as nn  # noqa: E402
+from torchvision.models.detection.image_list import ImageList  # noqa: E402
+from torchvision.models.detection.roi_heads import RoIHeads, project_masks_on_boxes  # noqa: E402
 
-from .config import ExportError, ModelConfig, parse_floats, parse_size, refuse_old_input
-from .data import MiniSequenceSampler, load_scenes, make_batch
-from .lidar_data import LidarScene, LidarSampler, load_lidar_scenes, make_lidar_batch
-from .losses import balanced_class_weights, batch_hard_triplet_loss, semantic_loss
-from .model import BOX_WEIGHTS, STRIDES, InPlaceABN, build_model
+from .config import ExportError, ModelConfig, parse_floats, parse_size, refuse_old_input  # noqa: E402
+from .datasets import LAYOUTS, StepSampler, collate, open_dataset  # noqa: E402
+from .losses import balanced_class_weights, batch_hard_triplet_loss, semantic_loss  # noqa: E402
+from .model import BOX_WEIGHTS, STRIDES, InPlaceABN, build_model, enable_bn_sync  # noqa: E402
 
 MARGIN = 0.2
-T_W = 3
+# The paper's multi-step decay (iterations) per class set; others: at 80 % and 96 % of the steps (ours).
+PAPER_LR_STEPS = {"vkitti2": (100_000, 124_000), "semantickitti": (31_000, 38_000)}
+PAPER_EPOCHS = 90
+
+
+def _upcast(x):
+    """float32 for losses computed from autocast's bf16/fp16 outputs; float32/float64 stay as they are."""
+    return x.float() if x.dtype in (torch.float16, torch.bfloat16) else x
 
 
 class _PerImageRoI(nn.Module):
@@ -72,45 +91,64 @@ class _Identity(nn.Module):
         return x
 
 
-class TrainingGraph:
-    """The model plus torchvision's RPN and RoIHeads set up for training with the model's own heads.
-    The wrappers are held outside the model so its state dict (and the export) stays unchanged."""
+class TrainingGraph(nn.Module):
+    """The model plus torchvision's RPN and RoIHeads set up for training with the model's own heads; forward
+    gives the losses of a batch of mini-sequences. The torchvision wrappers are held outside the module tree so
+    the state dict (and the export) stays the model's. DistributedDataParallel wraps this module."""
 
     def __init__(self, model, box_batch=256, track_jitter=0, class_weights=None):
+        super().__init__()
         self.model = model
         self.track_jitter = track_jitter
         self.class_weights = class_weights
         cfg = model.cfg
-        self.rpn = model._tv.rpn  # its head is model.rpn_head
-        self.roi_heads = RoIHeads(_PerImageRoI(model.bbox_roi), _Identity(), model.bbox_head,
-                                  0.5, 0.5, box_batch, 0.25, BOX_WEIGHTS, cfg.box_score_thresh, cfg.box_nms,
-                                  cfg.max_det, _PerImageRoI(model.mask_roi), _Identity(), model.mask_head)
+        self._heads = SimpleNamespace(
+            rpn=model._tv.rpn,  # its head is model.rpn_head
+            roi=RoIHeads(_PerImageRoI(model.bbox_roi), _Identity(), model.bbox_head,
+                         0.5, 0.5, box_batch, 0.25, BOX_WEIGHTS, cfg.box_score_thresh, cfg.box_nms,
+                         cfg.max_det, _PerImageRoI(model.mask_roi), _Identity(), model.mask_head))
 
     def train(self, mode=True):
-        self.model.train(mode)
-        self.rpn.train(mode)
-        self.roi_heads.train(mode)
+        super().train(mode)
+        self._heads.rpn.train(mode)
+        self._heads.roi.train(mode)
+        return self
 
-    def losses(self, images, semantic, targets):
-        """images [T, C, H_pad, W_pad]; semantic [T, H, W]; targets: per frame dict(boxes, labels, masks,
-        track_ids). Returns a dict of scalar losses. The unpadded size is the targets' (H, W): the model's input
-        size, or a crop of it (the network is fully convolutional)."""
-        model = self.model
-        size = tuple(int(v) for v in semantic.shape[-2:])
-        out = model.dense(images, size)
-        feats = OrderedDict((f"p{s}", out[f"fpn.p{s}"]) for s in STRIDES)
-        losses = {"sem": semantic_loss(out["semantic_logits"], semantic, class_weights=self.class_weights)}
+    def forward(self, batch, channels_last=False):
+        """batch: list of mini-sequences (datasets.py samples: images [T, C, H_pad, W_pad], semantic [T, H, W],
+        targets per frame, seed). Backbone, FPN and semantic head run on all frames at once (their iABN
+        statistics over the whole batch, and over every rank's batch when synchronised); the instance and
+        tracking losses per mini-sequence, under torch's RNG seeded by the sample (the RPN/RoI samplers and the
+        box jitter draw the same numbers on any rank); every loss is the mean over the mini-sequences, so B
+        mini-sequences on one process and B / N on each of N ranks give the same gradient."""
+        images = torch.cat([s["images"] for s in batch])
+        if channels_last:
+            images = images.contiguous(memory_format=torch.channels_last)
+        sem = torch.cat([s["semantic"] for s in batch])
+        size = tuple(int(v) for v in sem.shape[-2:])
+        out = self.model.dense(images, size)
+        logits = _upcast(out["semantic_logits"])
+        names = ("rpn_obj", "rpn_box", "cls", "box", "mask", "track")
+        per = {k: [] for k in ("sem",) + names}
+        t0 = 0
+        for s in batch:
+            t = s["images"].shape[0]
+            per["sem"].append(semantic_loss(logits[t0:t0 + t], sem[t0:t0 + t], class_weights=self.class_weights))
+            feats = OrderedDict((f"p{st}", out[f"fpn.p{st}"][t0:t0 + t]) for st in STRIDES)
+            torch.manual_seed(s["seed"])
+            for k, v in self.instance_losses(images[t0:t0 + t], size, feats, s["targets"]).items():
+                per[k].append(_upcast(v))
+            t0 += t
+        return {k: torch.stack(v).mean() for k, v in per.items()}
+
+    def instance_losses(self, images, size, feats, targets):
         tv_targets = [dict(boxes=t["boxes"], labels=t["labels"], masks=t["masks"]) for t in targets]
         image_list = ImageList(images, [size] * images.shape[0])
-        proposals, rpn_losses = self.rpn(image_list, feats, tv_targets)
-        _, roi_losses = self.roi_heads(feats, proposals, image_list.image_sizes, tv_targets)
-        losses["rpn_obj"] = rpn_losses["loss_objectness"]
-        losses["rpn_box"] = rpn_losses["loss_rpn_box_reg"]
-        losses["cls"] = roi_losses["loss_classifier"]
-        losses["box"] = roi_losses["loss_box_reg"]
-        losses["mask"] = roi_losses["loss_mask"]
-        losses["track"] = self.track_loss(list(feats.values()), targets)
-        return losses
+        proposals, rpn_losses = self._heads.rpn(image_list, feats, tv_targets)
+        _, roi_losses = self._heads.roi(feats, proposals, image_list.image_sizes, tv_targets)
+        return dict(rpn_obj=rpn_losses["loss_objectness"], rpn_box=rpn_losses["loss_rpn_box_reg"],
+                    cls=roi_losses["loss_classifier"], box=roi_losses["loss_box_reg"],
+                    mask=roi_losses["loss_mask"], track=self.track_loss(list(feats.values()), targets))
 
     def track_loss(self, feats, targets):
         """Embeddings of the GT instances of the t_w frames, mask-pooled under their GT masks, then the
@@ -121,7 +159,7 @@ class TrainingGraph:
             n = t["boxes"].shape[0]
             if n == 0:
                 continue
-            boxes, owner = t["boxes"], torch.arange(n)
+            boxes, owner = t["boxes"], torch.arange(n, device=t["boxes"].device)
             if self.track_jitter:
                 # Jittered copies of the GT boxes: at inference the embedding is pooled on detected boxes.
                 jb = jitter_boxes(boxes.repeat(self.track_jitter, 1), tuple(t["masks"].shape[-2:]))
@@ -130,11 +168,12 @@ class TrainingGraph:
             m28 = project_masks_on_boxes(t["masks"], boxes, owner, 28)
             # logit(m) so that TrackHead's sigmoid gives back the resampled GT mask.
             logits = torch.logit(m28.clamp(1e-4, 1 - 1e-4)).unsqueeze(1)
-            embs.append(head(logits, roi_feats, t["labels"][owner] - 1))
+            embs.append(_upcast(head(logits.to(roi_feats.dtype), roi_feats, t["labels"][owner] - 1)))
             ids.append(t["track_ids"][owner])
             classes.append(t["labels"][owner])
         if not embs:
-            return feats[0].sum() * 0.0
+            # Zero, but touching the head's parameters so that DDP sees them used.
+            return feats[0].sum() * 0.0 + sum(p.sum() for p in head.parameters()) * 0.0
         return batch_hard_triplet_loss(torch.cat(embs), torch.cat(ids), torch.cat(classes), MARGIN)
 
 
@@ -165,10 +204,18 @@ def reset_head_init(model, seed):
 
 
 def lr_at(step, total, base, warmup):
+    """The cpu recipe: linear warm-up, then cosine decay to 5 % of the lr."""
     if step < warmup:
         return base * (step + 1) / warmup
     t = (step - warmup) / max(1, total - warmup)
     return base * (0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * t)))
+
+
+def multistep_lr_at(step, base, warmup, milestones, gamma=0.1):
+    """The paper recipe: linear warm-up from base / 3 (EfficientPS's), then x gamma at every milestone passed."""
+    if step < warmup:
+        return base * (1.0 / 3 + (2.0 / 3) * step / warmup)
+    return base * gamma ** sum(1 for m in milestones if step >= m)
 
 
 class Progress:
@@ -206,67 +253,116 @@ def save_atomic(obj, path):
     os.replace(tmp, path)
 
 
-def batch_for(scene, start, cfg, aug=False, photo=None, crop_w=0):
-    """A training mini-sequence of t_w frames: camera scenes (aug = horizontal flip, photo) or LiDAR scenes
-    (aug = the crop's column offset, crop_w its width, 0 = the full width)."""
-    if isinstance(scene, LidarScene):
-        return make_lidar_batch(scene, start, T_W, int(aug), crop_w or None)
-    return make_batch(scene, start, T_W, cfg, bool(aug), photo)
+def to_device(batch, device, dtype=torch.float32):
+    """The batch's tensors on `device`, images and boxes in `dtype` (the model's)."""
+    if device.type == "cpu" and dtype == torch.float32:
+        return batch
+    out = []
+    for s in batch:
+        s = dict(s)
+        s["images"] = s["images"].to(device, dtype, non_blocking=True)
+        s["semantic"] = s["semantic"].to(device, non_blocking=True)
+        s["targets"] = [{k: v.to(device, dtype if k == "boxes" else v.dtype, non_blocking=True)
+                         for k, v in t.items()} for t in s["targets"]]
+        out.append(s)
+    return out
 
 
 @torch.no_grad()
-def calibrate_bn(graph, scenes, cfg, batches):
-    """Exact averages of the batch statistics over `batches` deterministic mini-sequences (first, middle and
-    last t_w frames of every scene, no flip, LiDAR at the full width), with the final weights."""
+def calibrate_bn(graph, dataset, batches, device=torch.device("cpu"), autocast=contextlib.nullcontext):
+    """Exact averages of the batch statistics over `batches` deterministic, unaugmented mini-sequences (first,
+    middle and last t_w frames of every sequence; LiDAR at the full width), with the final weights. Local to
+    this process (no synchronisation)."""
     bns = [m for m in graph.model.modules() if isinstance(m, InPlaceABN)]
-    old = [m.momentum for m in bns]
+    old = [(m.momentum, m.sync_group) for m in bns]
     for m in bns:
         m.running_mean.zero_()
         m.running_var.fill_(1.0)
-    starts = []
-    for s in scenes:
-        for st in (0, (len(s) - T_W) // 2, len(s) - T_W):
-            starts.append((s, st))
-    starts = starts[:batches]
+        m.sync_group = None
+    windows = dataset.calibration_windows(batches)
     graph.train(True)
-    for k, (s, st) in enumerate(starts):
+    for k, (s, st) in enumerate(windows):
         for m in bns:
             m.momentum = 1.0 / (k + 1)  # cumulative average
-        images, sem, targets = batch_for(s, st, cfg)
-        graph.losses(images, sem, targets)
-    for m, mo in zip(bns, old):
-        m.momentum = mo
+        sample = dataset.make_sample(s, st, None)
+        sample["seed"] = k
+        with autocast():
+            graph(to_device([sample], device, next(graph.model.parameters()).dtype))
+    for m, (mo, grp) in zip(bns, old):
+        m.momentum, m.sync_group = mo, grp
     graph.train(False)
-    return len(starts)
+    return len(windows)
+
+
+def _recipe_defaults(a, cfg, lidar):
+    """Fills the options the recipe decides (those left unset on the command line)."""
+    if a.recipe == "paper":
+        d = dict(lr=0.007, warmup=500, weight_decay=1e-4, momentum=0.9)
+    else:
+        d = dict(lr=2e-3, warmup=30, weight_decay=1e-4, momentum=None)
+    for k, v in d.items():
+        if getattr(a, k) is None:
+            setattr(a, k, v)
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="python3 -m mopt_export.train", description=__doc__.split("\n")[0])
     p.add_argument("--data", required=True,
-                   help="training data: folder of <scene>/<variation> (VKITTI2 layout); with --classes "
-                        "semantickitti a SemanticKITTI root (sequences/NN/velodyne, labels) or one sequence")
+                   help="training data: Virtual KITTI 2 (<scene>/<variation>, as it ships or as `mopt synth` "
+                        "writes it), SemanticKITTI (sequences/NN, with --classes semantickitti) or KITTI-STEP "
+                        "(panoptic_maps/, with --classes cityscapes)")
+    p.add_argument("--layout", choices=LAYOUTS, help="data layout (default: from the folder)")
+    p.add_argument("--split", default="train", help="KITTI-STEP split folder (train)")
     p.add_argument("--out", required=True, help="output folder: checkpoint.pt, weights.pt, train_log.jsonl")
     p.add_argument("--arch", default="tiny")
     p.add_argument("--classes", default="vkitti2")
     p.add_argument("--size", default="624x188",
-                   help="unpadded input WIDTHxHEIGHT = the frames' size (624x188); LiDAR: the range image "
-                        "(2048x64)")
+                   help="training input WIDTHxHEIGHT: the crop taken from every (scaled) frame (624x188); "
+                        "LiDAR: the range image (2048x64)")
     p.add_argument("--input", help=argparse.SUPPRESS)  # the old HxW spelling: refused with the new one
     p.add_argument("--crop-w", type=int, default=0,
                    help="LiDAR: train on random crops of this many columns, one offset per mini-sequence "
                         "(0: the full width)")
+    p.add_argument("--scale-jitter", default="1,1",
+                   help="camera: LOW,HIGH range of the random scale of each mini-sequence before the crop "
+                        "(1,1: none; EfficientPS trains with 0.5,2)")
     p.add_argument("--anchor-sizes", help="RPN anchor sizes P4,P8,P16,P32 (default: the modality's, "
                                           "config.ANCHOR_DEFAULTS); pass the same to the export")
     p.add_argument("--anchor-ratios", help="RPN anchor h/w ratios, comma-separated (default: the modality's)")
-    p.add_argument("--steps", type=int, default=900, help="optimiser steps, one mini-sequence each (900)")
-    p.add_argument("--lr", type=float, default=2e-3)
-    p.add_argument("--weight-decay", type=float, default=1e-4)
-    p.add_argument("--warmup", type=int, default=30)
+    p.add_argument("--recipe", default="cpu", choices=("cpu", "paper"),
+                   help="cpu: AdamW + cosine (default); paper: SGD 0.9, lr 0.007, multi-step decay, 90 epochs")
+    p.add_argument("--steps", type=int,
+                   help="optimiser steps (cpu recipe: 900; paper: 90 epochs of the data at --batch)")
+    p.add_argument("--batch", type=int, default=1,
+                   help="global batch: mini-sequences per step, split evenly over the ranks (1)")
+    p.add_argument("--lr", type=float, help="base lr (cpu 2e-3, paper 0.007)")
+    p.add_argument("--lr-steps", help="paper recipe: decay iterations A,B (default: the paper's for the "
+                                      "class set; others 80 %% and 96 %% of --steps)")
+    p.add_argument("--weight-decay", type=float)
+    p.add_argument("--momentum", type=float, help=argparse.SUPPRESS)
+    p.add_argument("--warmup", type=int, help="linear warm-up steps (cpu 30, paper 500)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads per process (2)")
+    p.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (under torchrun: each rank its "
+                                                   "LOCAL_RANK's GPU)")
+    p.add_argument("--amp", default="off", choices=("off", "bf16", "fp16"),
+                   help="mixed precision: autocast to bf16, or fp16 with a GradScaler (GPU only); the "
+                        "exported graph is fp32 either way")
+    p.add_argument("--float64", action="store_true",
+                   help="train in float64 (CPU; for comparing runs that differ only in rounding: float32 "
+                        "rounding differences flip proposal and hardest-triplet choices within a few steps)")
+    p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes per rank (0: read in "
+                                                          "the training process)")
+    p.add_argument("--backbone-weights", help="torchvision efficientnet_bN state dict (ImageNet) for the "
+                                              "backbone; SE blocks dropped")
     p.add_argument("--ckpt-every", type=int, default=50)
     p.add_argument("--snapshot-every", type=int, default=0,
                    help="also write a BN-calibrated OUT/weights_<step>.pt every this many steps (0: never)")
+    p.add_argument("--eval-every", type=int, default=0,
+                   help="every this many steps export the graph and score --eval-data with `mopt run` + "
+                        "`mopt eval` (OUT/eval_log.jsonl: sPTQ, PQ, STQ, ...; 0: never)")
+    p.add_argument("--eval-data", help="validation sequences for --eval-every")
+    p.add_argument("--mopt", help="the mopt program for --eval-every")
     p.add_argument("--calib-batches", type=int, default=24)
     p.add_argument("--photometric", type=float, default=0.0,
                    help="photometric augmentation strength: brightness +-x, channel tint +-x/2, offset +-40x "
@@ -274,8 +370,10 @@ def main(argv=None):
     p.add_argument("--track-jitter", type=int, default=0,
                    help="also pool embeddings on this many jittered copies of each GT box (0: GT boxes only)")
     p.add_argument("--balance", type=float, default=0.0,
-                   help="semantic class weights (median frequency / frequency) ** x over the training pixels, "
-                        "clipped to [1, 4] (0: all 1)")
+                   help="semantic class weights (median frequency / frequency) ** x over the training pixels "
+                        "of up to --balance-frames frames, clipped to [1, 4] (0: all 1)")
+    p.add_argument("--balance-frames", type=int, default=4000,
+                   help="frames (spread evenly over the data) that --balance counts (4000)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
     p.add_argument("--stop-after", type=int, default=0,
                    help="stop (with a checkpoint, no calibration) once this many steps are done; --resume "
@@ -286,6 +384,9 @@ def main(argv=None):
     except ExportError as e:
         print(f"mopt_export.train: error: {e}", file=sys.stderr)
         return 1
+    finally:
+        if dist.is_available() and dist.is_initialized():
+            dist.destroy_process_group()
 
 
 def keep_freed_memory():
@@ -300,137 +401,280 @@ def keep_freed_memory():
     libc.mallopt(-3, 32 << 20)  # M_MMAP_THRESHOLD (glibc's maximum)
 
 
+def resolve_device(text, amp, local_rank):
+    """torch.device for --device, with a clear error where CUDA is asked for and absent."""
+    if text == "cpu":
+        if amp == "fp16":
+            raise ExportError("--amp fp16 needs a GPU (--device cuda): CPU autocast is bf16 only")
+        return torch.device("cpu")
+    if text != "cuda" and not text.startswith("cuda:"):
+        raise ExportError(f"--device {text}: expected cpu, cuda or cuda:N")
+    if not torch.cuda.is_available():
+        raise ExportError(f"--device {text}: no CUDA GPU is available to this torch "
+                          f"({torch.__version__}, CUDA build: {torch.version.cuda or 'none'})")
+    if text == "cuda":
+        return torch.device("cuda", local_rank)
+    try:
+        index = int(text.split(":", 1)[1])
+    except ValueError:
+        raise ExportError(f"--device {text}: expected cuda:N") from None
+    if index >= torch.cuda.device_count():
+        raise ExportError(f"--device {text}: only {torch.cuda.device_count()} GPUs")
+    return torch.device("cuda", index)
+
+
+def init_distributed(device):
+    """(world size, rank) from torchrun's environment; the process group (NCCL on GPUs, gloo on CPUs)."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return 1, 0
+    backend = "nccl" if device.type == "cuda" else "gloo"
+    if device.type == "cuda":
+        torch.cuda.set_device(device)
+    # Long timeout: rank 0 alone exports and evaluates (--eval-every) while the others wait in a collective.
+    dist.init_process_group(backend, timeout=datetime.timedelta(hours=3))
+    return dist.get_world_size(), dist.get_rank()
+
+
+def random_states():
+    st = dict(torch=torch.get_rng_state(), python=random.getstate(), numpy=np.random.get_state())
+    if torch.cuda.is_available():
+        st["cuda"] = torch.cuda.get_rng_state_all()
+    return st
+
+
+def set_random_states(st):
+    torch.set_rng_state(st["torch"])
+    random.setstate(st["python"])
+    np.random.set_state(st["numpy"])
+    if "cuda" in st and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(st["cuda"])
+
+
 def run(a):
     torch.set_num_threads(a.threads)
     keep_freed_memory()
     refuse_old_input(a.input)
+    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+    device = resolve_device(a.device, a.amp, local_rank)
     h, w = parse_size(a.size)
     cfg = ModelConfig(arch=a.arch, classes=a.classes, input_h=h, input_w=w,
                       anchor_sizes=parse_floats(a.anchor_sizes, "--anchor-sizes"),
                       anchor_ratios=parse_floats(a.anchor_ratios, "--anchor-ratios"))
     lidar = cfg.modality == "lidar"
-    if a.steps < 1:
+    if a.steps is not None and a.steps < 1:
         raise ExportError("--steps must be >= 1")
     if a.crop_w and not lidar:
         raise ExportError("--crop-w is for LiDAR range images (--classes semantickitti)")
+    if lidar and a.photometric:
+        raise ExportError("--photometric is for camera images")
+    scale = parse_floats(a.scale_jitter, "--scale-jitter")
+    if len(scale) != 2:
+        raise ExportError(f"--scale-jitter {a.scale_jitter}: expected LOW,HIGH")
+    if lidar and scale != (1.0, 1.0):
+        raise ExportError("--scale-jitter is for camera images (range images keep their geometry)")
+    if a.eval_every and not (a.eval_data and a.mopt):
+        raise ExportError("--eval-every needs --eval-data and --mopt")
+    world, rank = init_distributed(device)
+    if a.batch < 1 or a.batch % world:
+        raise ExportError(f"--batch {a.batch}: the global batch must be a positive multiple of the "
+                          f"{world} ranks")
+    local_batch = a.batch // world
+    lead = rank == 0
+    _recipe_defaults(a, cfg, lidar)
+
+    def say(text):
+        if lead:
+            print(f"train: {text}", file=sys.stderr, flush=True)
+
     os.makedirs(a.out, exist_ok=True)
     t0 = time.time()
-    if lidar:
-        scenes = load_lidar_scenes(a.data, cfg)
-    else:
-        scenes = load_scenes(a.data, cfg)
-        for s in scenes:
-            if tuple(s.images[0].shape[1:]) != (h, w):
-                raise ExportError(f"'{s.root}': frames are {s.images[0].shape[2]}x{s.images[0].shape[1]}, "
-                                  f"--size {a.size} expects {w}x{h}")
-    print(f"train: {len(scenes)} scenes, {sum(len(s) for s in scenes)} frames loaded in "
-          f"{time.time() - t0:.1f} s; anchors {cfg.anchor_sizes} x {cfg.anchor_ratios}", file=sys.stderr)
-    with open(os.path.join(a.out, "model_config.json"), "w") as f:
-        json.dump(cfg.to_dict(), f, indent=1)
+    dataset = open_dataset(a.data, cfg, a.layout, a.split, seed=a.seed, scale=scale,
+                           photometric=a.photometric, crop_w=a.crop_w)
+    steps_per_epoch = len(dataset) // a.batch
+    if a.steps is None:
+        a.steps = 900 if a.recipe == "cpu" else PAPER_EPOCHS * max(1, steps_per_epoch)
+    milestones = None
+    if a.recipe == "paper":
+        milestones = parse_floats(a.lr_steps, "--lr-steps") or PAPER_LR_STEPS.get(
+            cfg.classes, (int(0.8 * a.steps), int(0.96 * a.steps)))
+    say(f"{len(dataset.sequences)} sequences, {dataset.frame_count()} frames, {len(dataset)} mini-sequences "
+        f"({steps_per_epoch} steps an epoch at global batch {a.batch}); {world} rank(s) x {local_batch}, "
+        f"device {device}, amp {a.amp}; recipe {a.recipe}" +
+        (f" (SGD lr {a.lr}, momentum {a.momentum}, x0.1 at {tuple(int(m) for m in milestones)})"
+         if a.recipe == "paper" else f" (AdamW lr {a.lr}, cosine)") +
+        f"; anchors {cfg.anchor_sizes} x {cfg.anchor_ratios}")
+    if lead:
+        with open(os.path.join(a.out, "model_config.json"), "w") as f:
+            json.dump(cfg.to_dict(), f, indent=1)
 
     torch.manual_seed(a.seed)
     model = build_model(cfg, a.seed)
     reset_head_init(model, a.seed)
+    if a.backbone_weights:
+        from .backbone_weights import load_backbone_weights
+        load_backbone_weights(model, a.backbone_weights, log=sys.stderr if lead else None)
     class_weights = None
     if a.balance:
         counts = torch.zeros(cfg.num_classes, dtype=torch.float64)
-        for s in scenes:
-            for sem in s.semantic:
-                v = sem[sem != 255].long()
-                counts += torch.bincount(v.flatten(), minlength=cfg.num_classes)[:cfg.num_classes].double()
+        for _, sem, _ in dataset.iter_frames(a.balance_frames):
+            v = sem[sem != 255].long()
+            counts += torch.bincount(v.flatten(), minlength=cfg.num_classes)[:cfg.num_classes].double()
         class_weights = balanced_class_weights(counts, a.balance)
-        print("train: class weights " + " ".join(f"{w:.2f}" for w in class_weights.tolist()), file=sys.stderr)
+        say("class weights " + " ".join(f"{x:.2f}" for x in class_weights.tolist()))
+        class_weights = class_weights.to(device)
     graph = TrainingGraph(model, track_jitter=a.track_jitter, class_weights=class_weights)
+    amp_dtype = {"bf16": torch.bfloat16, "fp16": torch.float16}.get(a.amp)
+    channels_last = device.type == "cuda"
+    dtype = torch.float64 if a.float64 else torch.float32
+    if a.float64 and (device.type != "cpu" or amp_dtype is not None):
+        raise ExportError("--float64 is for CPU runs without --amp")
+    model.to(device, dtype)
+    if channels_last:
+        model.to(memory_format=torch.channels_last)
     decay, no_decay = [], []
     for n, prm in model.named_parameters():
         (no_decay if prm.dim() == 1 else decay).append(prm)
-    opt = torch.optim.AdamW([dict(params=decay, weight_decay=a.weight_decay),
-                             dict(params=no_decay, weight_decay=0.0)], lr=a.lr)
-    if lidar:
-        if a.photometric:
-            raise ExportError("--photometric is for camera images")
-        sampler = LidarSampler(scenes, T_W, a.seed, a.crop_w)
+    groups = [dict(params=decay, weight_decay=a.weight_decay), dict(params=no_decay, weight_decay=0.0)]
+    if a.recipe == "paper":
+        opt = torch.optim.SGD(groups, lr=a.lr, momentum=a.momentum)
     else:
-        sampler = MiniSequenceSampler(scenes, T_W, a.seed, photo=a.photometric)
+        opt = torch.optim.AdamW(groups, lr=a.lr)
+    scaler = torch.cuda.amp.GradScaler(enabled=a.amp == "fp16")
+
+    def autocast():
+        return torch.autocast(device.type, dtype=amp_dtype, enabled=amp_dtype is not None)
+
     start = 0
     ckpt_path = os.path.join(a.out, "checkpoint.pt")
     if a.resume:
         if not os.path.isfile(ckpt_path):
             raise ExportError(f"--resume: '{ckpt_path}' does not exist")
-        ck = torch.load(ckpt_path)
+        ck = torch.load(ckpt_path, map_location="cpu")
+        if ck.get("global_batch", 1) != a.batch or ck.get("recipe", "cpu") != a.recipe:
+            raise ExportError(f"--resume: '{ckpt_path}' was trained with --batch {ck.get('global_batch', 1)} "
+                              f"--recipe {ck.get('recipe', 'cpu')}; the data order and schedule need the same")
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optim"])
-        sampler.rng.setstate(ck["sampler"])
-        torch.set_rng_state(ck["torch_rng"])
+        if ck.get("scaler"):
+            scaler.load_state_dict(ck["scaler"])
+        set_random_states(ck["random"])
         start = ck["step"]
-        print(f"train: resumed at step {start} from {ckpt_path}", file=sys.stderr)
+        say(f"resumed at step {start} from {ckpt_path}")
 
-    log = open(os.path.join(a.out, "train_log.jsonl"), "a")
+    trainer = graph
+    if world > 1:
+        n = enable_bn_sync(nn.ModuleList([model.backbone, model.neck, model.semantic_head]), dist.group.WORLD)
+        say(f"DistributedDataParallel over {world} ranks ({dist.get_backend()}); {n} iABN layers synchronised")
+        trainer = nn.parallel.DistributedDataParallel(
+            graph, device_ids=[device.index] if device.type == "cuda" else None, broadcast_buffers=False,
+            find_unused_parameters=True)
+    sampler = StepSampler(dataset, world, rank, local_batch, a.seed, start, a.steps)
+    loader = torch.utils.data.DataLoader(dataset, batch_size=local_batch, sampler=sampler, collate_fn=collate,
+                                         num_workers=a.workers, pin_memory=device.type == "cuda",
+                                         persistent_workers=a.workers > 0)
+
+    def checkpoint(done):
+        if lead:
+            save_atomic(dict(model=model.state_dict(), optim=opt.state_dict(), scaler=scaler.state_dict(),
+                             step=done, global_batch=a.batch, recipe=a.recipe,
+                             sampler=dict(seed=a.seed, epoch=done // steps_per_epoch,
+                                          position=done % steps_per_epoch),
+                             random=random_states(), args=vars(a)), ckpt_path)
+
+    log = open(os.path.join(a.out, "train_log.jsonl"), "a") if lead else None
     bar = Progress(a.steps, start)
     graph.train(True)
     avg = {}
-    for step in range(start, a.steps):
-        lr = lr_at(step, a.steps, a.lr, a.warmup)
+    step = start
+    for batch in loader:
+        lr = (multistep_lr_at(step, a.lr, a.warmup, milestones) if a.recipe == "paper"
+              else lr_at(step, a.steps, a.lr, a.warmup))
         for g in opt.param_groups:
             g["lr"] = lr
-        if lidar:
-            scene, st, aug = sampler.next()
-            photo, batch_info = None, dict(crop_x=aug)
-        else:
-            scene, st, aug, photo = sampler.next()
-            batch_info = dict(flip=aug)
-        images, sem, targets = batch_for(scene, st, cfg, aug, photo, a.crop_w)
-        losses = graph.losses(images, sem, targets)
+        with autocast():
+            losses = trainer(to_device(batch, device, dtype), channels_last)
         total = sum(losses.values())
-        if not torch.isfinite(total):
-            raise ExportError(f"step {step}: loss is not finite ({ {k: float(v) for k, v in losses.items()} })")
         opt.zero_grad(set_to_none=True)
-        total.backward()
+        scaler.scale(total).backward()
+        scaler.unscale_(opt)
         torch.nn.utils.clip_grad_norm_(model.parameters(), 5.0)
-        opt.step()
-        vals = {k: float(v) for k, v in losses.items()}
-        vals["total"] = float(total)
-        for k, v in vals.items():  # running mean for the bar
-            avg[k] = v if k not in avg else 0.9 * avg[k] + 0.1 * v
-        bar.update(step, avg, lr)
-        scene_name = os.path.basename(scene.root if lidar else os.path.dirname(scene.root))
-        log.write(json.dumps(dict(step=step, lr=lr, scene=scene_name, start=st, **batch_info, **vals)) + "\n")
+        scaler.step(opt)
+        scaler.update()
+        vals = torch.stack([v.detach().float() for v in losses.values()] + [total.detach().float()])
+        if world > 1:  # the log shows the global batch's mean
+            dist.all_reduce(vals)
+            vals /= world
+        vals = dict(zip(list(losses) + ["total"], vals.tolist()))
+        if not math.isfinite(vals["total"]):
+            raise ExportError(f"step {step}: loss is not finite ({vals})")
         done = step + 1
+        if lead:
+            for k, v in vals.items():  # running mean for the bar
+                avg[k] = v if k not in avg else 0.9 * avg[k] + 0.1 * v
+            bar.update(step, avg, lr)
+            info = [dict(sequence=s["sequence"], start=s["start"], aug=s["aug"]) for s in batch]
+            log.write(json.dumps(dict(step=step, lr=lr, batch=info, **vals)) + "\n")
+            if done % a.ckpt_every == 0 or done == a.steps:
+                log.flush()
         if done % a.ckpt_every == 0 or done == a.steps:
-            log.flush()
-            save_atomic(dict(model=model.state_dict(), optim=opt.state_dict(), step=done,
-                             sampler=sampler.rng.getstate(), torch_rng=torch.get_rng_state(),
-                             args=vars(a)), ckpt_path)
-        if a.stop_after and done >= a.stop_after and done < a.steps:
-            save_atomic(dict(model=model.state_dict(), optim=opt.state_dict(), step=done,
-                             sampler=sampler.rng.getstate(), torch_rng=torch.get_rng_state(),
-                             args=vars(a)), ckpt_path)
+            checkpoint(done)
+        if a.stop_after and a.stop_after <= done < a.steps:
+            checkpoint(done)
             bar.close()
-            log.close()
-            print(f"train: stopped after step {done}; continue with --resume", file=sys.stderr)
+            if log:
+                log.close()
+            say(f"stopped after step {done}; continue with --resume")
             return 0
-        if a.snapshot_every and done % a.snapshot_every == 0 and done < a.steps:
-            snap = _calibrated_copy(model, cfg, scenes, a.calib_batches)
-            save_atomic(snap, os.path.join(a.out, f"weights_{done}.pt"))
-            graph.train(True)
+        if lead and a.snapshot_every and done % a.snapshot_every == 0 and done < a.steps:
+            save_atomic(_calibrated_copy(graph, dataset, a.calib_batches, device, autocast),
+                        os.path.join(a.out, f"weights_{done}.pt"))
+        if lead and a.eval_every and done % a.eval_every == 0:
+            _evaluate(a, cfg, graph, dataset, device, autocast, done)
+        graph.train(True)
+        step = done
     bar.close()
-    log.close()
-    n = calibrate_bn(graph, scenes, cfg, a.calib_batches)
-    save_atomic(model.state_dict(), os.path.join(a.out, "weights.pt"))
-    print(f"train: {a.steps} steps done in {(time.time() - t0) / 60:.1f} min; iABN statistics from {n} "
-          f"calibration mini-sequences; wrote {os.path.join(a.out, 'weights.pt')}", file=sys.stderr)
+    if log:
+        log.close()
+    if lead:
+        n = calibrate_bn(graph, dataset, a.calib_batches, device, autocast)
+        save_atomic({k: v.cpu().float() if v.is_floating_point() else v.cpu() for k, v in model.state_dict().items()},
+                    os.path.join(a.out, "weights.pt"))
+        say(f"{a.steps} steps done in {(time.time() - t0) / 60:.1f} min; iABN statistics from {n} calibration "
+            f"mini-sequences; wrote {os.path.join(a.out, 'weights.pt')}")
     return 0
 
 
-def _calibrated_copy(model, cfg, scenes, batches):
+def _calibrated_copy(graph, dataset, batches, device, autocast):
     """A snapshot's state dict with calibrated statistics, leaving the training model's own untouched."""
-    import copy
-    m2 = copy.deepcopy(model)
-    n = calibrate_bn(TrainingGraph(m2), scenes, cfg, batches)
-    del n
-    return m2.state_dict()
+    m2 = copy.deepcopy(graph.model)
+    calibrate_bn(TrainingGraph(m2), dataset, batches, device, autocast)
+    return {k: v.cpu().float() if v.is_floating_point() else v.cpu() for k, v in m2.state_dict().items()}
+
+
+def _evaluate(a, cfg, graph, dataset, device, autocast, step):
+    """Exports the calibrated weights of this step and scores --eval-data with the real runtime; one line of
+    OUT/eval_log.jsonl (sPTQ, PQ, STQ, mIoU, ...)."""
+    from .__main__ import main as export_main
+    from .train_eval import evaluate
+    work = os.path.join(a.out, f"eval_{step}")
+    os.makedirs(work, exist_ok=True)
+    weights = os.path.join(work, "weights.pt")
+    save_atomic(_calibrated_copy(graph, dataset, a.calib_batches, device, autocast), weights)
+    graph_path = os.path.join(work, "model.mopt")
+    args = ["--arch", cfg.arch, "--classes", cfg.classes, "--size", f"{cfg.input_w}x{cfg.input_h}",
+            "--weights", weights, "--out", graph_path,
+            "--anchor-sizes", ",".join(str(v) for v in cfg.anchor_sizes),
+            "--anchor-ratios", ",".join(str(v) for v in cfg.anchor_ratios)]
+    if export_main(args) != 0:
+        raise ExportError(f"step {step}: exporting '{graph_path}' failed")
+    summary = evaluate(a.mopt, graph_path, a.eval_data, work)
+    keep = {k: summary.get(k) for k in ("sPTQ", "PTQ", "PQ", "PQ_Th", "PQ_St", "mIoU", "STQ", "IDS")}
+    with open(os.path.join(a.out, "eval_log.jsonl"), "a") as f:
+        f.write(json.dumps(dict(step=step, graph=graph_path, **keep)) + "\n")
+    print(f"train: eval at step {step}: " + " ".join(f"{k} {v:.2f}" for k, v in keep.items()
+                                                    if isinstance(v, (int, float))), file=sys.stderr)
 
 
 if __name__ == "__main__":
-    random.seed(0)
     sys.exit(main())
