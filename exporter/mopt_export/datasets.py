@@ -198,15 +198,16 @@ class SequenceDataset(Dataset):
         sample.update(seed=seed, index=int(index), epoch=int(epoch))
         return sample
 
-    def make_sample(self, s: int, start: int, rng: Optional[random.Random]):
-        """The augmented mini-sequence of sequence s from `start` (rng None: no augmentation)."""
+    def make_sample(self, s: int, start: int, rng: Optional[random.Random], aug: Optional[dict] = None):
+        """The mini-sequence of sequence s from `start`, augmented with parameters drawn from rng (None: no
+        augmentation), or with `aug` (draw()'s dict) when given."""
         seq = self.sequences[s]
         frames = [self.read_frame(seq, int(seq["frames"][start + k])) for k in range(self.t_w)]
         shapes = {tuple(f[0].shape[-2:]) for f in frames}
         if len(shapes) > 1:
             raise ExportError(f"'{self.sequence_name(seq)}': frames {start}..{start + self.t_w - 1} differ in "
                               f"size {sorted(shapes)}")
-        aug = self.draw(rng, shapes.pop())
+        aug = self.draw(rng, shapes.pop()) if aug is None else aug
         imgs, sems, targets = [], [], []
         for img, sem, track in frames:
             x, sem, track = self.apply(aug, img, sem, track)
@@ -282,6 +283,16 @@ class SequenceDataset(Dataset):
 
 # -------------------------------------------------------------------------------------------------------------
 # Virtual KITTI 2
+
+def find_scenes(root: str) -> List[str]:
+    """Every <scene>/<variation> folder under root that has frames/rgb, in name order (one merged tree, as
+    `mopt run` and `mopt eval` read it)."""
+    found = sorted(os.path.dirname(os.path.dirname(p))
+                   for p in glob.glob(os.path.join(root, "*", "*", "frames", "rgb")))
+    if not found:
+        raise ExportError(f"'{root}': no <scene>/<variation>/frames/rgb folders (Virtual KITTI 2 layout)")
+    return found
+
 
 def _vkitti_roots(root: str) -> List[str]:
     """ROOT and any vkitti* folders in it (the release's tarballs extracted side by side)."""
@@ -477,8 +488,8 @@ class SemanticKittiDataset(SequenceDataset):
         tr = read_calib_tr(seq["calib"])
         return np.linalg.inv(tr) @ read_pose(seq["poses"], i) @ tr
 
-    def make_sample(self, s, start, rng):
-        sample = super().make_sample(s, start, rng)
+    def make_sample(self, s, start, rng, aug=None):
+        sample = super().make_sample(s, start, rng, aug)
         seq = self.sequences[s]
         poses = [self.pose(seq, int(seq["frames"][start + k])) for k in range(self.t_w)]
         if poses[0] is not None:

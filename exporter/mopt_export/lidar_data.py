@@ -1,11 +1,11 @@
-"""SemanticKITTI-layout LiDAR sequences for training: the spherical range projection the C++ runtime uses,
-5-channel range images, per-pixel semantic targets and per-instance targets, and a sampler of mini-sequences of
-t_w scans with a random horizontal crop.
+"""SemanticKITTI-layout LiDAR scans: the spherical range projection the C++ runtime uses, 5-channel range
+images and per-pixel labels (datasets.SemanticKittiDataset streams them for training), a toy scan generator,
+and box statistics for the anchor choice.
 
 Layout: ROOT/sequences/NN/{velodyne/NNNNNN.bin, labels/NNNNNN.label} (ROOT may also be one sequence folder, or a
 folder of NN/ sequences). .bin: float32 (x, y, z, remission) per point; .label: uint32 per point, semantic =
 label & 0xFFFF (raw SemanticKITTI id, mapped to the MOPT order of config.SEMANTICKITTI), instance = label >> 16
-(0 for stuff, >= 1 for things, stable over the sequence). poses.txt / calib.txt / times.txt are ignored.
+(0 for stuff, >= 1 for things, stable over the sequence; unique within a class only).
 
 Projection (float64, exactly as the runtime): r = |p|, points with r == 0 are dropped; yaw = -atan2(y, x),
 pitch = asin(z / r); u = 0.5 (yaw / pi + 1) W, v = (1 - (pitch - fov_down) / fov) H; col = clamp(floor(u)),
@@ -18,9 +18,8 @@ import argparse
 import glob
 import math
 import os
-import random
 import sys
-from typing import Dict, List, Optional, Tuple
+from typing import List
 
 import numpy as np
 import torch
@@ -129,26 +128,6 @@ def pixel_labels(labels: np.ndarray, index: np.ndarray):
     return sem, ins
 
 
-def instances(sem: torch.Tensor, ins: torch.Tensor, ins_class: torch.Tensor, num_stuff: int):
-    """Instance targets (data.py's form) of a frame: `ins` [H, W] compact ids (0 none, k >= 1 -> track ID k - 1,
-    class ins_class[k]). Boxes x1, y1, x2, y2 in pixels (max + 1), labels 1..N_thing, masks uint8 [K, H, W]."""
-    tracks, labels, boxes, masks = [], [], [], []
-    for v in torch.unique(ins).tolist():
-        if v == 0:
-            continue
-        m = ins == v
-        ys, xs = torch.where(m)
-        tracks.append(v - 1)
-        labels.append(int(ins_class[v]) - num_stuff + 1)
-        boxes.append([xs.min().item(), ys.min().item(), xs.max().item() + 1.0, ys.max().item() + 1.0])
-        masks.append(m)
-    h, w = ins.shape
-    return dict(track_ids=torch.tensor(tracks, dtype=torch.int64),
-                labels=torch.tensor(labels, dtype=torch.int64),
-                boxes=torch.tensor(boxes, dtype=torch.float32).reshape(-1, 4),
-                masks=torch.stack(masks).to(torch.uint8) if masks else torch.zeros((0, h, w), dtype=torch.uint8))
-
-
 # ---------------------------------------------------------------------------------------------------------
 # Sequences
 
@@ -163,111 +142,6 @@ def find_sequences(root: str) -> List[str]:
     raise ExportError(f"'{root}': no velodyne/ folder, sequences/NN/velodyne/ or NN/velodyne/ "
                       f"(SemanticKITTI layout)")
 
-
-class LidarScene:
-    """One sequence in memory: normalised range images [N, 5, H, W] float16, semantic [N, H, W] uint8 (255 void),
-    compact instance ids [N, H, W] int16 (0 none; id k -> track ID k - 1 and class ins_class[k], one id per
-    (class, instance) of the sequence). ~1.6 MB a scan at 64x2048."""
-
-    def __init__(self, root: str, cfg: ModelConfig):
-        self.root = root
-        scans = sorted(glob.glob(os.path.join(root, "velodyne", "*.bin")))
-        if not scans:
-            raise ExportError(f"'{root}': no velodyne/*.bin scans")
-        h, w = cfg.input_h, cfg.input_w
-        n = len(scans)
-        self.names = []
-        self.inputs = torch.zeros((n, 5, h, w), dtype=torch.float16)
-        self.semantic = torch.zeros((n, h, w), dtype=torch.uint8)
-        self.instance = torch.zeros((n, h, w), dtype=torch.int16)
-        keys: Dict[Tuple[int, int], int] = {}
-        classes = [0]
-        num_stuff = cfg.num_stuff
-        for i, path in enumerate(scans):
-            stem = os.path.splitext(os.path.basename(path))[0]
-            lpath = os.path.join(root, "labels", stem + ".label")
-            if not os.path.isfile(lpath):
-                raise ExportError(f"'{lpath}': missing (needed for scan '{path}')")
-            pts = read_scan(path)
-            lab = read_labels(lpath, pts.shape[0])
-            chans, index = project(pts, h, w)
-            sem, raw_ins = pixel_labels(lab, index)
-            comp = np.zeros((h, w), dtype=np.int16)
-            thing = (sem != VOID) & (sem >= num_stuff) & (raw_ins >= 1)
-            if thing.any():
-                pairs = np.stack([sem[thing].astype(np.int64), raw_ins[thing].astype(np.int64)], 1)
-                uniq, inv = np.unique(pairs, axis=0, return_inverse=True)
-                ids = np.empty(len(uniq), dtype=np.int64)
-                for k, (c, v) in enumerate(uniq.tolist()):
-                    key = (c, v)
-                    if key not in keys:
-                        keys[key] = len(classes)
-                        classes.append(c)
-                        if len(classes) > 32767:
-                            raise ExportError(f"'{root}': more than 32766 thing instances in one sequence")
-                    ids[k] = keys[key]
-                comp[thing] = ids[inv.reshape(-1)]
-            self.names.append(stem)
-            self.inputs[i] = torch.from_numpy(normalise_range(chans, index).astype(np.float16))
-            self.semantic[i] = torch.from_numpy(sem)
-            self.instance[i] = torch.from_numpy(comp)
-        self.ins_class = torch.tensor(classes, dtype=torch.int64)
-        self.num_stuff = num_stuff
-
-    def __len__(self):
-        return self.inputs.shape[0]
-
-    def targets(self, i: int, x0: int = 0, cw: Optional[int] = None):
-        """Semantic [H, cw] (uint8) and instance targets of scan i cropped to columns x0 .. x0 + cw."""
-        cw = self.inputs.shape[-1] - x0 if cw is None else cw
-        sem = self.semantic[i, :, x0:x0 + cw]
-        ins = self.instance[i, :, x0:x0 + cw].long()
-        return sem, instances(sem, ins, self.ins_class, self.num_stuff)
-
-
-def load_lidar_scenes(root: str, cfg: ModelConfig) -> List[LidarScene]:
-    return [LidarScene(p, cfg) for p in find_sequences(root)]
-
-
-def make_lidar_batch(scene: LidarScene, start: int, t_w: int, x0: int = 0, crop_w: Optional[int] = None):
-    """t_w consecutive scans, all cropped to the same columns x0 .. x0 + crop_w (None: the full width):
-    inputs [t_w, 5, H_pad, W_pad] float32 (zero padding bottom/right to /32), semantic [t_w, H, crop_w] int64,
-    per-scan instance targets (instances cut by the crop are clipped, those left without pixels dropped)."""
-    w = scene.inputs.shape[-1]
-    cw = w - x0 if crop_w is None else crop_w
-    if x0 < 0 or x0 + cw > w:
-        raise ExportError(f"crop {x0}..{x0 + cw} outside the {w} columns of '{scene.root}'")
-    imgs, sems, targets = [], [], []
-    for i in range(start, start + t_w):
-        x = scene.inputs[i, :, :, x0:x0 + cw].float()
-        h = x.shape[1]
-        imgs.append(torch.nn.functional.pad(x, [0, (cw + 31) // 32 * 32 - cw, 0, (h + 31) // 32 * 32 - h]))
-        sem, t = scene.targets(i, x0, cw)
-        sems.append(sem.long())
-        targets.append(t)
-    return torch.stack(imgs), torch.stack(sems), targets
-
-
-class LidarSampler:
-    """Seeded mini-sequences: a scene, a start scan and a crop column offset shared by the t_w scans. No flip
-    (a mirror would have to negate the y channel). Its random.Random is checkpointed like data.py's sampler."""
-
-    def __init__(self, scenes: List[LidarScene], t_w: int, seed: int, crop_w: int = 0):
-        usable = [s for s in scenes if len(s) >= t_w]
-        if not usable:
-            raise ExportError(f"no sequence has at least t_w = {t_w} scans")
-        w = usable[0].inputs.shape[-1]
-        if crop_w < 0 or crop_w > w:
-            raise ExportError(f"--crop-w {crop_w}: expected 0 (none) .. {w}")
-        self.scenes, self.t_w, self.width = usable, t_w, w
-        self.crop_w = crop_w if crop_w else w
-        self.rng = random.Random(seed)
-
-    def next(self):
-        s = self.rng.choice(self.scenes)
-        start = self.rng.randrange(0, len(s) - self.t_w + 1)
-        x0 = self.rng.randrange(0, self.width - self.crop_w + 1)
-        return s, start, x0
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -354,15 +228,16 @@ def best_anchor_iou(boxes: torch.Tensor, sizes, ratios) -> torch.Tensor:
     return box_iou(centred, anchor_boxes(sizes, ratios)).max(1).values
 
 
-def box_stats(scenes: List[LidarScene], class_names, anchors=()):
-    """Text report: per thing class the box height, width, h/w and sqrt(area) percentiles, and for every
-    (sizes, ratios) in `anchors` the best centred anchor IoU percentiles."""
+def box_stats(dataset, class_names, anchors=(), limit=100000):
+    """Text report over up to `limit` unaugmented scans of a SemanticKittiDataset: per thing class the box
+    height, width, h/w and sqrt(area) percentiles, and for every (sizes, ratios) in `anchors` the best centred
+    anchor IoU percentiles."""
+    from .datasets import instance_targets
     per = {}
-    for s in scenes:
-        for i in range(len(s)):
-            _, t = s.targets(i)
-            for b, l in zip(t["boxes"], t["labels"].tolist()):
-                per.setdefault(l, []).append(b)
+    for _, _, track in dataset.iter_frames(limit):
+        t = instance_targets(track, dataset.num_stuff)
+        for b, l in zip(t["boxes"], t["labels"].tolist()):
+            per.setdefault(l, []).append(b)
     lines = []
     allb = []
     q = torch.tensor([0.05, 0.25, 0.5, 0.75, 0.95])
@@ -394,7 +269,8 @@ def main(argv=None):
         refuse_old_input(a.input)
         h, w = parse_size(a.size)
         cfg = ModelConfig(arch="tiny", classes="semantickitti", input_h=h, input_w=w)
-        scenes = load_lidar_scenes(a.stats, cfg)
+        from .datasets import SemanticKittiDataset
+        scenes = SemanticKittiDataset(a.stats, cfg, t_w=1)
         names = [c.name for c in cfg.class_defs() if c.is_thing]
         from .config import ANCHOR_DEFAULTS
         cands = [ANCHOR_DEFAULTS["camera"], ANCHOR_DEFAULTS["lidar"],

@@ -72,6 +72,17 @@ def _upcast(x):
     return x.float() if x.dtype in (torch.float16, torch.bfloat16) else x
 
 
+@contextlib.contextmanager
+def _no_cpu_autocast(images):
+    """CPU bf16 autocast stops at the instance heads: torchvision 0.14 has no CPU autocast rules for nms and
+    roi_align (nms has no bf16 kernel), while its CUDA rules cast them to float32. Yields whether it stopped."""
+    if images.device.type == "cpu" and torch.is_autocast_cpu_enabled():
+        with torch.autocast("cpu", enabled=False):
+            yield True
+    else:
+        yield False
+
+
 class _PerImageRoI(nn.Module):
     """RoIHeads' pooler interface (features dict, list of boxes per image) over the model's MultiLevelRoIAlign,
     which pools one image at a time."""
@@ -136,8 +147,11 @@ class TrainingGraph(nn.Module):
             per["sem"].append(semantic_loss(logits[t0:t0 + t], sem[t0:t0 + t], class_weights=self.class_weights))
             feats = OrderedDict((f"p{st}", out[f"fpn.p{st}"][t0:t0 + t]) for st in STRIDES)
             torch.manual_seed(s["seed"])
-            for k, v in self.instance_losses(images[t0:t0 + t], size, feats, s["targets"]).items():
-                per[k].append(_upcast(v))
+            with _no_cpu_autocast(images) as off:
+                if off:
+                    feats = OrderedDict((k, v.float()) for k, v in feats.items())
+                for k, v in self.instance_losses(images[t0:t0 + t], size, feats, s["targets"]).items():
+                    per[k].append(_upcast(v))
             t0 += t
         return {k: torch.stack(v).mean() for k, v in per.items()}
 

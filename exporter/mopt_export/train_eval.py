@@ -19,7 +19,7 @@ import subprocess
 import sys
 
 from .config import ExportError
-from .data import find_scenes
+from .datasets import find_scenes
 from .lidar_data import find_sequences
 
 
