@@ -10,6 +10,7 @@ import torch
 from mopt_export import lidar_data as L
 from mopt_export import train
 from mopt_export.config import LIDAR_MEAN, LIDAR_STD, ExportError, ModelConfig
+from mopt_export.datasets import SemanticKittiDataset
 from mopt_export.reader import read_graph
 
 H, W = 64, 2048
@@ -148,31 +149,41 @@ def _hand_sequence(root, w=256):
     return root
 
 
-def test_instance_targets(tmp_path):
+def _lidar(root, **kw):
     cfg = ModelConfig(arch="tiny", classes="semantickitti", input_h=64, input_w=256)
-    scene = L.load_lidar_scenes(_hand_sequence(str(tmp_path)), cfg)[0]
-    assert len(scene) == 3 and scene.inputs.dtype == torch.float16
-    sem, t = scene.targets(0)
+    return SemanticKittiDataset(root, cfg, **kw)
+
+
+def test_instance_targets(tmp_path):
+    ds = _lidar(_hand_sequence(str(tmp_path)))
+    assert len(ds) == 1 and ds.sequences[0]["frames"].tolist() == [0, 1, 2]
+    s = ds.make_sample(0, 0, None)
+    sem, t = s["semantic"][0], s["targets"][0]
+    assert s["images"].dtype == torch.float32 and s["images"].shape == (3, 5, 64, 256)
     assert sem[21, 105] == 11 and sem[50, 50] == 11 and sem[60, 60] == 0 and sem[61, 61] == 255
     assert sem[0, 0] == 255  # empty
-    # car pixels of instance 3 (raw 10 and 252: both MOPT car) are one track; the person (instance 3) another
+    # car pixels of instance 3 (raw 10 and 252: both MOPT car) are one track; the person (instance 3) another;
+    # the car point with instance 0 keeps its class but is in no instance
     order = torch.argsort(t["boxes"][:, 1])
     boxes, labels, tracks = t["boxes"][order], t["labels"][order], t["track_ids"][order]
     assert labels.tolist() == [12 - 11, 17 - 11]  # car = thing 1, person = thing 6 (1-based)
+    assert tracks.tolist() == [(11 << 16) | 3, (16 << 16) | 3]  # (class, instance) keys
     assert boxes.tolist() == [[10.0, 20.0, 120.0, 32.0], [200.0, 40.0, 201.0, 45.0]]
     m = t["masks"][order]
     assert m.dtype == torch.uint8 and int(m[0].sum()) == 80 + 8 and int(m[1].sum()) == 5
-    _, t1 = scene.targets(1)
+    assert not m[:, 50, 50].any()
+    t1 = s["targets"][1]
     assert t1["track_ids"].tolist() == [tracks[0].item()] and t1["boxes"].tolist() == [[240.0, 20.0, 256.0, 24.0]]
 
 
 def test_crop_clips_and_drops_instances(tmp_path):
-    cfg = ModelConfig(arch="tiny", classes="semantickitti", input_h=64, input_w=256)
-    scene = L.load_lidar_scenes(_hand_sequence(str(tmp_path)), cfg)[0]
-    images, sem, targets = L.make_lidar_batch(scene, 0, 3, x0=110, crop_w=96)
+    ds = _lidar(_hand_sequence(str(tmp_path)), crop_w=96)
+    full = ds.make_sample(0, 0, None)
+    s = ds.make_sample(0, 0, None, dict(x0=110, crop_w=96))
+    images, sem, targets = s["images"], s["semantic"], s["targets"]
     assert images.shape == (3, 5, 64, 96) and sem.shape == (3, 64, 96) and sem.dtype == torch.int64
-    assert torch.equal(sem[0], scene.semantic[0, :, 110:206].long())
-    assert torch.equal(images[0], scene.inputs[0, :, :, 110:206].float())
+    assert torch.equal(sem[0], full["semantic"][0, :, 110:206])
+    assert torch.equal(images[0], full["images"][0, :, :, 110:206])
     t0 = targets[0]
     order = torch.argsort(t0["boxes"][:, 0])
     # car (cols 10..119) clipped to 110..119 -> 0..10, its rows 30..31 part (cols 10..13) is outside the crop
@@ -180,32 +191,53 @@ def test_crop_clips_and_drops_instances(tmp_path):
     assert t0["masks"].shape == (2, 64, 96)
     assert targets[1]["boxes"].shape == (0, 4) and targets[1]["masks"].shape == (0, 64, 96)  # moved out
     # a crop width that is not a multiple of 32 is zero-padded like the runtime's input
-    images, sem, _ = L.make_lidar_batch(scene, 0, 3, x0=0, crop_w=100)
-    assert images.shape == (3, 5, 64, 128) and sem.shape == (3, 64, 100) and images[..., 100:].abs().sum() == 0
-    sampler = L.LidarSampler([scene], 3, seed=4, crop_w=96)
-    draws = [sampler.next() for _ in range(20)]
-    assert all(0 <= x0 <= 256 - 96 for _, _, x0 in draws) and len({x0 for _, _, x0 in draws}) > 1
-    s2 = L.LidarSampler([scene], 3, seed=4, crop_w=96)
-    assert [d[1:] for d in draws] == [s2.next()[1:] for _ in range(20)]
+    s = ds.make_sample(0, 0, None, dict(x0=0, crop_w=100))
+    assert s["images"].shape == (3, 5, 64, 128) and s["semantic"].shape == (3, 64, 100)
+    assert s["images"][..., 100:].abs().sum() == 0
+    draws = [ds[(e, 0)]["aug"]["x0"] for e in range(20)]
+    assert all(0 <= x0 <= 256 - 96 for x0 in draws) and len(set(draws)) > 1
+    assert draws == [ds[(e, 0)]["aug"]["x0"] for e in range(20)]
+
+
+def test_poses_in_the_velodyne_frame(tmp_path):
+    root = _hand_sequence(str(tmp_path))
+    seq = os.path.join(root, "sequences", "00")
+    tr = np.array([[0, -1, 0, 0.1], [0, 0, -1, 0.2], [1, 0, 0, 0.3]], dtype=np.float64)
+    with open(os.path.join(seq, "calib.txt"), "w") as f:
+        f.write("P0: " + " ".join(["0"] * 12) + "\nTr: " + " ".join(map(str, tr.flatten())) + "\n")
+    poses = [np.hstack([np.eye(3), [[0], [0], [k * 1.5]]]) for k in range(3)]  # camera moves along its z
+    with open(os.path.join(seq, "poses.txt"), "w") as f:
+        for p in poses:
+            f.write(" ".join(map(str, p.flatten())) + "\n")
+    s = _lidar(root).make_sample(0, 0, None)
+    # camera z is velodyne x: scan 2 is 3 m ahead along the velodyne x axis
+    np.testing.assert_allclose(s["poses"][2].numpy()[:3, 3], [3.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(s["poses"][2].numpy()[:3, :3], np.eye(3), atol=1e-12)
+    with open(os.path.join(seq, "poses.txt"), "w") as f:
+        f.write("1 2 3\n")
+    with pytest.raises(ExportError, match=r"poses\.txt' line 1: a pose needs 12 numbers"):
+        _lidar(root).make_sample(0, 0, None)
 
 
 def test_clear_errors_name_the_file(tmp_path):
-    cfg = ModelConfig(arch="tiny", classes="semantickitti", input_h=64, input_w=256)
     seq = str(tmp_path / "s")
+
+    def first_sample():
+        return _lidar(seq, t_w=1).make_sample(0, 0, None)
     _write(seq, 0, [[1, 0, 0, 0.5]], [10])
     with open(os.path.join(seq, "velodyne", "000000.bin"), "ab") as f:
         f.write(b"\0" * 4)
     with pytest.raises(ExportError, match=r"000000\.bin.*20 bytes is not a multiple of 16"):
-        L.LidarScene(seq, cfg)
+        first_sample()
     _write(seq, 0, [[1, 0, 0, 0.5], [2, 0, 0, 0.5]], [10])
     with pytest.raises(ExportError, match=r"000000\.label.*1 labels for 2 points"):
-        L.LidarScene(seq, cfg)
+        first_sample()
     _write(seq, 0, [[1, 0, 0, 0.5], [np.nan, 0, 0, 0.5]], [10, 10])
     with pytest.raises(ExportError, match=r"000000\.bin.*point 1 has non-finite"):
-        L.LidarScene(seq, cfg)
+        first_sample()
     os.remove(os.path.join(seq, "labels", "000000.label"))
     with pytest.raises(ExportError, match=r"000000\.label.*missing"):
-        L.LidarScene(seq, cfg)
+        first_sample()
     with pytest.raises(ExportError, match="SemanticKITTI layout"):
         L.find_sequences(str(tmp_path / "nothing"))
 
@@ -228,13 +260,13 @@ def test_two_step_training_run_exports_a_graph(tmp_path):
     data = L.write_toy_sequences(str(tmp_path / "data"), sequences=1, frames=4, w=512)
     out = str(tmp_path / "out")
     assert train.main(["--data", data, "--out", out, "--classes", "semantickitti", "--size", "512x64",
-                       "--crop-w", "256", "--steps", "2", "--calib-batches", "1", "--threads", "2",
+                       "--crop-w", "256", "--steps", "2", "--calib-batches", "1", "--threads", "1",
                        "--track-jitter", "1", "--balance", "0.5"]) == 0
     sd = torch.load(os.path.join(out, "weights.pt"))
     assert sd["rpn_head.rpn_cls.weight"].shape[0] == 5  # 5 anchor ratios
     import json
     log = [json.loads(x) for x in open(os.path.join(out, "train_log.jsonl"))]
-    assert len(log) == 2 and all(0 <= r["crop_x"] <= 256 for r in log)
+    assert len(log) == 2 and all(0 <= r["batch"][0]["aug"]["x0"] <= 256 for r in log)
     graph = str(tmp_path / "lidar.mopt")
     assert export_main(["--arch", "tiny", "--classes", "semantickitti", "--size", "512x64", "--weights",
                         os.path.join(out, "weights.pt"), "--out", graph]) == 0
