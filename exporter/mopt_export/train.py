@@ -487,8 +487,11 @@ def run(a):
         raise ExportError(f"--scale-jitter {a.scale_jitter}: expected LOW,HIGH")
     if lidar and scale != (1.0, 1.0):
         raise ExportError("--scale-jitter is for camera images (range images keep their geometry)")
-    if a.eval_every and not (a.eval_data and a.mopt):
-        raise ExportError("--eval-every needs --eval-data and --mopt")
+    if a.eval_every:
+        if not (a.eval_data and a.mopt):
+            raise ExportError("--eval-every needs --eval-data and --mopt")
+        from .train_eval import find_eval_sequences
+        find_eval_sequences(a.eval_data)  # a layout it cannot score fails now, not after K steps
     world, rank = init_distributed(device)
     if a.batch < 1 or a.batch % world:
         raise ExportError(f"--batch {a.batch}: the global batch must be a positive multiple of the "
@@ -661,7 +664,13 @@ def run(a):
 
 def _calibrated_copy(graph, dataset, batches, device, autocast):
     """A snapshot's state dict with calibrated statistics, leaving the training model's own untouched."""
+    bns = [m for m in graph.model.modules() if isinstance(m, InPlaceABN)]
+    groups = [m.sync_group for m in bns]
+    for m in bns:  # a process group cannot be copied; the copy calibrates locally anyway
+        m.sync_group = None
     m2 = copy.deepcopy(graph.model)
+    for m, g in zip(bns, groups):
+        m.sync_group = g
     calibrate_bn(TrainingGraph(m2), dataset, batches, device, autocast)
     return {k: v.cpu().float() if v.is_floating_point() else v.cpu() for k, v in m2.state_dict().items()}
 
@@ -683,7 +692,7 @@ def _evaluate(a, cfg, graph, dataset, device, autocast, step):
     if export_main(args) != 0:
         raise ExportError(f"step {step}: exporting '{graph_path}' failed")
     summary = evaluate(a.mopt, graph_path, a.eval_data, work)
-    keep = {k: summary.get(k) for k in ("sPTQ", "PTQ", "PQ", "PQ_Th", "PQ_St", "mIoU", "STQ", "IDS")}
+    keep = {k: summary.get(k) for k in ("sPTQ", "PTQ", "PQ", "PQ_Th", "PQ_St", "mIoU", "STQ", "LSTQ", "IDS")}
     with open(os.path.join(a.out, "eval_log.jsonl"), "a") as f:
         f.write(json.dumps(dict(step=step, graph=graph_path, **keep)) + "\n")
     print(f"train: eval at step {step}: " + " ".join(f"{k} {v:.2f}" for k, v in keep.items()

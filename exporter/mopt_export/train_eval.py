@@ -34,11 +34,16 @@ def _pick(j):
     a, th, st = j["all"], j["things"], j["stuff"]
     return dict(sPTQ=a["sPTQ"], PTQ=a["PTQ"], PQ=a["PQ"], SQ=a["SQ"], RQ=a["RQ"], PQ_Th=j["PQ_Th"],
                 PQ_St=j["PQ_St"], mIoU=a["mIoU"], sMOTSA=th["sMOTSA"], MOTSA=th["MOTSA"], IDS=a["IDS"],
-                TP_Th=th["TP"], FP_Th=th["FP"], FN_Th=th["FN"], frames=j["frames"], sequences=j["sequences"])
+                TP_Th=th["TP"], FP_Th=th["FP"], FN_Th=th["FN"], frames=j["frames"], sequences=j["sequences"],
+                STQ=(j.get("STQ") or {}).get("STQ"), LSTQ=(j.get("LSTQ") or {}).get("LSTQ"))
 
 
 def find_eval_sequences(root):
     """(modality, sequence folders): Virtual KITTI 2 <scene>/<variation> folders, else SemanticKITTI sequences."""
+    if os.path.isdir(os.path.join(root, "panoptic_maps")):
+        raise ExportError(f"'{root}': KITTI-STEP validation needs `mopt run` on its image folders and `mopt eval "
+                          f"--gt-format kitti-step`, which this evaluator does not drive yet; score it by hand "
+                          f"(docs/training.md)")
     try:
         return "camera", find_scenes(root)
     except ExportError as cam_err:
