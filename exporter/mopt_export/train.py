@@ -367,6 +367,8 @@ def main(argv=None):
                         "rounding differences flip proposal and hardest-triplet choices within a few steps)")
     p.add_argument("--workers", type=int, default=0, help="DataLoader worker processes per rank (0: read in "
                                                           "the training process)")
+    p.add_argument("--weights", help="initial weights: an EfficientPS checkpoint or a mopt state dict (what "
+                                     "`python3 -m mopt_export --weights` reads); the tracking head may be absent")
     p.add_argument("--backbone-weights", help="torchvision efficientnet_bN state dict (ImageNet) for the "
                                               "backbone; SE blocks dropped")
     p.add_argument("--ckpt-every", type=int, default=50)
@@ -528,6 +530,12 @@ def run(a):
     torch.manual_seed(a.seed)
     model = build_model(cfg, a.seed)
     reset_head_init(model, a.seed)
+    if a.weights and a.backbone_weights:
+        raise ExportError("--weights and --backbone-weights: pass one (--weights has the backbone too)")
+    if a.weights:
+        from .checkpoint import load_checkpoint
+        load_checkpoint(model, a.weights, log="stderr" if lead else None)
+        model.train()
     if a.backbone_weights:
         from .backbone_weights import load_backbone_weights
         load_backbone_weights(model, a.backbone_weights, log=sys.stderr if lead else None)

@@ -324,6 +324,18 @@ def test_torchvision_efficientnet_b5_maps_bit_identically(tmp_path, capsys):
     assert "--arch tiny has no ImageNet counterpart" in capsys.readouterr().err
 
 
+def test_initial_weights(tmp_path):
+    root = _write_scene(str(tmp_path / "data"))
+    start = train.build_model(ModelConfig(arch="tiny", input_h=64, input_w=128), 5).state_dict()
+    path = str(tmp_path / "start.pt")
+    torch.save(start, path)
+    out = str(tmp_path / "o")
+    # lr 0: the run keeps the weights it was given (iABN statistics are re-estimated at the end)
+    assert train.main(["--data", root, "--out", out, "--steps", "1", "--weights", path, "--lr", "0"] + COMMON) == 0
+    w = _weights(out)
+    assert all(torch.equal(w[k], start[k]) for k in start if "running" not in k and "num_batches" not in k)
+
+
 def test_bad_data_is_a_clear_error(tmp_path, capsys):
     assert train.main(["--data", str(tmp_path), "--out", str(tmp_path / "o"), "--steps", "1"]) == 1
     assert "no <scene>/<variation>/frames/rgb/Camera_0 folders" in capsys.readouterr().err
