@@ -413,7 +413,8 @@ class VKitti2Dataset(SequenceDataset):
 # -------------------------------------------------------------------------------------------------------------
 # SemanticKITTI
 
-def _read_matrix_lines(path: str, what: str):
+def _read_matrix_lines(path: str):
+    """(line number, key before a colon or None, values) of every non-empty line."""
     rows = []
     with open(path) as f:
         for n, line in enumerate(f):
@@ -426,7 +427,7 @@ def _read_matrix_lines(path: str, what: str):
 
 def read_calib_tr(path: str) -> np.ndarray:
     """calib.txt's Tr (velodyne -> left camera) as 4x4."""
-    for n, key, vals in _read_matrix_lines(path, "calib"):
+    for n, key, vals in _read_matrix_lines(path):
         if key == "Tr":
             if len(vals) != 12:
                 raise ExportError(f"'{path}' line {n}: Tr needs 12 numbers, got {len(vals)}")
@@ -436,7 +437,7 @@ def read_calib_tr(path: str) -> np.ndarray:
 
 def read_pose(path: str, i: int) -> np.ndarray:
     """Line i of poses.txt (3x4, camera frame) as 4x4."""
-    rows = _read_matrix_lines(path, "poses")
+    rows = _read_matrix_lines(path)
     if i >= len(rows):
         raise ExportError(f"'{path}': {len(rows)} poses, scan {i} has none")
     n, _, vals = rows[i]

@@ -15,9 +15,7 @@ from torchvision.io import write_jpeg, write_png
 from mopt_export.config import ExportError, ModelConfig
 from mopt_export.datasets import (TRACK_SHIFT, VOID, KittiStepDataset, SemanticKittiDataset, VKitti2Dataset,
                                   open_dataset)
-from mopt_export import lidar_data as L
 
-torch.set_num_threads(1)
 H, W = 32, 64
 
 
