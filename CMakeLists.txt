@@ -194,6 +194,9 @@ endif()
 # Build-time graphs from the exporter (targets mopt_graph_tiny, mopt_graph_b5; not built by default).
 add_subdirectory(exporter)
 
+# The Python module `mopt` (pybind11; docs/python.md).
+add_subdirectory(python)
+
 if(MOPT_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
