@@ -31,6 +31,11 @@ from ._mopt import (  # noqa: F401
     synth,
 )
 
+# Shown as mopt.Model, mopt.Error, ... rather than mopt._mopt.Model in messages and help().
+for _t in (Error, LidarFrame, Model, PanopticFrame, Pipeline, Session):
+    _t.__module__ = "mopt"
+del _t
+
 __all__ = [
     "Error", "Model", "Session", "Pipeline", "PanopticFrame", "LidarFrame", "evaluate", "merge",
     "synth", "bench", "run", "read_image", "read_scan", "VOID_CLASS", "DEFAULT_SPIN_US",

@@ -41,9 +41,12 @@ std::vector<std::string> class_names(const ModelInfo& info) {
 }
 
 py::bytes label_png(const PyPanopticFrame& f, const std::string& where) {
-  const cv::Mat label = io::encode_mopt_label(f.frame, where);
   std::vector<uchar> buf;
-  if (!cv::imencode(".png", label, buf)) throw Error(where + ": cannot encode the label PNG");
+  {
+    py::gil_scoped_release release;
+    const cv::Mat label = io::encode_mopt_label(f.frame, where);
+    if (!cv::imencode(".png", label, buf)) throw Error(where + ": cannot encode the label PNG");
+  }
   return py::bytes(reinterpret_cast<const char*>(buf.data()), buf.size());
 }
 
@@ -158,14 +161,14 @@ void bind_pipeline(py::module_& m) {
       .def_property_readonly(
           "class_map",
           [](PyPanopticFrame& f) {
-            if (f.class_map.is_none()) f.class_map = mat_array<uint8_t>(f.frame.class_map);
+            if (!f.class_map) f.class_map = mat_array<uint8_t>(f.frame.class_map);
             return f.class_map;
           },
           "uint8 H x W: the class id of each pixel, mopt.VOID_CLASS (255) for void")
       .def_property_readonly(
           "track_map",
           [](PyPanopticFrame& f) {
-            if (f.track_map.is_none()) f.track_map = mat_array<int32_t>(f.frame.track_map);
+            if (!f.track_map) f.track_map = mat_array<int32_t>(f.frame.track_map);
             return f.track_map;
           },
           "int32 H x W: the track id of each 'thing' pixel (>= 1, unique within a sequence), 0 "
