@@ -180,24 +180,39 @@ def test_threads_share_a_model(camera_model, camera_data):
     for p in pipelines:  # warm: the first step of a Pipeline allocates its buffers
         p.step(images[0])
     single = []
-    t0 = time.perf_counter()
     sequence(pipelines[4], single)
-    one = time.perf_counter() - t0
-    results = [[] for _ in range(4)]
-    threads = [threading.Thread(target=sequence, args=(p, r)) for p, r in zip(pipelines, results)]
-    t0 = time.perf_counter()
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    four = time.perf_counter() - t0
-    # Every Pipeline had the same history (a warm-up step, then reset), so each thread's labels are
-    # those of the single thread.
-    for r in results:
-        assert r == single
-    # The GIL is released in step: four sequences at once take less than four one after the other.
-    print(f"4 threads {four:.3f} s, 1 thread {one:.3f} s")
-    assert four < 4 * one, f"4 threads {four:.2f} s, 1 thread {one:.2f} s: no overlap"
+
+    def four_threads():
+        results = [[] for _ in range(4)]
+        threads = [threading.Thread(target=sequence, args=(p, r)) for p, r in zip(pipelines, results)]
+        t0 = time.perf_counter()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        return time.perf_counter() - t0, results
+
+    # The GIL is released in step: four sequences on four threads take less wall time than four times one
+    # sequence on one thread. Both are measured back to back, best of three, since the machine may be shared.
+    tries = []
+    for attempt in range(3):
+        parallel, results = four_threads()
+        # The four Pipelines have the same history (a warm-up step, then reset before each sequence), so they
+        # give the same labels, and the first time those of the single thread (whose Pipeline had the same
+        # history then). Track ids keep counting up across reset(), hence the comparison by history.
+        for r in results:
+            assert r == results[0]
+        if attempt == 0:
+            assert results[0] == single
+        t0 = time.perf_counter()
+        for _ in range(4):
+            sequence(pipelines[4], [])
+        sequential = time.perf_counter() - t0
+        tries.append((parallel, sequential))
+        if parallel < sequential:
+            break
+    print("4 threads / 4 x 1 thread (s):", tries)
+    assert any(p < s for p, s in tries), f"no overlap: (4 threads, 4 x 1 thread) = {tries}"
 
 
 def test_one_pipeline_on_two_threads_is_refused(camera_model, camera_data):

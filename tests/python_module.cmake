@@ -1,0 +1,12 @@
+# The Python module's pytest suite (python/tests: every API entry on the shipped models, against the
+# `mopt` command) as one ctest test, on the package the build assembles in <build>/python; and the
+# module's install by `cmake --install` and by pip (python/tests/install_check.cmake).
+if(TARGET mopt_python)
+  add_test(NAME pytest_module
+    COMMAND ${MOPT_PYTHON} -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/python/tests
+    WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+  set_tests_properties(pytest_module PROPERTIES
+    ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;MOPT_CLI=$<TARGET_FILE:mopt_cli>"
+    TIMEOUT 900
+    LABELS "python")
+endif()
