@@ -7,7 +7,7 @@ packages=(build-essential cmake ninja-build ccache pkg-config
   libeigen3-dev libflatbuffers-dev flatbuffers-compiler libopencv-dev libjpeg-dev catch2 libcli11-dev nlohmann-json3-dev
   libbenchmark-dev libomp-dev clang clang-format
   python3 python3-numpy python3-pytest python3-flatbuffers python3-torch python3-torchvision python3-onnx python3-distributed
-  python3-dev python3-setuptools python3-pip pybind11-dev python3-pybind11
+  python3-dev python3-setuptools python3-wheel python3-pip python3-venv pybind11-dev python3-pybind11
   libopenblas0-pthread)
 # libopenblas0-pthread: Debian's torch otherwise links the reference BLAS (about 5 GFLOP/s here, OpenBLAS 70+).
 missing=()

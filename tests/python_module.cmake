@@ -10,3 +10,10 @@ if(TARGET mopt_python)
     TIMEOUT 900
     LABELS "python")
 endif()
+if(TARGET mopt_python)
+  add_test(NAME install_python
+    COMMAND ${CMAKE_COMMAND} -DMOPT_BUILD=${CMAKE_BINARY_DIR} -DMOPT_SOURCE=${CMAKE_SOURCE_DIR}
+      -DWORK=${CMAKE_BINARY_DIR}/test-data/install-python -DMOPT_PYTHON=${MOPT_PYTHON}
+      -P ${CMAKE_SOURCE_DIR}/python/tests/install.cmake)
+  set_tests_properties(install_python PROPERTIES TIMEOUT 900 LABELS "python")
+endif()
