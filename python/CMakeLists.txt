@@ -76,3 +76,8 @@ install(TARGETS mopt_python LIBRARY DESTINATION ${MOPT_PYTHON_INSTALL_DIR}/mopt)
 install(FILES ${MOPT_PY_FILES} DESTINATION ${MOPT_PYTHON_INSTALL_DIR}/mopt)
 install(DIRECTORY ${MOPT_GEN_DIR}/python/mopt/fb DESTINATION ${MOPT_PYTHON_INSTALL_DIR}/mopt
   PATTERN "__pycache__" EXCLUDE)
+
+# The C++ side of python/benchmarks/bench_step.py (not built by default).
+add_executable(mopt_bench_step EXCLUDE_FROM_ALL ${CMAKE_CURRENT_SOURCE_DIR}/benchmarks/step_cpp.cc)
+set_target_properties(mopt_bench_step PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/python)
+target_link_libraries(mopt_bench_step PRIVATE mopt)

@@ -1,5 +1,8 @@
 // The extension module mopt._mopt: the C++ runtime for Python (docs/python.md). The package
 // python/mopt/__init__.py re-exports it and adds the parts written in Python.
+#include <malloc.h>
+
+#include <cstdlib>
 #include <cstring>
 
 #include "common.h"
@@ -64,6 +67,16 @@ PYBIND11_MODULE(_mopt, m) {
       "mopt: Multi-Object Panoptic Tracking (PanopticTrackNet) on the CPU. The C++ runtime's "
       "Model, Session and Pipeline, the evaluator, the synthetic data generator and the "
       "benchmark, with NumPy arrays in and out (docs/python.md).";
+  // glibc returns freed blocks above 128 KB (mmap) and a free heap top (trim) to the kernel in a
+  // Python process, so every frame's image-sized buffers came back as fresh pages: 0.3 ms of page
+  // faults a 1242x375 frame, 2 % of the tiny model's step (`mopt eval` sets the same for its
+  // reads). Keep blocks up to 32 MB in the heap and 128 MB of free top; MOPT_KEEP_MALLOC=1 leaves
+  // glibc's settings alone.
+  const char* keep = std::getenv("MOPT_KEEP_MALLOC");
+  if (!keep || std::string(keep) != "1") {
+    mallopt(M_MMAP_THRESHOLD, 32 << 20);
+    mallopt(M_TRIM_THRESHOLD, 128 << 20);
+  }
   m.attr("__version__") = MOPT_VERSION;
   m.attr("git_revision") = MOPT_GIT_REVISION;
   m.attr("compiler") = MOPT_COMPILER;
