@@ -46,9 +46,11 @@ def test_model_classes_inputs_outputs(camera_model, lidar_model):
 def test_inspect_equals_cli(path, mopt_cli):
     got = mopt.Model.load(path).inspect()
     want = json.loads(mopt_cli("inspect", "--json", path))
-    # The checksum timing differs between two loads.
-    got["weights"].pop("ms")
-    want["weights"].pop("ms")
+    # The checksum timing differs between two loads, and the git revision between a module and a command
+    # built after different configure runs (e.g. one target rebuilt alone).
+    for j in (got, want):
+        j["weights"].pop("ms")
+        j["mopt_version"] = j["mopt_version"].split(" ")[0]
     assert got == want
 
 
