@@ -97,9 +97,12 @@ PYBIND11_MODULE(_mopt, m) {
       error(e.what());
     }
   });
+  // The types as help() and the signatures name them: mopt.Model, not mopt._mopt.Model.
+  m.attr("__name__") = "mopt";
   bind_model(m);
   bind_pipeline(m);
   bind_tools(m);
   bind_bench(m);
   bind_sources(m);
+  m.attr("__name__") = "mopt._mopt";
 }

@@ -237,8 +237,11 @@ void bind_pipeline(py::module_& m) {
           [](const PyLidarFrame& f, const py::object& path) {
             const std::string where = path.is_none() ? "scan" : py::str(path).cast<std::string>();
             const auto raw = io::semantickitti_raw_ids(class_names(f.model->info()));
-            const std::string b =
-                io::encode_semantickitti_label(*f.point_class, *f.point_track, raw, where);
+            std::string b;
+            {
+              py::gil_scoped_release release;
+              b = io::encode_semantickitti_label(*f.point_class, *f.point_track, raw, where);
+            }
             return bytes_or_file(py::bytes(b), path);
           },
           py::arg("path") = py::none(),
