@@ -64,6 +64,7 @@ add_custom_command(OUTPUT ${MOPT_PY_DIR}/fb/Graph.py
   COMMAND ${CMAKE_COMMAND} -E copy_directory ${MOPT_GEN_DIR}/python/mopt/fb ${MOPT_PY_DIR}/fb
   DEPENDS ${MOPT_GEN_DIR}/python/mopt/fb/Graph.py)
 add_custom_target(mopt_python_files ALL DEPENDS ${MOPT_PY_COPIED} ${MOPT_PY_DIR}/fb/Graph.py)
+add_dependencies(mopt_python_files mopt_schema)
 add_dependencies(mopt_python mopt_python_files)
 
 # cmake --install: into <prefix>/lib/python3.X/dist-packages (Debian's site directory for

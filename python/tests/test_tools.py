@@ -158,3 +158,21 @@ def test_help_has_the_header_docs():
     assert "GIL" in mopt.Pipeline.step.__doc__ and "LiDAR" in mopt.Pipeline.step.__doc__
     assert "verify_weights" in mopt.Model.load.__doc__
     assert "mopt eval --json" in mopt.evaluate.__doc__
+
+
+def test_run_image_folder_writes_what_mopt_run_writes(camera_data, tmp_path, mopt_cli):
+    # A plain folder of images (not a Virtual KITTI 2 scene): outputs are named after the files.
+    folder = tmp_path / "images"
+    folder.mkdir()
+    for f in camera_data["frames"][:3]:
+        (folder / f.name).write_bytes(f.read_bytes())
+    mopt_cli("run", CAMERA_MODEL, "--input", folder, "--output", tmp_path / "cli", "--progress", "none",
+             "--no-overlay")
+    got = [os.path.basename(n) for n, _ in mopt.run(CAMERA_MODEL, folder, tmp_path / "py")]
+    assert got == [f.name for f in camera_data["frames"][:3]]
+    want = sorted(p.name for p in (tmp_path / "cli").glob("*.png"))
+    assert want == sorted(p.name for p in (tmp_path / "py").glob("*.png")) and len(want) == 3
+    for n in want:
+        assert (tmp_path / "py" / n).read_bytes() == (tmp_path / "cli" / n).read_bytes()
+        j = "segments/" + n[:-4] + ".json"
+        assert (tmp_path / "py" / j).read_text() == (tmp_path / "cli" / j).read_text()
