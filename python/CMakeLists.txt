@@ -51,7 +51,8 @@ target_link_libraries(mopt_python PRIVATE mopt nlohmann_json::nlohmann_json Eige
 
 # The pure-Python part, the stubs and the generated FlatBuffers code (mopt.fb, which the exporter
 # imports from <build>/generated/python) next to the extension.
-file(GLOB MOPT_PY_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/mopt/*)
+file(GLOB MOPT_PY_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/mopt/*.py
+  ${CMAKE_CURRENT_SOURCE_DIR}/mopt/*.pyi ${CMAKE_CURRENT_SOURCE_DIR}/mopt/py.typed)
 set(MOPT_PY_COPIED)
 foreach(f ${MOPT_PY_FILES})
   get_filename_component(n ${f} NAME)
