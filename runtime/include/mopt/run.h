@@ -85,6 +85,15 @@ class Runner {
   // written; the frames done before stay whole.
   RunSummary run(const std::function<bool(const RunFrame&)>& on_frame = {});
 
+  // The same a frame at a time, for callers that pull (an iterator): next() runs the next frame
+  // (its files written) and fills `frame` (valid until the next call); false at the end, at
+  // max_frames or after a stop signal. finish() then finalises the outputs (the video renamed into
+  // place) and returns the summary; call it also after stopping early (`stopped_early`: the
+  // caller stopped, so no frame at all is not an error). After an exception from next() the
+  // outputs are already finalised and finish() returns what was done.
+  bool next(RunFrame& frame);
+  RunSummary finish(bool stopped_early = false);
+
   // What the constructor checks of `dir` first, for callers that want to know before loading a
   // model: a used folder needs `overwrite`, and the folder must be creatable and writable (a
   // folder created here is removed again).

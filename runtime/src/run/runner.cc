@@ -362,6 +362,23 @@ struct Runner::Impl {
   std::unique_ptr<FrameSink> sink;
   std::unique_ptr<Pipeline> pipeline;
 
+  // The state of a run in progress (next() ... finish()).
+  enum class State { NotStarted, Running, Finished } state = State::NotStarted;
+  std::unique_ptr<run::StopSignals> signals;
+  std::unique_ptr<run::RunWriter> writer;
+  std::unique_ptr<run::Progress> progress;
+  RunSummary sum;
+  double points = 0;
+  Clock::time_point t_start;
+  size_t sequence = 0;
+  bool sequence_open = false, files = false, video = false;
+  int64_t in_sequence = 0;
+
+  int stop_signal() const { return signals ? run::StopSignals::pending() : 0; }
+  void start();
+  bool next(RunFrame& frame);
+  RunSummary finish();
+
   void say(const std::string& m) const {
     if (o.on_message)
       o.on_message(m);
@@ -444,95 +461,103 @@ std::string Runner::describe() const {
          ", " + output;
 }
 
-RunSummary Runner::run(const std::function<bool(const RunFrame&)>& on_frame) {
-  Impl& r = *impl_;
-  const RunOptions& o = r.o;
-  std::unique_ptr<run::StopSignals> signals;
+void Runner::Impl::start() {
+  state = State::Running;
   if (o.stop_on_signals) signals = std::make_unique<run::StopSignals>();
-  auto stop_signal = [&] { return signals ? run::StopSignals::pending() : 0; };
-  const bool files = !o.output.empty();
-  const bool video = files && r.fourcc != 0;
-  const size_t sequences = r.sink->sequence_count();
-  if (sequences > 1 && !r.lidar)
-    r.say("mopt run: " + o.input + " holds " + std::to_string(sequences) +
-          " sequences; each is written to " + o.output + "/<sequence>/" +
-          (video ? ", and all of them, one after the other, to " + o.video : ""));
+  files = !o.output.empty();
+  video = files && fourcc != 0;
+  const size_t sequences = sink->sequence_count();
+  if (sequences > 1 && !lidar)
+    say("mopt run: " + o.input + " holds " + std::to_string(sequences) +
+        " sequences; each is written to " + o.output + "/<sequence>/" +
+        (video ? ", and all of them, one after the other, to " + o.video : ""));
+  writer = std::make_unique<run::RunWriter>();
+  const int64_t n = sink->total();
+  const int64_t total = o.max_frames >= 0 && (n < 0 || o.max_frames < n) ? o.max_frames : n;
+  progress = std::make_unique<run::Progress>(o.progress, total, lidar ? "scans" : "frames");
+  sum = RunSummary{};
+  sum.lidar = lidar;
+  t_start = Clock::now();
+}
 
-  run::RunWriter writer;
-  run::Progress progress(o.progress, total_frames(), r.lidar ? "scans" : "frames");
-  RunSummary sum;
-  sum.lidar = r.lidar;
-  double points = 0;
-  const auto t_start = Clock::now();
-  const std::string unit = r.lidar ? "scans" : "frames";
-  try {
-    for (size_t s = 0; s < sequences && !sum.stopped_by && !sum.stopped_by_callback; ++s) {
-      r.pipeline->reset();  // each sequence is its own for the tracker
-      const int64_t removed = r.sink->open_sequence(s, r.dirs, o.output, writer);
+bool Runner::Impl::next(RunFrame& frame) {
+  const std::string unit = lidar ? "scans" : "frames";
+  for (;;) {
+    // A signal stops the run between frames: the frame in progress is always completed.
+    if ((sum.stopped_by = stop_signal()) != 0) return false;
+    if (o.max_frames >= 0 && sum.frames + sum.skipped >= o.max_frames) return false;
+    if (!sequence_open) {
+      if (sequence >= sink->sequence_count()) return false;
+      pipeline->reset();  // each sequence is its own for the tracker
+      const int64_t removed = sink->open_sequence(sequence, dirs, o.output, *writer);
       if (removed > 0)
-        r.say("mopt run: --overwrite: removed " + std::to_string(removed) +
-              " files of a previous run");
-      if (s == 0 && video) writer.set_video(o.video, r.fourcc, r.sink->video_fps());
-      if (s == 0 && video && o.overwrite) {
+        say("mopt run: --overwrite: removed " + std::to_string(removed) +
+            " files of a previous run");
+      if (sequence == 0 && video) {
+        writer->set_video(o.video, fourcc, sink->video_fps());
         std::error_code ec;
-        if (fs::is_regular_file(fs::symlink_status(o.video, ec))) {
+        if (o.overwrite && fs::is_regular_file(fs::symlink_status(o.video, ec))) {
           if (!fs::remove(o.video, ec) && ec)
             throw Error(o.video + ": cannot remove the previous run's video: " + ec.message());
-          r.say("mopt run: --overwrite: removed the previous run's video " + o.video);
+          say("mopt run: --overwrite: removed the previous run's video " + o.video);
         }
       }
-      int64_t in_sequence = 0;
-      for (;;) {
-        // A signal stops the run between frames: the frame in progress is always completed.
-        if ((sum.stopped_by = stop_signal()) != 0) break;
-        if (o.max_frames >= 0 && sum.frames + sum.skipped >= o.max_frames) break;
-        RunFrame frame;
-        std::string error;
-        if (!r.sink->read(frame, error)) break;
-        if (!error.empty()) {
-          if (!o.skip_bad_frames)
-            throw Error(error + " (use --on-error skip to skip such " + unit + ")");
-          progress.message("mopt run: warning: " + error + "; skipped");
-          ++sum.skipped;
-          continue;
-        }
-        // Unrelated photos: each one its own sequence (new tracks; ids keep counting up).
-        if (o.sequence_per_image && in_sequence > 0) r.pipeline->reset();
-        r.sink->step(*r.pipeline, frame);
-        const StepTimings& t = r.pipeline->last_timings();
-        sum.preprocess_ms += t.preprocess_ms;
-        sum.network_ms += t.network_ms;
-        sum.postops_ms += t.postops_ms;
-        sum.backproject_ms += t.backproject_ms;
-        if (frame.points) points += static_cast<double>(frame.points->size() / 4);
-        if (files) {
-          const auto tw = Clock::now();
-          // All of a frame's files, its txt lines and its video image, or none of them.
-          writer.begin_frame();
-          r.sink->write(frame, writer, video);
-          writer.end_frame();
-          sum.writing_ms += ms_since(tw);
-        }
-        ++sum.frames;
-        ++in_sequence;
-        progress.update(sum.frames + sum.skipped, false);
-        if (on_frame && !on_frame(frame)) {
-          sum.stopped_by_callback = true;
-          break;
-        }
-      }
+      sequence_open = true;
+      in_sequence = 0;
     }
-    if (sum.stopped_by == 0) sum.stopped_by = stop_signal();
-    progress.update(sum.frames + sum.skipped, true);
+    frame = RunFrame{};
+    std::string error;
+    if (!sink->read(frame, error)) {
+      sequence_open = false;
+      ++sequence;
+      continue;
+    }
+    if (!error.empty()) {
+      if (!o.skip_bad_frames)
+        throw Error(error + " (use --on-error skip to skip such " + unit + ")");
+      progress->message("mopt run: warning: " + error + "; skipped");
+      ++sum.skipped;
+      continue;
+    }
+    // Unrelated photos: each one its own sequence (new tracks; ids keep counting up).
+    if (o.sequence_per_image && in_sequence > 0) pipeline->reset();
+    sink->step(*pipeline, frame);
+    const StepTimings& t = pipeline->last_timings();
+    sum.preprocess_ms += t.preprocess_ms;
+    sum.network_ms += t.network_ms;
+    sum.postops_ms += t.postops_ms;
+    sum.backproject_ms += t.backproject_ms;
+    if (frame.points) points += static_cast<double>(frame.points->size() / 4);
+    if (files) {
+      const auto tw = Clock::now();
+      // All of a frame's files, its txt lines and its video image, or none of them.
+      writer->begin_frame();
+      sink->write(frame, *writer, video);
+      writer->end_frame();
+      sum.writing_ms += ms_since(tw);
+    }
+    ++sum.frames;
+    ++in_sequence;
+    progress->update(sum.frames + sum.skipped, false);
+    return true;
+  }
+}
+
+RunSummary Runner::Impl::finish() {
+  if (state == State::Finished) return sum;
+  if (state == State::NotStarted) start();
+  state = State::Finished;
+  if (sum.stopped_by == 0) sum.stopped_by = stop_signal();
+  progress->update(sum.frames + sum.skipped, true);
+  try {
     if (sum.frames == 0 && sum.stopped_by == 0 && !sum.stopped_by_callback)
-      throw Error(o.input + ": no " + (r.lidar ? "scan" : "frame") + " could be processed");
-    writer.finish();
+      throw Error(o.input + ": no " + (lidar ? "scan" : "frame") + " could be processed");
+    writer->finish();
   } catch (...) {
-    // Frames already written stay whole: their files, their txt lines and, when it is still
-    // good, the video of them.
-    writer.finish_after_error();
+    writer->finish_after_error();
     throw;
   }
+  signals.reset();
   sum.seconds = std::chrono::duration<double>(Clock::now() - t_start).count();
   const double n = static_cast<double>(std::max<int64_t>(sum.frames, 1));
   sum.preprocess_ms /= n;
@@ -542,6 +567,35 @@ RunSummary Runner::run(const std::function<bool(const RunFrame&)>& on_frame) {
   sum.writing_ms /= n;
   sum.points_per_scan = points / n;
   return sum;
+}
+
+bool Runner::next(RunFrame& frame) {
+  Impl& r = *impl_;
+  if (r.state == Impl::State::Finished) return false;
+  if (r.state == Impl::State::NotStarted) r.start();
+  try {
+    return r.next(frame);
+  } catch (...) {
+    // Frames already written stay whole: their files, their txt lines and, when it is still
+    // good, the video of them.
+    r.writer->finish_after_error();
+    r.state = Impl::State::Finished;
+    r.signals.reset();
+    throw;
+  }
+}
+
+RunSummary Runner::finish(bool stopped_early) {
+  if (impl_->state == Impl::State::NotStarted) impl_->start();
+  if (stopped_early && impl_->state == Impl::State::Running) impl_->sum.stopped_by_callback = true;
+  return impl_->finish();
+}
+
+RunSummary Runner::run(const std::function<bool(const RunFrame&)>& on_frame) {
+  RunFrame frame;
+  while (next(frame))
+    if (on_frame && !on_frame(frame)) return finish(true);
+  return finish();
 }
 
 }  // namespace mopt
