@@ -9,7 +9,7 @@ if(MOPT_PYTHON3)
     COMMAND ${MOPT_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_SOURCE_DIR}/exporter/tests
     WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}/exporter)
   set_tests_properties(pytest_exporter PROPERTIES
-    ENVIRONMENT "PYTHONPATH=${CMAKE_SOURCE_DIR}/exporter;MOPT_FB_PYTHON=${CMAKE_BINARY_DIR}/generated/python"
+    ENVIRONMENT "PYTHONPATH=${CMAKE_SOURCE_DIR}/exporter;MOPT_FB_PYTHON=${CMAKE_BINARY_DIR}/generated/python;MOPT_CLI=$<TARGET_FILE:mopt_cli>"
     TIMEOUT 1200
     LABELS "python")
 endif()

@@ -7,7 +7,9 @@ them and on each scene alone (for the ID switches per sequence).
 
 LiDAR (SemanticKITTI layout: DATA/sequences/NN or NN/ with velodyne/ and labels/) is detected from the data:
 `mopt run` on each sequence folder writes OUT/pred/sequences/NN/predictions/*.label, and `mopt eval` scores the
-points (docs/lidar.md).
+points (docs/lidar.md). KITTI-STEP (DATA/images/<split>/<seq>/ beside DATA/panoptic_maps/<split>/<seq>/; the
+split `val`, else the only one) is run on its image folders and scored with `mopt eval --gt-format kitti-step`
+(STQ, docs/eval.md).
 
 Prints one JSON summary (sPTQ, PTQ, PQ, PQ_Th, PQ_St, mIoU, IDS per sequence, ...) and writes it to
 OUT/summary.json.
@@ -41,9 +43,12 @@ def _pick(j):
 def find_eval_sequences(root):
     """(modality, sequence folders): Virtual KITTI 2 <scene>/<variation> folders, else SemanticKITTI sequences."""
     if os.path.isdir(os.path.join(root, "panoptic_maps")):
-        raise ExportError(f"'{root}': KITTI-STEP validation needs `mopt run` on its image folders and `mopt eval "
-                          f"--gt-format kitti-step`, which this evaluator does not drive yet; score it by hand "
-                          f"(docs/training.md)")
+        split = kitti_step_split(root)
+        maps = os.path.join(root, "panoptic_maps", split)
+        seqs = sorted(os.path.join(maps, d) for d in os.listdir(maps) if os.path.isdir(os.path.join(maps, d)))
+        if not seqs:
+            raise ExportError(f"'{maps}': no KITTI-STEP sequence folders")
+        return "kitti-step", seqs
     try:
         return "camera", find_scenes(root)
     except ExportError as cam_err:
@@ -53,10 +58,55 @@ def find_eval_sequences(root):
             raise ExportError(f"{cam_err}; nor SemanticKITTI sequences (sequences/NN/velodyne)") from None
 
 
+def kitti_step_split(root):
+    """The KITTI-STEP split to score: val, else the only split of panoptic_maps/ that has images too."""
+    maps = os.path.join(root, "panoptic_maps")
+    splits = sorted(d for d in os.listdir(maps) if os.path.isdir(os.path.join(root, "images", d)))
+    if "val" in splits:
+        return "val"
+    if len(splits) == 1:
+        return splits[0]
+    raise ExportError(f"'{root}': KITTI-STEP needs images/<split> beside panoptic_maps/<split>, with a 'val' "
+                      f"split or a single one (found: {', '.join(splits) or 'none'})")
+
+
+def _evaluate_kitti_step(mopt, model, root, out, seqs, params, threads, tracker, preset):
+    split = kitti_step_split(root)
+    pred_root = os.path.join(out, "pred")
+    cmd = [mopt, "run", model, "--input", os.path.join(root, "images", split), "--output", pred_root,
+           "--threads", str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay", "--no-segments",
+           "--overwrite"]
+    if preset:
+        cmd += ["--preset", preset]
+    for p in params:
+        cmd += ["--param", p]
+    _run(cmd)
+    # One sequence is written straight into OUT/pred (a folder of one sequence is that sequence).
+    single = len(seqs) == 1
+
+    def pred_of(seq):
+        return pred_root if single else os.path.join(pred_root, os.path.basename(seq))
+
+    js = os.path.join(out, "eval_all.json")
+    _run([mopt, "eval", "--gt", os.path.dirname(seqs[0]) if not single else seqs[0], "--gt-format", "kitti-step",
+          "--pred", pred_root, "--json", js, "--threads", str(threads), "--quiet"])
+    summary = _pick(json.load(open(js)))
+    per_seq = {}
+    for seq in seqs:
+        jsn = os.path.join(out, "eval_" + os.path.basename(seq) + ".json")
+        _run([mopt, "eval", "--gt", seq, "--gt-format", "kitti-step", "--pred", pred_of(seq), "--json", jsn,
+              "--threads", str(threads), "--quiet"])
+        per_seq[os.path.basename(seq)] = _pick(json.load(open(jsn)))
+    return summary, per_seq
+
+
 def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding", preset=None):
     root = os.path.abspath(data)
     pred_root = os.path.join(out, "pred")
     modality, scenes = find_eval_sequences(root)
+    if modality == "kitti-step":
+        summary, per_seq = _evaluate_kitti_step(mopt, model, root, out, scenes, params, threads, tracker, preset)
+        return _finish(summary, per_seq, params, tracker, modality)
 
     def rel_of(scene):  # DATA may itself be one LiDAR sequence
         rel = os.path.relpath(scene, root)
@@ -96,6 +146,10 @@ def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding", 
         _run([mopt, "eval", "--gt", scene, "--pred", pred_of(scene), "--json", jsn, "--threads",
               str(threads), "--quiet"])
         per_seq[rel] = _pick(json.load(open(jsn)))
+    return _finish(summary, per_seq, params, tracker, modality)
+
+
+def _finish(summary, per_seq, params, tracker, modality):
     summary["IDS_per_sequence"] = {k: v["IDS"] for k, v in per_seq.items()}
     summary["max_IDS_per_sequence"] = max(v["IDS"] for v in per_seq.values())
     summary["per_sequence"] = per_seq
@@ -109,8 +163,8 @@ def main(argv=None):
     p = argparse.ArgumentParser(prog="python3 -m mopt_export.train_eval", description=__doc__.split("\n")[0])
     p.add_argument("--mopt", required=True, help="the built mopt program")
     p.add_argument("--model", required=True, help="graph (.mopt)")
-    p.add_argument("--data", required=True, help="held-out scenes (Virtual KITTI 2 layout) or LiDAR sequences "
-                                                "(SemanticKITTI layout)")
+    p.add_argument("--data", required=True, help="held-out scenes (Virtual KITTI 2 layout), LiDAR sequences "
+                                                "(SemanticKITTI layout) or a KITTI-STEP root")
     p.add_argument("--out", required=True, help="work folder (predictions, eval JSON)")
     p.add_argument("--param", action="append", default=[], help="post-op override key=value for mopt run")
     p.add_argument("--threads", type=int, default=1)

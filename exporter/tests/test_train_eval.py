@@ -1,0 +1,56 @@
+"""train_eval scores a graph with the real runtime; here on a KITTI-STEP layout (needs the built mopt program,
+which ctest passes as MOPT_CLI)."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from mopt_export import train_eval
+
+MOPT = os.environ.get("MOPT_CLI")
+
+
+def _export_cityscapes_tiny(path):
+    subprocess.run([sys.executable, "-m", "mopt_export", "--arch", "tiny", "--classes", "cityscapes", "--size",
+                    "128x64", "--random-seed", "0", "--out", str(path)], check=True, capture_output=True)
+
+
+@pytest.mark.skipif(not MOPT, reason="MOPT_CLI (the built mopt program) is not set; ctest sets it")
+def test_kitti_step_validation_is_scored_by_stq(tmp_path):
+    root = tmp_path / "step"
+    rng = np.random.default_rng(0)
+    for seq in ("0002", "0006"):
+        for f in range(2):
+            img = root / "images" / "val" / seq / f"{f:06d}.png"
+            pan = root / "panoptic_maps" / "val" / seq / f"{f:06d}.png"
+            img.parent.mkdir(parents=True, exist_ok=True)
+            pan.parent.mkdir(parents=True, exist_ok=True)
+            Image.fromarray(rng.integers(0, 255, (64, 128, 3), dtype=np.uint8)).save(img)
+            m = np.zeros((64, 128, 3), np.uint8)         # road
+            m[:20, :, 0] = 10                            # sky
+            m[40:60, 10:30] = (13, 0, 1)                 # car, instance 1
+            m[40:60, 60:66] = (11, 0, 1)                 # person, instance 1 (the same id, another object)
+            m[0, 0] = (255, 0, 0)                        # void
+            Image.fromarray(m).save(pan)
+    graph = tmp_path / "cs.mopt"
+    _export_cityscapes_tiny(graph)
+    s = train_eval.evaluate(MOPT, str(graph), str(root), str(tmp_path / "work"))
+    assert s["modality"] == "kitti-step"
+    assert s["frames"] == 4 and s["sequences"] == 2
+    assert s["STQ"] is not None and 0 <= s["STQ"] <= 1
+    assert sorted(s["per_sequence"]) == ["0002", "0006"]
+    # The predictions are mopt run's, one folder per sequence, scored against panoptic_maps/val.
+    assert (tmp_path / "work" / "pred" / "0002" / "000001.png").exists()
+    report = json.load(open(tmp_path / "work" / "eval_all.json"))
+    assert len(report["classes"]) == 19 and report["classes"][13]["thing"]
+    assert not report["classes"][12]["thing"]  # KITTI-STEP tracks person and car only
+
+
+def test_kitti_step_needs_images_beside_the_maps(tmp_path):
+    (tmp_path / "panoptic_maps" / "val" / "0000").mkdir(parents=True)
+    with pytest.raises(train_eval.ExportError, match="images/<split> beside panoptic_maps"):
+        train_eval.find_eval_sequences(str(tmp_path))
