@@ -11,6 +11,11 @@ Datasets: SemanticKITTI (`DATASET/sequences/NN/velodyne/`, or `DATASET/NN/velody
 build/mopt of this checkout, else `mopt` on PATH) and must see the dataset and the output folder at the same paths
 (a shared file system). A failed task is retried once; a sequence that fails twice is reported and left out of
 the merged figures, and the exit status is 1.
+
+A worker that can `import mopt` (the Python module, docs/python.md) runs and scores its sequence in-process with
+mopt.run and mopt.evaluate, the same code as the commands, without starting a process and re-reading its output;
+a worker without it, or a task with --run-arg / --eval-arg options the module path does not map, calls the `mopt`
+binary (--cli: always).
 """
 import argparse
 import os
@@ -47,9 +52,49 @@ def gt_root(gt):
     return s if os.path.isdir(s) else gt
 
 
-def run_sequence(mopt, model, name, input_dir, kind, output, gt, run_args, eval_args):
-    """One task: `mopt run` on the sequence into its own folder, then `mopt eval --partial`. Returns the partial
-    file (or None without --gt). Raises with mopt's message when a command fails."""
+def python_module():
+    """The mopt Python module where this process can import it, else None (the `mopt` binary is used)."""
+    try:
+        import mopt
+    except ImportError:
+        return None
+    return mopt if hasattr(mopt, "run") and hasattr(mopt, "evaluate") else None
+
+
+def run_options(run_args):
+    """mopt.run's keyword arguments for `mopt run` arguments, or None where one has no mapping here."""
+    kw, i = {}, 0
+    flags = {"--no-overlay": ("overlays", False), "--no-segments": ("segments", False),
+             "--sequence-per-image": ("sequence_per_image", True)}
+    values = {"--threads": ("threads", int), "--tracker": ("tracker", str), "--preset": ("preset", str),
+              "--resize": ("resize", str), "--format": ("format", str), "--on-error": ("on_error", str)}
+    while i < len(run_args):
+        arg, value = run_args[i], None
+        if "=" in arg and arg.startswith("--"):
+            arg, value = arg.split("=", 1)
+        if arg in flags and value is None:
+            kw[flags[arg][0]] = flags[arg][1]
+        elif arg in values or arg == "--param":
+            if value is None:
+                i += 1
+                if i >= len(run_args):
+                    return None
+                value = run_args[i]
+            if arg == "--param":
+                key, _, v = value.partition("=")
+                kw.setdefault("params", {})[key] = float(v)
+            else:
+                kw[values[arg][0]] = values[arg][1](value)
+        else:
+            return None
+        i += 1
+    return kw
+
+
+def run_sequence(mopt, model, name, input_dir, kind, output, gt, run_args, eval_args, use_module=True):
+    """One task: `mopt run` on the sequence into its own folder, then `mopt eval --partial` (in-process through the
+    Python module where the worker has it). Returns the partial file (or None without --gt). Raises with mopt's
+    message when a step fails."""
     task_dir = os.path.join(output, "tasks", name.replace("/", "_"))
     if kind == "lidar":
         run_out, pred_root = task_dir, os.path.join(task_dir, "sequences")
@@ -58,14 +103,30 @@ def run_sequence(mopt, model, name, input_dir, kind, output, gt, run_args, eval_
         run_out = os.path.join(pred_root, name)
     # A retried task starts from scratch.
     shutil.rmtree(task_dir, ignore_errors=True)
-    cmd = [mopt, "run", model, "--input", input_dir, "--output", run_out, "--progress", "none"] + run_args
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    if p.returncode != 0:
-        raise RuntimeError(f"sequence {name}: {' '.join(cmd)} failed ({p.returncode}): {p.stderr.strip()[-2000:]}")
+    module = python_module() if use_module else None
+    kw = run_options(run_args) if module else None
+    if kw is not None:
+        try:
+            for _ in module.run(model, input_dir, run_out, **kw):
+                pass
+        except (module.Error, ValueError, TypeError) as e:
+            raise RuntimeError(f"sequence {name}: mopt.run({input_dir}) failed: {e}") from None
+    else:
+        cmd = [mopt, "run", model, "--input", input_dir, "--output", run_out, "--progress", "none"] + run_args
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            raise RuntimeError(f"sequence {name}: {' '.join(cmd)} failed ({p.returncode}): "
+                               f"{p.stderr.strip()[-2000:]}")
     if not gt:
         return None
     partial = os.path.join(output, "partials", name.replace("/", "_") + ".json")
     os.makedirs(os.path.dirname(partial), exist_ok=True)
+    if module and not eval_args:
+        try:
+            module.evaluate(gt_root(gt), pred_root, sequences=[name], partial=partial, per_class=False)
+        except (module.Error, ValueError, TypeError) as e:
+            raise RuntimeError(f"sequence {name}: mopt.evaluate failed: {e}") from None
+        return partial
     cmd = [mopt, "eval", "--gt", gt_root(gt), "--pred", pred_root, "--sequences", name, "--partial", partial,
            "--quiet", "--no-per-class"] + eval_args
     p = subprocess.run(cmd, capture_output=True, text=True)
@@ -94,6 +155,8 @@ def main(argv=None):
     p.add_argument("--mopt", default=default_mopt(), help="the mopt binary, the same path on every worker")
     p.add_argument("--run-arg", action="append", default=[], help="extra `mopt run` argument (repeatable)")
     p.add_argument("--eval-arg", action="append", default=[], help="extra `mopt eval` argument (repeatable)")
+    p.add_argument("--cli", action="store_true",
+                   help="always call the mopt binary, also on workers that have the Python module")
     a = p.parse_args(argv)
 
     from distributed import Client, LocalCluster, as_completed
@@ -121,7 +184,7 @@ def main(argv=None):
         futures = {}
         for name, input_dir, kind in seqs:
             f = client.submit(run_sequence, os.path.abspath(a.mopt), os.path.abspath(a.model), name,
-                              os.path.abspath(input_dir), kind, output, gt, run_args, a.eval_arg,
+                              os.path.abspath(input_dir), kind, output, gt, run_args, a.eval_arg, not a.cli,
                               key=f"mopt-{name.replace('/', '_')}", retries=1, pure=False)
             futures[f] = name
         partials, failed = {}, {}

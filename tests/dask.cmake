@@ -5,6 +5,6 @@ if(MOPT_PYTHON3)
     COMMAND ${MOPT_PYTHON3} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/dask
     WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
   set_tests_properties(dask_local_cluster PROPERTIES
-    ENVIRONMENT "MOPT_CLI=$<TARGET_FILE:mopt_cli>"
+    ENVIRONMENT "MOPT_CLI=$<TARGET_FILE:mopt_cli>;PYTHONPATH=${CMAKE_BINARY_DIR}/python"
     TIMEOUT 900 LABELS "python")
 endif()

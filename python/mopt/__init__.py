@@ -52,7 +52,8 @@ def evaluate(gt, pred, **options):
 
     gt, pred: the ground-truth and prediction folders. Options (``mopt eval``'s, with ``_`` for
     ``-``): gt_format, pred_format ('vkitti2', 'mopt', 'kitti-mots-png', 'kitti-mots-txt',
-    'semantickitti'), classes ('vkitti2', 'kitti-mots', 'semantickitti' or a JSON file),
+    'semantickitti', 'kitti-step'), classes ('vkitti2', 'kitti-mots', 'semantickitti',
+    'cityscapes', 'kitti-step' or a JSON file),
     label_map, camera, missing ('error' or 'empty'), absent_as_zero, iou_threshold,
     iou_inclusive, ids ('last-matched' or 'consecutive'), mots_rules ('mopt' or 'kitti'), vpq
     (False: skip VPQ), vpq_stride, lstq_min_points, min_points, sequences (names: one shard),

@@ -54,6 +54,26 @@ def test_local_cluster_matches_a_single_machine_run(dataset):
     assert "sPTQ" in p.stdout and "HOTA" in p.stdout
     assert sorted(os.listdir(d / "dask" / "partials")) == ["00.json", "01.json", "02.json"]
     assert metrics(d / "dask" / "eval.json") == metrics(d / "single.json")
+    # The same through the mopt binary on every worker (--cli; what a worker without the Python module does),
+    # and the same label files either way.
+    p = run([sys.executable, SCRIPT, "--scheduler", "local", "--workers", "2", "--model", MODEL, "--input", str(data),
+             "--output", str(d / "dask-cli"), "--gt", str(data), "--mopt", MOPT, "--cli", "--run-arg=--no-overlay"])
+    assert p.returncode == 0, p.stderr + p.stdout
+    assert metrics(d / "dask-cli" / "eval.json") == metrics(d / "single.json")
+    for seq in ("00", "01", "02"):
+        a = d / "dask" / "tasks" / seq / "sequences" / seq / "predictions"
+        b = d / "dask-cli" / "tasks" / seq / "sequences" / seq / "predictions"
+        assert sorted(os.listdir(a)) == sorted(os.listdir(b)) and len(os.listdir(a)) == 3
+        for f in os.listdir(a):
+            assert (a / f).read_bytes() == (b / f).read_bytes()
+
+
+def test_run_arguments_map_to_the_python_module():
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    import mopt_dask
+    assert mopt_dask.run_options(["--threads", "2", "--no-overlay", "--param", "u_a=32", "--tracker=mask-iou"]) == {
+        "threads": 2, "overlays": False, "params": {"u_a": 32.0}, "tracker": "mask-iou"}
+    assert mopt_dask.run_options(["--video", "x.avi"]) is None  # no mapping: the task calls the binary
 
 
 def test_a_sequence_that_fails_twice_is_reported_and_the_rest_merged(dataset):
