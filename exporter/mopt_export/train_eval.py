@@ -12,7 +12,8 @@ split `val`, else the only one) is run on its image folders and scored with `mop
 (STQ, docs/eval.md).
 
 Prints one JSON summary (sPTQ, PTQ, PQ, PQ_Th, PQ_St, mIoU, IDS per sequence, ...) and writes it to
-OUT/summary.json.
+OUT/summary.json. Where the mopt Python module can be imported (docs/python.md), runs and scores go through it
+(mopt.run, mopt.evaluate: the same code, no processes or files to read back); else through the --mopt program.
 """
 import argparse
 import json
@@ -23,6 +24,57 @@ import sys
 from .config import ExportError
 from .datasets import find_scenes
 from .lidar_data import find_sequences
+
+
+def _module():
+    """The mopt Python module where it can be imported (docs/python.md), else None: then the mopt program runs.
+    (In a process that imported the FlatBuffers package `mopt.fb` alone, `mopt` has no run/evaluate.)"""
+    try:
+        import mopt
+    except ImportError:
+        return None
+    return mopt if hasattr(mopt, "run") and hasattr(mopt, "evaluate") else None
+
+
+def _mopt_run(mopt, model, input_dir, output, threads, tracker, preset, params):
+    """`mopt run` without overlays or segments into `output` (replacing a previous run's labels)."""
+    module = _module()
+    if module is not None:
+        kw = dict(overlays=False, segments=False, overwrite=True, threads=threads, tracker=tracker,
+                  preset=preset or "", params={k: float(v) for k, v in (p.split("=", 1) for p in params)})
+        try:
+            for _ in module.run(model, input_dir, output, **kw):
+                pass
+        except (module.Error, ValueError, TypeError) as e:
+            raise ExportError(f"mopt.run({input_dir}): {e}") from None
+        return
+    cmd = [mopt, "run", model, "--input", input_dir, "--output", output, "--threads", str(threads), "--tracker",
+           tracker, "--progress", "none", "--no-overlay", "--no-segments",
+           "--overwrite"]  # a re-evaluation into OUT must not score old frames
+    if preset:
+        cmd += ["--preset", preset]
+    for p in params:
+        cmd += ["--param", p]
+    _run(cmd)
+
+
+def _mopt_eval(mopt, gt, pred, json_path, threads, gt_format=None):
+    """`mopt eval --json`: the report as a dict (also written to json_path)."""
+    module = _module()
+    if module is not None:
+        kw = dict(threads=threads, json=json_path)
+        if gt_format:
+            kw["gt_format"] = gt_format
+        try:
+            return module.evaluate(gt, pred, **kw)
+        except (module.Error, ValueError, TypeError) as e:
+            raise ExportError(f"mopt.evaluate({gt}, {pred}): {e}") from None
+    cmd = [mopt, "eval", "--gt", gt, "--pred", pred, "--json", json_path, "--threads", str(threads), "--quiet"]
+    if gt_format:
+        cmd += ["--gt-format", gt_format]
+    _run(cmd)
+    with open(json_path) as f:
+        return json.load(f)
 
 
 def _run(cmd):
@@ -73,14 +125,7 @@ def kitti_step_split(root):
 def _evaluate_kitti_step(mopt, model, root, out, seqs, params, threads, tracker, preset):
     split = kitti_step_split(root)
     pred_root = os.path.join(out, "pred")
-    cmd = [mopt, "run", model, "--input", os.path.join(root, "images", split), "--output", pred_root,
-           "--threads", str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay", "--no-segments",
-           "--overwrite"]
-    if preset:
-        cmd += ["--preset", preset]
-    for p in params:
-        cmd += ["--param", p]
-    _run(cmd)
+    _mopt_run(mopt, model, os.path.join(root, "images", split), pred_root, threads, tracker, preset, params)
     # One sequence is written straight into OUT/pred (a folder of one sequence is that sequence).
     single = len(seqs) == 1
 
@@ -88,15 +133,12 @@ def _evaluate_kitti_step(mopt, model, root, out, seqs, params, threads, tracker,
         return pred_root if single else os.path.join(pred_root, os.path.basename(seq))
 
     js = os.path.join(out, "eval_all.json")
-    _run([mopt, "eval", "--gt", os.path.dirname(seqs[0]) if not single else seqs[0], "--gt-format", "kitti-step",
-          "--pred", pred_root, "--json", js, "--threads", str(threads), "--quiet"])
-    summary = _pick(json.load(open(js)))
+    summary = _pick(_mopt_eval(mopt, os.path.dirname(seqs[0]) if not single else seqs[0], pred_root, js, threads,
+                               "kitti-step"))
     per_seq = {}
     for seq in seqs:
         jsn = os.path.join(out, "eval_" + os.path.basename(seq) + ".json")
-        _run([mopt, "eval", "--gt", seq, "--gt-format", "kitti-step", "--pred", pred_of(seq), "--json", jsn,
-              "--threads", str(threads), "--quiet"])
-        per_seq[os.path.basename(seq)] = _pick(json.load(open(jsn)))
+        per_seq[os.path.basename(seq)] = _pick(_mopt_eval(mopt, seq, pred_of(seq), jsn, threads, "kitti-step"))
     return summary, per_seq
 
 
@@ -121,15 +163,8 @@ def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding", 
         # LiDAR: one run over DATA (every sequence its own for the tracker) into OUT/pred/sequences.
         if modality == "lidar" and scene is not scenes[0]:
             continue
-        cmd = [mopt, "run", model, "--input", root if modality == "lidar" else scene,
-               "--output", pred_root if modality == "lidar" else pred_of(scene),
-               "--threads", str(threads), "--tracker", tracker, "--progress", "none", "--no-overlay",
-               "--no-segments", "--overwrite"]  # a re-evaluation into OUT must not score old frames
-        if preset:
-            cmd += ["--preset", preset]
-        for p in params:
-            cmd += ["--param", p]
-        _run(cmd)
+        _mopt_run(mopt, model, root if modality == "lidar" else scene,
+                  pred_root if modality == "lidar" else pred_of(scene), threads, tracker, preset, params)
     js = os.path.join(out, "eval_all.json")
     single = len(scenes) == 1 and os.path.relpath(scenes[0], root) == "."
     if modality == "lidar":
@@ -137,15 +172,12 @@ def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding", 
             os.path.dirname(scenes[0]), os.path.join(pred_root, "sequences"))
     else:
         all_gt, all_pred = root, os.path.join(pred_root, rel_of(root)) if single else pred_root
-    _run([mopt, "eval", "--gt", all_gt, "--pred", all_pred, "--json", js, "--threads", str(threads), "--quiet"])
-    summary = _pick(json.load(open(js)))
+    summary = _pick(_mopt_eval(mopt, all_gt, all_pred, js, threads))
     per_seq = {}
     for scene in scenes:
         rel = rel_of(scene)
         jsn = os.path.join(out, "eval_" + rel.replace(os.sep, "_") + ".json")
-        _run([mopt, "eval", "--gt", scene, "--pred", pred_of(scene), "--json", jsn, "--threads",
-              str(threads), "--quiet"])
-        per_seq[rel] = _pick(json.load(open(jsn)))
+        per_seq[rel] = _pick(_mopt_eval(mopt, scene, pred_of(scene), jsn, threads))
     return _finish(summary, per_seq, params, tracker, modality)
 
 

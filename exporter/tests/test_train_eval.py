@@ -19,9 +19,7 @@ def _export_cityscapes_tiny(path):
                     "128x64", "--random-seed", "0", "--out", str(path)], check=True, capture_output=True)
 
 
-@pytest.mark.skipif(not MOPT, reason="MOPT_CLI (the built mopt program) is not set; ctest sets it")
-def test_kitti_step_validation_is_scored_by_stq(tmp_path):
-    root = tmp_path / "step"
+def _kitti_step_layout(root):
     rng = np.random.default_rng(0)
     for seq in ("0002", "0006"):
         for f in range(2):
@@ -36,6 +34,12 @@ def test_kitti_step_validation_is_scored_by_stq(tmp_path):
             m[40:60, 60:66] = (11, 0, 1)                 # person, instance 1 (the same id, another object)
             m[0, 0] = (255, 0, 0)                        # void
             Image.fromarray(m).save(pan)
+
+
+@pytest.mark.skipif(not MOPT, reason="MOPT_CLI (the built mopt program) is not set; ctest sets it")
+def test_kitti_step_validation_is_scored_by_stq(tmp_path):
+    root = tmp_path / "step"
+    _kitti_step_layout(root)
     graph = tmp_path / "cs.mopt"
     _export_cityscapes_tiny(graph)
     s = train_eval.evaluate(MOPT, str(graph), str(root), str(tmp_path / "work"))
@@ -54,3 +58,26 @@ def test_kitti_step_needs_images_beside_the_maps(tmp_path):
     (tmp_path / "panoptic_maps" / "val" / "0000").mkdir(parents=True)
     with pytest.raises(train_eval.ExportError, match="images/<split> beside panoptic_maps"):
         train_eval.find_eval_sequences(str(tmp_path))
+
+
+@pytest.mark.skipif(not MOPT, reason="MOPT_CLI (the built mopt program) is not set; ctest sets it")
+def test_the_python_module_and_the_program_give_the_same_summary(tmp_path):
+    module_dir = os.path.join(os.path.dirname(MOPT), "python")
+    if not os.path.isfile(os.path.join(module_dir, "mopt", "__init__.py")):
+        pytest.skip(f"no mopt Python module in {module_dir}")
+    root = tmp_path / "step"
+    _kitti_step_layout(root)
+    graph = tmp_path / "cs.mopt"
+    _export_cityscapes_tiny(graph)
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    out = {}
+    for name, path in (("module", here + os.pathsep + module_dir), ("program", here)):
+        env = dict(os.environ, PYTHONPATH=path)
+        code = ("import sys; from mopt_export import train_eval; print(train_eval._module() is not None); "
+                "sys.exit(train_eval.main(sys.argv[1:]))")
+        r = subprocess.run([sys.executable, "-c", code, "--mopt", MOPT, "--model", str(graph), "--data", str(root),
+                            "--out", str(tmp_path / name)], env=env, capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.splitlines()[0] == str(name == "module")
+        out[name] = json.load(open(tmp_path / name / "summary.json"))
+    assert out["module"] == out["program"]
