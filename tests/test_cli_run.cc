@@ -412,3 +412,29 @@ TEST_CASE("mopt run: KITTI-STEP images as they ship, then mopt eval --gt-format 
   CHECK(j["classes"].size() == 19);
   CHECK(j["STQ"].contains("STQ"));
 }
+
+TEST_CASE("mopt run: a Cityscapes-VPS image folder is one sequence per video") {
+  const std::string graph = tiny_graph();
+  const fs::path img = kWork / "cityscapes_vps/val/img", out = kWork / "vps_out";
+  fs::remove_all(kWork / "cityscapes_vps");
+  fs::remove_all(out);
+  fs::create_directories(img);
+  // Every video's frames side by side, as the dataset ships them.
+  for (const char* name : {"0001_0000_frankfurt_000000_000294_leftImg8bit.png",
+                           "0001_0005_frankfurt_000000_000299_leftImg8bit.png",
+                           "0002_0000_frankfurt_000000_001736_leftImg8bit.png",
+                           "0002_0005_frankfurt_000000_001741_leftImg8bit.png"})
+    REQUIRE(cv::imwrite((img / name).string(), cv::Mat(60, 124, CV_8UC3, cv::Scalar(90, 120, 60))));
+  const Result r = sh(std::string(MOPT_CLI) + " run " + q(graph) + " --input " + q(img) +
+                      " --output " + q(out) + " --progress none --no-overlay --no-segments");
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  CHECK_THAT(r.out, Catch::Contains("holds 2 sequences"));
+  // Frames are numbered by the second field, the index within the video, which mopt eval pairs by.
+  CHECK(fs::exists(out / "0001" / "0001_0005_frankfurt_000000_000299_leftImg8bit_000005.png"));
+  CHECK(fs::exists(out / "0002" / "0002_0000_frankfurt_000000_001736_leftImg8bit_000000.png"));
+  std::vector<std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(out))
+    if (e.is_regular_file()) files.push_back(e.path().string());
+  CHECK(files.size() == 4);
+}

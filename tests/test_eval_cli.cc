@@ -412,3 +412,67 @@ TEST_CASE("mopt eval: KITTI-STEP panoptic maps, instance ids repeated across cla
   CHECK(r.output.find("000001.png: semantic id 40 is not a class of 'kitti-step'") !=
         std::string::npos);
 }
+
+TEST_CASE("mopt eval: Cityscapes-VPS panoptic_video PNGs with their COCO panoptic JSON") {
+  const fs::path d = fs::path(MOPT_BINARY_DIR) / "test_eval_cli_cityscapes_vps";
+  fs::remove_all(d);
+  const fs::path video = d / "cityscapes_vps/val/panoptic_video";
+  fs::create_directories(video);
+  // 6x4 frames of video 0005 (frames 0 and 5): segment 7 road, 300 a car in the top-left 2x2 (the
+  // same id in both frames: one object), 4000 a crowd of persons at column 4, rows 2..3, one
+  // unlabelled (0) pixel. id = R + 256 G + 65536 B, written as OpenCV's B, G, R.
+  const char* files[] = {"0005_0000_frankfurt_000000_001736_gtFine_color.png",
+                         "0005_0005_frankfurt_000000_001741_gtFine_color.png"};
+  nlohmann::json annotations = nlohmann::json::array();
+  for (const char* f : files) {
+    cv::Mat m(4, 6, CV_8UC3, cv::Scalar(0, 0, 7));
+    m(cv::Rect(0, 0, 2, 2)).setTo(cv::Scalar(0, 1, 300 - 256));
+    m(cv::Rect(4, 2, 1, 2)).setTo(cv::Scalar(0, 4000 / 256, 4000 % 256));
+    m.at<cv::Vec3b>(3, 5) = cv::Vec3b(0, 0, 0);
+    REQUIRE(cv::imwrite((video / f).string(), m));
+    annotations.push_back({{"file_name", f},
+                           {"image_id", std::string(f).substr(0, 33)},
+                           {"segments_info",
+                            {{{"id", 7}, {"category_id", 0}, {"iscrowd", 0}},
+                             {{"id", 300}, {"category_id", 13}, {"iscrowd", 0}},
+                             {{"id", 4000}, {"category_id", 11}, {"iscrowd", 1}}}}});
+  }
+  std::ofstream(d / "cityscapes_vps/panoptic_gt_val_city_vps.json")
+      << nlohmann::json{{"annotations", annotations}, {"images", nlohmann::json::array()}}.dump();
+  // Predictions as mopt run writes them for <split>/img: OUT/<video>/<stem>_<frame>.png. The car's
+  // track changes in the second frame; the crowd is predicted as a tracked person.
+  for (int f = 0; f < 2; ++f) {
+    cv::Mat m(4, 6, CV_16UC1, cv::Scalar(0));
+    m(cv::Rect(0, 0, 2, 2)).setTo(13 * 1000 + 1 + f);
+    m(cv::Rect(4, 2, 1, 2)).setTo(11 * 1000 + 3);
+    fs::create_directories(d / "pred/0005");
+    REQUIRE(cv::imwrite(
+        (d / "pred/0005" / ("frame_leftImg8bit_00000" + std::to_string(5 * f) + ".png")).string(),
+        m));
+  }
+  const fs::path json = d / "out.json";
+  auto r =
+      run("--gt " + (d / "cityscapes_vps/val").string() + " --gt-format cityscapes-vps --pred " +
+          (d / "pred").string() + " --json " + json.string());
+  INFO(r.output);
+  REQUIRE(r.code == 0);
+  const auto j = load(json);
+  CHECK(j["frames"] == 2);
+  CHECK(j["classes"].size() == 19);
+  // One GT tube (the crowd has none): the car, 8 pixels, split 4 + 4 between two ids.
+  // AQ = (1/8)(4 * 4/8 + 4 * 4/8) = 0.5; every pixel's class is right: SQ 1.
+  CHECK(j["STQ"]["AQ"].get<double>() == Approx(0.5));
+  CHECK(j["STQ"]["SQ"].get<double>() == Approx(1.0));
+  CHECK(j["classes"][13]["IDS"] == 1);
+  // The dataset root reads its val split; a segment the JSON does not list is an error naming both.
+  r = run("--gt " + (d / "cityscapes_vps").string() + " --gt-format cityscapes-vps --pred " +
+          (d / "pred").string() + " --json " + json.string());
+  CHECK(r.code == 0);
+  cv::Mat bad(4, 6, CV_8UC3, cv::Scalar(0, 0, 9));
+  REQUIRE(cv::imwrite((video / files[1]).string(), bad));
+  r = run("--gt " + (d / "cityscapes_vps/val").string() + " --gt-format cityscapes-vps --pred " +
+          (d / "pred").string());
+  CHECK(r.code != 0);
+  CHECK(r.output.find("001741_gtFine_color.png: segment id 9 (at 0, 0) has no entry in") !=
+        std::string::npos);
+}

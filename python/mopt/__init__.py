@@ -52,7 +52,7 @@ def evaluate(gt, pred, **options):
 
     gt, pred: the ground-truth and prediction folders. Options (``mopt eval``'s, with ``_`` for
     ``-``): gt_format, pred_format ('vkitti2', 'mopt', 'kitti-mots-png', 'kitti-mots-txt',
-    'semantickitti', 'kitti-step'), classes ('vkitti2', 'kitti-mots', 'semantickitti',
+    'semantickitti', 'kitti-step', 'cityscapes-vps'), classes ('vkitti2', 'kitti-mots', 'semantickitti',
     'cityscapes', 'kitti-step' or a JSON file),
     label_map, camera, missing ('error' or 'empty'), absent_as_zero, iou_threshold,
     iou_inclusive, ids ('last-matched' or 'consecutive'), mots_rules ('mopt' or 'kitti'), vpq

@@ -40,8 +40,10 @@ std::function<int()> setup_eval(CLI::App& app) {
                   "vkitti2 (<scene>/<variation>/frames/classSegmentation/Camera_N/"
                   "classgt_*.png + instanceSegmentation, colors.txt), mopt, kitti-mots-png, "
                   "kitti-mots-txt, semantickitti, kitti-step (panoptic_maps/<split>/<seq>/*.png: "
-                  "R semantic, G*256+B instance; the dataset root or a split) (default: "
-                  "semantickitti if the GT folder holds .label files, else vkitti2)");
+                  "R semantic, G*256+B instance; the dataset root or a split), cityscapes-vps "
+                  "(<split>/panoptic_video/*.png with panoptic_gt_<split>_city_vps.json; the split "
+                  "folder) (default: semantickitti if the GT folder holds .label files, else "
+                  "vkitti2)");
   cmd->add_option("--pred-format", a->pred_format,
                   "mopt (16-bit PNG, class*1000+track, 65535 void; the default), kitti-mots-png, "
                   "kitti-mots-txt, semantickitti, kitti-step (default for semantickitti/"

@@ -89,8 +89,10 @@ Format parse_format(const std::string& name) {
   if (name == "kitti-mots-txt") return Format::kKittiMotsTxt;
   if (name == "semantickitti") return Format::kSemanticKitti;
   if (name == "kitti-step") return Format::kKittiStep;
+  if (name == "cityscapes-vps") return Format::kCityscapesVps;
   throw Error("unknown format '" + name +
-              "' (mopt, vkitti2, kitti-mots-png, kitti-mots-txt, semantickitti, kitti-step)");
+              "' (mopt, vkitti2, kitti-mots-png, kitti-mots-txt, semantickitti, kitti-step, "
+              "cityscapes-vps)");
 }
 
 std::string format_name(Format f) {
@@ -107,6 +109,8 @@ std::string format_name(Format f) {
       return "semantickitti";
     case Format::kKittiStep:
       return "kitti-step";
+    case Format::kCityscapesVps:
+      return "cityscapes-vps";
   }
   return "?";
 }
@@ -155,6 +159,9 @@ std::vector<FrameRef> list_frames(Format format, const std::string& root, int ca
       break;
     case Format::kKittiStep:
       refs = list_kitti_step(root, rootp);
+      break;
+    case Format::kCityscapesVps:
+      refs = list_cityscapes_vps(root, rootp);
       break;
   }
   sort_and_check(refs);

@@ -35,5 +35,7 @@ std::vector<FrameRef> list_kitti_mots_txt(const std::string& root, const fs::pat
 std::vector<FrameRef> list_semantickitti(const std::string& root, const fs::path& rootp);
 // The dataset root (with panoptic_maps/), a split or a sequence folder.
 std::vector<FrameRef> list_kitti_step(const std::string& root, const fs::path& rootp);
+// A split folder (with panoptic_video/), its panoptic_video/ or the dataset root (its val split).
+std::vector<FrameRef> list_cityscapes_vps(const std::string& root, const fs::path& rootp);
 
 }  // namespace mopt::datasets::detail

@@ -15,7 +15,15 @@
 
 namespace mopt::datasets {
 
-enum class Format { kMopt, kVkitti2, kKittiMotsPng, kKittiMotsTxt, kSemanticKitti, kKittiStep };
+enum class Format {
+  kMopt,
+  kVkitti2,
+  kKittiMotsPng,
+  kKittiMotsTxt,
+  kSemanticKitti,
+  kKittiStep,
+  kCityscapesVps
+};
 Format parse_format(const std::string& name);  // mopt, vkitti2, kitti-mots-png, kitti-mots-txt,
                                                // semantickitti, kitti-step
 std::string format_name(Format f);
@@ -100,6 +108,26 @@ PanopticFrame read_semantickitti_label(const std::string& path, const LabelMap& 
 // is not a class of `classes` is an error naming the file.
 PanopticFrame read_kitti_step_png(const std::string& path, const ClassSet& classes,
                                   bool ground_truth);
+
+// Cityscapes-VPS: the segments of every labelled frame, from panoptic_gt_<split>_city_vps.json
+// (FrameRef::path2), read once; frame() decodes a panoptic_video PNG (segment id = R + 256 G +
+// 65536 B, 0 void) into classes and tracks: a thing's track is its segment id (the same for an
+// object through its video), crowd and stuff segments have none. Errors name the file and the
+// segment.
+class CityscapesVpsAnnotations {
+ public:
+  explicit CityscapesVpsAnnotations(const std::string& json_path);
+  PanopticFrame read(const std::string& png, const ClassSet& classes) const;
+
+ private:
+  struct Segment {
+    int64_t id = 0;
+    int category = 0;
+    bool crowd = false;
+  };
+  std::string path_;
+  std::unordered_map<std::string, std::vector<Segment>> files_;
+};
 
 // An all-void frame of the given size (an empty prediction).
 PanopticFrame void_frame(int rows, int cols);

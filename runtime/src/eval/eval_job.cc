@@ -37,6 +37,8 @@ std::string default_classes(Format f) {
       return "semantickitti";
     case Format::kKittiStep:
       return "kitti-step";
+    case Format::kCityscapesVps:
+      return "cityscapes";
     default:
       return "vkitti2";
   }
@@ -63,6 +65,8 @@ class Side {
     }
     if (f_ == Format::kKittiMotsTxt && !txt_.count(r.path))
       txt_[r.path] = std::make_unique<KittiMotsTxt>(r.path);
+    if (f_ == Format::kCityscapesVps && !vps_.count(r.path2))
+      vps_[r.path2] = std::make_unique<CityscapesVpsAnnotations>(r.path2);
   }
 
   mopt::PanopticFrame read(const FrameRef& r, int rows, int cols) const {
@@ -84,6 +88,8 @@ class Side {
       }
       case Format::kKittiStep:
         return read_kitti_step_png(r.path, classes_, ground_truth_);
+      case Format::kCityscapesVps:
+        return vps_.at(r.path2)->read(r.path, classes_);
     }
     throw mopt::Error("unreachable");
   }
@@ -97,6 +103,7 @@ class Side {
   int min_points_;
   std::map<std::string, ColorMap> colors_;
   std::map<std::string, std::unique_ptr<KittiMotsTxt>> txt_;
+  std::map<std::string, std::unique_ptr<CityscapesVpsAnnotations>> vps_;
 };
 
 // --sequences: keeps the GT frames of the listed sequences (and the predictions of the same

@@ -149,7 +149,7 @@ struct CameraSink : FrameSink {
   int64_t open_sequence(size_t i, run::OutputDirs& dirs, const fs::path& out,
                         run::RunWriter& writer) override {
     out_dir = folders.empty() ? out : out / folders[i].name;
-    if (!folders.empty()) source = io::open_source(folders[i].path, o.camera);
+    if (!folders.empty()) source = io::open_sequence(folders[i], o.camera);
     if (i == 0) fps = source->fps();
     vkitti2 = source->kind() == io::SourceKind::Vkitti2Scene;
     is_video = source->kind() == io::SourceKind::Video;

@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
+#include <regex>
 #include <set>
 
 #include "io/image_file.h"
@@ -54,8 +55,13 @@ void list_missing_frames(const fs::path& rgb, std::vector<std::string>& files) {
 // A list of image files read in order.
 class ImageListSource : public FrameSource {
  public:
-  ImageListSource(SourceKind kind, std::vector<std::string> files, std::string sequence)
-      : kind_(kind), files_(std::move(files)), sequence_(std::move(sequence)) {
+  ImageListSource(SourceKind kind, std::vector<std::string> files, std::string sequence,
+                  std::vector<int64_t> numbers = {})
+      : kind_(kind),
+        files_(std::move(files)),
+        numbers_(std::move(numbers)),
+        sequence_(std::move(sequence)) {
+    if (!numbers_.empty()) return;
     // Frame numbers from the names when every file has a distinct one (VKITTI2's rgb_00042.jpg
     // must pair with classgt_00042.png), else the position.
     std::set<int64_t> seen;
@@ -197,6 +203,36 @@ fs::path vkitti_camera_folder(const fs::path& p, int camera) {
   return {};
 }
 
+// Cityscapes-VPS frames by video: every image of `dir` is named <video>_<frame>_..._leftImg8bit.*
+// (4 digits each), and there is more than one video. Empty for any other folder.
+std::vector<SequenceFolder> cityscapes_vps_videos(const fs::path& dir) {
+  static const std::regex name("^([0-9]{4})_([0-9]{4})_.+_leftImg8bit\\.[A-Za-z]+$");
+  std::map<std::string, std::vector<std::pair<int64_t, std::string>>> videos;
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) return {};
+  for (const auto& f : list_images(dir.string())) {
+    std::smatch m;
+    const std::string file = fs::path(f).filename().string();
+    if (!std::regex_match(file, m, name)) return {};
+    videos[m[1].str()].push_back({std::stoll(m[2].str()), f});
+  }
+  if (videos.size() < 2) return {};
+  std::vector<SequenceFolder> out;
+  for (auto& [video, frames] : videos) {
+    std::sort(frames.begin(), frames.end());
+    SequenceFolder s{video, dir.string(), {}, {}};
+    for (const auto& [number, file] : frames) {
+      if (!s.numbers.empty() && s.numbers.back() == number)
+        throw Error(s.files.back() + " and " + file + " are both frame " + std::to_string(number) +
+                    " of Cityscapes-VPS video " + video);
+      s.numbers.push_back(number);
+      s.files.push_back(file);
+    }
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
 // A folder open_source takes as one sequence: a Virtual KITTI 2 variation or a folder with images.
 bool is_sequence_folder(const fs::path& p, int camera) {
   return !vkitti_camera_folder(p, camera).empty() || !list_images(p.string()).empty();
@@ -220,20 +256,28 @@ std::vector<fs::path> sub_folders(const fs::path& p) {
 std::vector<SequenceFolder> list_sequences(const std::string& path, int camera) {
   std::error_code ec;
   const fs::path p(path);
-  if (!fs::is_directory(p, ec) || is_sequence_folder(p, camera)) return {};
+  if (!fs::is_directory(p, ec)) return {};
+  if (auto videos = cityscapes_vps_videos(p); !videos.empty()) return videos;
+  if (is_sequence_folder(p, camera)) return {};
   std::vector<SequenceFolder> out;
   for (const auto& d : sub_folders(p)) {
     const std::string name = d.filename().string();
     if (is_sequence_folder(d, camera)) {
-      out.push_back({name, d.string()});
+      out.push_back({name, d.string(), {}, {}});
       continue;
     }
     // <scene>/<variation>/, as a Virtual KITTI 2 dataset root holds them.
     for (const auto& v : sub_folders(d))
       if (is_sequence_folder(v, camera))
-        out.push_back({name + "/" + v.filename().string(), v.string()});
+        out.push_back({name + "/" + v.filename().string(), v.string(), {}, {}});
   }
   return out;
+}
+
+std::unique_ptr<FrameSource> open_sequence(const SequenceFolder& sequence, int camera) {
+  if (sequence.files.empty()) return open_source(sequence.path, camera);
+  return std::make_unique<ImageListSource>(SourceKind::CityscapesVpsVideo, sequence.files,
+                                           sequence.name, sequence.numbers);
 }
 
 bool natural_less(const std::string& a, const std::string& b) {
@@ -280,6 +324,8 @@ const char* source_kind_name(SourceKind kind) {
       return "video";
     case SourceKind::Vkitti2Scene:
       return "Virtual KITTI 2 scene";
+    case SourceKind::CityscapesVpsVideo:
+      return "Cityscapes-VPS video";
   }
   return "?";
 }

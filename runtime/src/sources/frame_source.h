@@ -23,7 +23,7 @@ int64_t last_number(const std::string& text);
 // .pgm .pnm; any case).
 bool is_image_file(const std::string& path);
 
-enum class SourceKind { ImageFolder, Image, Video, Vkitti2Scene };
+enum class SourceKind { ImageFolder, Image, Video, Vkitti2Scene, CityscapesVpsVideo };
 const char* source_kind_name(SourceKind kind);
 
 struct SourceFrame {
@@ -63,10 +63,17 @@ std::unique_ptr<FrameSource> open_source(const std::string& path, int camera = 0
 // images in it, no Virtual KITTI 2 frames) and whose sub-folders are (one or two levels down:
 // <sequence>/ or <scene>/<variation>/) image folders or Virtual KITTI 2 variations. Their names
 // are relative to `path`, in natural order. Empty for anything else.
+// A Cityscapes-VPS image folder (<split>/img/ as it ships: every video's frames side by side, named
+// <video>_<frame>_<city>_..._leftImg8bit.png) is a folder of sequences too: one per video, named
+// by its 4-digit id, its frames numbered by the second field.
 struct SequenceFolder {
   std::string name, path;
+  std::vector<std::string> files;  // Cityscapes-VPS: the video's frames in `path`; else empty
+  std::vector<int64_t> numbers;    // and their frame numbers
 };
 std::vector<SequenceFolder> list_sequences(const std::string& path, int camera = 0);
+// The source of one sequence of list_sequences().
+std::unique_ptr<FrameSource> open_sequence(const SequenceFolder& sequence, int camera = 0);
 
 // The files of an image list source, in order (for tests and --dry-run style listings).
 std::vector<std::string> list_images(const std::string& dir);
