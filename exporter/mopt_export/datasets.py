@@ -20,6 +20,12 @@ Layouts (`open_dataset` picks one from the folder, or `layout=`):
   R = semantic id (Cityscapes train ids 0..18, 255 void) and G * 256 + B = instance id (person 11 and car 13 are
   tracked); images in ROOT/images/<split>/<seq>/ (DeepLab2's layout) or ROOT/training/image_02/<seq>/ (KITTI
   tracking's). An instance is a (class, instance id) pair.
+* Cityscapes-VPS (`cityscapes-vps`, `--classes cityscapes`): ROOT (or ROOT/cityscapes_vps) with
+  <split>/img/<video>_<frame>_<city>_<seq>_<n>_leftImg8bit.png, <split>/panoptic_video/<same stem>_gtFine_color.png
+  (RGB: segment id R + 256 G + 65536 B, 0 void) and panoptic_gt_<split>_city_vps.json (COCO panoptic,
+  category_id = Cityscapes train id). A sequence is a video, its frames the labelled ones (every 5th); a segment
+  id is one object over its video. Crowd segments and stuff keep their class without an instance; ids the file's
+  segments_info lacks are void. Instance = rank of the segment id among the video's thing segments + 1.
 
 Every frame becomes (image, semantic [H, W] uint8 with 255 void, track [H, W] int64); a track key is
 class << 16 | instance, so it is unique across classes and carries its class. Augmentation (camera): one scale
@@ -36,6 +42,7 @@ single-process ones).
 import bisect
 import glob
 import hashlib
+import json
 import os
 import random
 import re
@@ -556,13 +563,214 @@ class KittiStepDataset(SequenceDataset):
 
 
 # -------------------------------------------------------------------------------------------------------------
+# Cityscapes-VPS
 
-LAYOUTS = ("vkitti2", "semantickitti", "kitti-step")
+VPS_IMAGE_SUFFIX = "_leftImg8bit.png"
+VPS_LABEL_SUFFIX = "_gtFine_color.png"
+_VPS_NAME_RE = re.compile(r"^(\d+)_(\d+)_")  # <video>_<frame>_<city>_<seq>_<frame>_...
+_JSON_WS = re.compile(r"[ \t\n\r]*")
+_SPAN_LEN_BITS = 24  # an annotation's span: byte offset << 24 | length
+
+
+def vps_json_path(root: str, split: str) -> str:
+    return os.path.join(root, f"panoptic_gt_{split}_city_vps.json")
+
+
+def find_vps_root(root: str) -> Optional[str]:
+    """root, or root/cityscapes_vps, where it holds panoptic_gt_*_city_vps.json or <split>/panoptic_video/."""
+    for r in (root, os.path.join(root, "cityscapes_vps")):
+        if glob.glob(vps_json_path(r, "*")) or glob.glob(os.path.join(r, "*", "panoptic_video")):
+            return r
+    return None
+
+
+def scan_panoptic_json(path: str):
+    """A COCO-panoptic JSON's top-level values other than 'annotations', and each annotation with its span
+    (byte offset, length) in the file, so one annotation can be read again later without the rest."""
+    try:
+        with open(path, "rb") as f:
+            text = f.read().decode("latin-1")  # one char a byte: offsets are byte offsets
+    except OSError as e:
+        raise ExportError(f"'{path}': cannot read: {e}") from None
+    dec = json.JSONDecoder()
+
+    def skip(i):
+        return _JSON_WS.match(text, i).end()
+
+    def need(i, ch):
+        if text[i:i + 1] != ch:
+            raise ExportError(f"'{path}': byte {i}: expected '{ch}' (a COCO-panoptic JSON object)")
+        return skip(i + 1)
+
+    top, annotations = {}, []
+    try:
+        i = need(skip(0), "{")
+        while text[i:i + 1] != "}":
+            key, i = dec.raw_decode(text, i)
+            i = need(skip(i), ":")
+            if key == "annotations":
+                i = need(i, "[")
+                while text[i:i + 1] != "]":
+                    ann, end = dec.raw_decode(text, i)
+                    annotations.append((ann, i, end - i))
+                    i = skip(end)
+                    if text[i:i + 1] == ",":
+                        i = skip(i + 1)
+                i = skip(i + 1)
+            else:
+                top[key], i = dec.raw_decode(text, i)
+                i = skip(i)
+            if text[i:i + 1] == ",":
+                i = skip(i + 1)
+    except json.JSONDecodeError as e:
+        raise ExportError(f"'{path}': not valid JSON: {e}") from None
+    return top, annotations
+
+
+def read_json_span(path: str, span: int):
+    """The JSON value at span (offset << 24 | length) of path."""
+    offset, length = span >> _SPAN_LEN_BITS, span & ((1 << _SPAN_LEN_BITS) - 1)
+    try:
+        with open(path, "rb") as f:
+            f.seek(offset)
+            return json.loads(f.read(length))
+    except OSError as e:
+        raise ExportError(f"'{path}': cannot read: {e}") from None
+    except ValueError:
+        raise ExportError(f"'{path}': bytes {offset}..{offset + length} are no longer an annotation (the file "
+                          f"changed after the dataset was opened?)") from None
+
+
+class CityscapesVpsDataset(SequenceDataset):
+    """Cityscapes-VPS as its preparation script writes it: ROOT/<split>/img/*_leftImg8bit.png,
+    ROOT/<split>/panoptic_video/*_gtFine_color.png (RGB, segment id R + 256 G + 65536 B, 0 void) and
+    ROOT/panoptic_gt_<split>_city_vps.json (COCO panoptic; category_id = Cityscapes train id). A sequence is a
+    video (file name field 1), its frames the labelled frame indices (field 2), so a mini-sequence is t_w
+    consecutive labelled frames. Per frame the object holds the frame index and its annotation's byte span in
+    the JSON (re-read when the frame is); per video the sorted ids of its thing segments, whose rank + 1 is
+    the instance of the track key (a segment id keeps its object over a video but is up to 24 bits)."""
+
+    def __init__(self, root: str, cfg: ModelConfig, split: str = "train", **kw):
+        if cfg.classes != "cityscapes":
+            raise ExportError(f"'{root}': Cityscapes-VPS labels are Cityscapes train ids: use --classes cityscapes")
+        root = find_vps_root(root) or root
+        self.json_path = vps_json_path(root, split)
+        self.image_dir = os.path.join(root, split, "img")
+        self.label_dir = os.path.join(root, split, "panoptic_video")
+        for p, what in ((self.json_path, "file"), (self.image_dir, "folder"), (self.label_dir, "folder")):
+            if not os.path.exists(p):
+                raise ExportError(f"'{root}': no {os.path.relpath(p, root)} {what} (Cityscapes-VPS layout, "
+                                  f"--split {split})")
+        self.num_classes = cfg.num_classes
+        top, annotations = scan_panoptic_json(self.json_path)
+        self._check_categories(top.get("categories", []), cfg)
+        images = {n[:-len(VPS_IMAGE_SUFFIX)] for n in os.listdir(self.image_dir) if n.endswith(VPS_IMAGE_SUFFIX)}
+        labels = set(os.listdir(self.label_dir))
+        videos = {}  # video id -> ([frame index], [span], {thing segment id})
+        for ann, offset, length in annotations:
+            name = ann.get("file_name") if isinstance(ann, dict) else None
+            if not isinstance(name, str):
+                raise ExportError(f"'{self.json_path}': an annotation without a file_name (byte {offset})")
+            where = f"'{self.json_path}', annotation '{name}'"
+            m = _VPS_NAME_RE.match(name)
+            if not m or not name.endswith(VPS_LABEL_SUFFIX):
+                raise ExportError(f"{where}: expected <video>_<frame>_<city>_<seq>_<frame>{VPS_LABEL_SUFFIX}")
+            if name not in labels:
+                raise ExportError(f"'{os.path.join(self.label_dir, name)}': missing (annotated in "
+                                  f"'{self.json_path}')")
+            stem = name.rsplit("_", 2)[0]
+            if stem not in images:
+                raise ExportError(f"'{os.path.join(self.image_dir, stem + VPS_IMAGE_SUFFIX)}': missing (the image "
+                                  f"of '{os.path.join(self.label_dir, name)}')")
+            if length >= 1 << _SPAN_LEN_BITS:
+                raise ExportError(f"{where}: {length} bytes, more than this reader's {1 << _SPAN_LEN_BITS}")
+            video, frame = int(m.group(1)), int(m.group(2))
+            frames, spans, things = videos.setdefault(video, ([], [], set()))
+            if frame in frames:
+                raise ExportError(f"{where}: frame {frame} of video {video} is annotated twice")
+            frames.append(frame)
+            spans.append((offset << _SPAN_LEN_BITS) | length)
+            for sid, cat, crowd in self.segments(ann, where):
+                if cat >= cfg.num_stuff and not crowd:
+                    things.add(sid)
+        if not videos:
+            raise ExportError(f"'{self.json_path}': no annotations")
+        seqs = []
+        for video in sorted(videos):
+            frames, spans, things = videos[video]
+            order = np.argsort(frames)
+            if len(things) >= 1 << TRACK_SHIFT:
+                raise ExportError(f"'{self.json_path}': video {video} has {len(things)} thing segments, more "
+                                  f"than a track key holds ({1 << TRACK_SHIFT})")
+            seqs.append(dict(name=f"{video:04d}", frames=np.array(frames, dtype=np.int32)[order],
+                             spans=np.array(spans, dtype=np.int64)[order],
+                             things=np.array(sorted(things), dtype=np.int32)))
+        super().__init__(seqs, cfg, **kw)
+
+    def _check_categories(self, categories, cfg):
+        """The JSON's categories must be the class set's train ids, things where the set has things."""
+        for c in categories if isinstance(categories, list) else []:
+            cid, thing = c.get("id"), c.get("isthing")
+            if not isinstance(cid, int) or not 0 <= cid < cfg.num_classes:
+                raise ExportError(f"'{self.json_path}': category {c.get('name')!r} has id {cid}, not a Cityscapes "
+                                  f"train id 0..{cfg.num_classes - 1}")
+            if thing is not None and bool(thing) != (cid >= cfg.num_stuff):
+                raise ExportError(f"'{self.json_path}': category {cid} ({c.get('name')!r}) has isthing {thing}, "
+                                  f"the Cityscapes train id {cid} is {'a thing' if cid >= cfg.num_stuff else 'stuff'}")
+
+    def segments(self, ann, where: str):
+        """(segment id, class, crowd) of an annotation's segments_info."""
+        info = ann.get("segments_info")
+        if not isinstance(info, list):
+            raise ExportError(f"{where}: no segments_info list")
+        out = []
+        for seg in info:
+            sid, cat = seg.get("id"), seg.get("category_id")
+            if not isinstance(sid, int) or not 0 < sid < 1 << 24:
+                raise ExportError(f"{where}: segment id {sid!r} is not an RGB id 1..{(1 << 24) - 1}")
+            if not isinstance(cat, int) or not 0 <= cat < self.num_classes:
+                raise ExportError(f"{where}: segment {sid} has category_id {cat!r}, not a Cityscapes train id "
+                                  f"0..{self.num_classes - 1}")
+            out.append((sid, cat, bool(seg.get("iscrowd", 0))))
+        return out
+
+    def read_frame(self, seq, n: int):
+        i = int(np.searchsorted(seq["frames"], n))
+        ann = read_json_span(self.json_path, int(seq["spans"][i]))
+        name = ann["file_name"]
+        label_path = os.path.join(self.label_dir, name)
+        img_path = os.path.join(self.image_dir, name.rsplit("_", 2)[0] + VPS_IMAGE_SUFFIX)
+        img = read_rgb(img_path)
+        lab = read_rgb(label_path).long()
+        if tuple(lab.shape[1:]) != tuple(img.shape[1:]):
+            raise ExportError(f"'{label_path}': {lab.shape[2]}x{lab.shape[1]}, its image '{img_path}' is "
+                              f"{img.shape[2]}x{img.shape[1]}")
+        uniq, inverse = torch.unique(lab[0] + 256 * lab[1] + 65536 * lab[2], return_inverse=True)
+        where = f"'{self.json_path}', annotation '{name}'"
+        segs = {sid: (cat, crowd) for sid, cat, crowd in self.segments(ann, where)}
+        sem_of = torch.full((len(uniq),), VOID, dtype=torch.uint8)
+        track_of = torch.zeros(len(uniq), dtype=torch.int64)
+        things = seq["things"]
+        for k, sid in enumerate(uniq.tolist()):
+            if sid not in segs:  # 0 and ids this file's segments_info lacks: void
+                continue
+            cat, crowd = segs[sid]
+            sem_of[k] = cat
+            if cat >= self.num_stuff and not crowd:  # crowds and stuff keep their class, no instance
+                track_of[k] = (cat << TRACK_SHIFT) | (int(np.searchsorted(things, sid)) + 1)
+        return img, sem_of[inverse], track_of[inverse]
+
+
+# -------------------------------------------------------------------------------------------------------------
+
+LAYOUTS = ("vkitti2", "semantickitti", "kitti-step", "cityscapes-vps")
 
 
 def detect_layout(root: str) -> str:
     if os.path.isdir(os.path.join(root, "panoptic_maps")):
         return "kitti-step"
+    if find_vps_root(root):
+        return "cityscapes-vps"
     try:
         L.find_sequences(root)
         return "semantickitti"
@@ -582,6 +790,8 @@ def open_dataset(root: str, cfg: ModelConfig, layout: Optional[str] = None, spli
         return SemanticKittiDataset(root, cfg, **kw)
     if layout == "kitti-step":
         return KittiStepDataset(root, cfg, split=split, **kw)
+    if layout == "cityscapes-vps":
+        return CityscapesVpsDataset(root, cfg, split=split, **kw)
     raise ExportError(f"unknown layout '{layout}' (known: {', '.join(LAYOUTS)})")
 
 

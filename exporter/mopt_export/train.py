@@ -323,10 +323,12 @@ def main(argv=None):
     p = argparse.ArgumentParser(prog="python3 -m mopt_export.train", description=__doc__.split("\n")[0])
     p.add_argument("--data", required=True,
                    help="training data: Virtual KITTI 2 (<scene>/<variation>, as it ships or as `mopt synth` "
-                        "writes it), SemanticKITTI (sequences/NN, with --classes semantickitti) or KITTI-STEP "
-                        "(panoptic_maps/, with --classes cityscapes)")
+                        "writes it), SemanticKITTI (sequences/NN, with --classes semantickitti), KITTI-STEP "
+                        "(panoptic_maps/, with --classes cityscapes) or Cityscapes-VPS (cityscapes_vps/: "
+                        "<split>/img, <split>/panoptic_video, panoptic_gt_<split>_city_vps.json; --classes "
+                        "cityscapes)")
     p.add_argument("--layout", choices=LAYOUTS, help="data layout (default: from the folder)")
-    p.add_argument("--split", default="train", help="KITTI-STEP split folder (train)")
+    p.add_argument("--split", default="train", help="KITTI-STEP or Cityscapes-VPS split: train (default) or val")
     p.add_argument("--out", required=True, help="output folder: checkpoint.pt, weights.pt, train_log.jsonl")
     p.add_argument("--arch", default="tiny")
     p.add_argument("--classes", default="vkitti2")
