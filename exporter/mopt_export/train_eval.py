@@ -9,7 +9,8 @@ LiDAR (SemanticKITTI layout: DATA/sequences/NN or NN/ with velodyne/ and labels/
 `mopt run` on each sequence folder writes OUT/pred/sequences/NN/predictions/*.label, and `mopt eval` scores the
 points (docs/lidar.md). KITTI-STEP (DATA/images/<split>/<seq>/ beside DATA/panoptic_maps/<split>/<seq>/; the
 split `val`, else the only one) is run on its image folders and scored with `mopt eval --gt-format kitti-step`
-(STQ, docs/eval.md).
+(STQ, docs/eval.md). Cityscapes-VPS (DATA with val/img and val/panoptic_video, the JSON beside them) is run on
+val/img (one sequence per video) and scored with `mopt eval --gt-format cityscapes-vps`.
 
 Prints one JSON summary (sPTQ, PTQ, PQ, PQ_Th, PQ_St, mIoU, IDS per sequence, ...) and writes it to
 OUT/summary.json. Where the mopt Python module can be imported (docs/python.md), runs and scores go through it
@@ -22,7 +23,7 @@ import subprocess
 import sys
 
 from .config import ExportError
-from .datasets import find_scenes
+from .datasets import find_scenes, find_vps_root
 from .lidar_data import find_sequences
 
 
@@ -101,6 +102,12 @@ def find_eval_sequences(root):
         if not seqs:
             raise ExportError(f"'{maps}': no KITTI-STEP sequence folders")
         return "kitti-step", seqs
+    vps = find_vps_root(root)
+    if vps:
+        split = os.path.join(vps, "val")
+        if not os.path.isdir(os.path.join(split, "panoptic_video")) or not os.path.isdir(os.path.join(split, "img")):
+            raise ExportError(f"'{vps}': Cityscapes-VPS validation needs val/img and val/panoptic_video")
+        return "cityscapes-vps", [split]
     try:
         return "camera", find_scenes(root)
     except ExportError as cam_err:
@@ -149,6 +156,12 @@ def evaluate(mopt, model, data, out, params=(), threads=1, tracker="embedding", 
     if modality == "kitti-step":
         summary, per_seq = _evaluate_kitti_step(mopt, model, root, out, scenes, params, threads, tracker, preset)
         return _finish(summary, per_seq, params, tracker, modality)
+    if modality == "cityscapes-vps":
+        split = scenes[0]
+        _mopt_run(mopt, model, os.path.join(split, "img"), pred_root, threads, tracker, preset, params)
+        report = _mopt_eval(mopt, split, pred_root, os.path.join(out, "eval_all.json"), threads, "cityscapes-vps")
+        summary = _pick(report)
+        return _finish(summary, {"val": summary}, params, tracker, modality)
 
     def rel_of(scene):  # DATA may itself be one LiDAR sequence
         rel = os.path.relpath(scene, root)

@@ -81,3 +81,31 @@ def test_the_python_module_and_the_program_give_the_same_summary(tmp_path):
         assert r.stdout.splitlines()[0] == str(name == "module")
         out[name] = json.load(open(tmp_path / name / "summary.json"))
     assert out["module"] == out["program"]
+
+
+@pytest.mark.skipif(not MOPT, reason="MOPT_CLI (the built mopt program) is not set; ctest sets it")
+def test_cityscapes_vps_validation_is_scored(tmp_path):
+    root = tmp_path / "cityscapes_vps"
+    img, pan = root / "val" / "img", root / "val" / "panoptic_video"
+    img.mkdir(parents=True)
+    pan.mkdir(parents=True)
+    rng = np.random.default_rng(1)
+    annotations = []
+    for video in ("0001", "0002"):
+        for frame in (0, 5):
+            stem = f"{video}_{frame:04d}_frankfurt_000000_{frame:06d}"
+            Image.fromarray(rng.integers(0, 255, (64, 128, 3), dtype=np.uint8)).save(img / (stem + "_leftImg8bit.png"))
+            m = np.zeros((64, 128, 3), np.uint8)
+            m[:, :] = (7, 0, 0)                           # road, segment 7
+            m[40:60, 10:30] = (44, 1, 0)                  # a car, segment 300, the same through the video
+            Image.fromarray(m).save(pan / (stem + "_gtFine_color.png"))
+            annotations.append({"file_name": stem + "_gtFine_color.png", "image_id": stem, "segments_info": [
+                {"id": 7, "category_id": 0, "iscrowd": 0}, {"id": 300, "category_id": 13, "iscrowd": 0}]})
+    (root / "panoptic_gt_val_city_vps.json").write_text(json.dumps({"annotations": annotations, "images": []}))
+    graph = tmp_path / "cs.mopt"
+    _export_cityscapes_tiny(graph)
+    s = train_eval.evaluate(MOPT, str(graph), str(root), str(tmp_path / "work"))
+    assert s["modality"] == "cityscapes-vps"
+    assert s["frames"] == 4 and s["sequences"] == 2
+    assert s["STQ"] is not None
+    assert (tmp_path / "work" / "pred" / "0002" / "0002_0005_frankfurt_000000_000005_leftImg8bit_000005.png").exists()
