@@ -56,7 +56,7 @@ int main(int argc, char** argv) {
           "%s: %zu points, %zu tracks -> %s (projection %.1f ms, network %.1f ms, "
           "post-ops %.1f ms, kNN %.1f ms)\n",
           argv[i], f.point_class.size(), tracks.size(), out.c_str(), t.preprocess_ms, t.network_ms,
-          t.postops_ms, t.backproject_ms);
+          t.postops_ms, t.knn_ms);
       for (const auto& [id, cp] : tracks)
         std::printf("  track %3d  %-10s %lld points\n", id, classes[cp.first].name.c_str(),
                     static_cast<long long>(cp.second));

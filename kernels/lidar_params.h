@@ -4,6 +4,8 @@
 
 #include <cstdint>
 
+#include "mopt/postops.h"
+
 namespace mopt::kernels {
 
 // Spherical projection of a scan into an H x W range image: column from the azimuth, row from the
@@ -32,12 +34,8 @@ struct RangeProjectionOutput {
 };
 
 // RangeNet++'s kNN over the range image (k nearest of a window x window neighbourhood in range
-// difference weighted by 1 - Gaussian(sigma); neighbours farther than cutoff metres do not vote).
-struct KnnParams {
-  int k = 5;
-  int window = 5;
-  float sigma = 1.0f;
-  float cutoff = 1.0f;
-};
+// difference weighted by 1 - Gaussian(sigma); neighbours farther than cutoff metres do not vote):
+// the public post-op struct, one for both sides.
+using ::mopt::KnnParams;
 
 }  // namespace mopt::kernels

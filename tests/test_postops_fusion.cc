@@ -343,4 +343,31 @@ TEST_CASE("post-op parameters from metadata and overrides") {
   CHECK_THROWS_AS(mopt::apply_postops_override(p, "n_t=0"), mopt::Error);
   CHECK_THROWS_AS(mopt::apply_postops_override(p, "u_a=1.5"), mopt::Error);
   CHECK_THROWS_AS(mopt::apply_postops_params(p, {{"postops.bogus", 1.0}}), mopt::Error);
+  // An unknown key's message lists every key of the one table, the flags and kNN keys included.
+  try {
+    mopt::apply_postops_override(p, "u_q=1");
+    FAIL("u_q was accepted");
+  } catch (const mopt::Error& e) {
+    const std::string msg = e.what();
+    for (const auto& info : mopt::postops_param_info()) CHECK_THAT(msg, Catch::Contains(info.key));
+    CHECK_THAT(msg, Catch::Contains("window_exact") && Catch::Contains("associate_before_fusion"));
+  }
+  CHECK(mopt::postops_param_info().size() == 15);
+  // Each kind of range, with its message.
+  CHECK_THROWS_WITH(mopt::apply_postops_override(p, "window_exact=2"),
+                    Catch::Contains("must be 0 or 1"));
+  CHECK_THROWS_WITH(mopt::apply_postops_override(p, "overlap_thr=1.5"),
+                    Catch::Contains("must be in [0, 1]"));
+  CHECK_THROWS_WITH(mopt::apply_postops_override(p, "mask_logit_scale=0"),
+                    Catch::Contains("must be > 0"));
+  CHECK_THROWS_WITH(mopt::apply_postops_override(p, "knn_window=4"),
+                    Catch::Contains("must be odd"));
+  CHECK_THROWS_WITH(mopt::apply_postops_override(p, "knn_k=226"),
+                    Catch::Contains("must be an integer in [1, 225]"));
+  mopt::apply_postops_override(p, "associate_before_fusion=1");
+  mopt::apply_postops_override(p, "knn_window=7");
+  mopt::apply_postops_override(p, "knn_cutoff=0.5");
+  CHECK(p.tracker.associate_before_fusion);
+  CHECK(p.knn.window == 7);
+  CHECK(p.knn.cutoff == 0.5f);
 }

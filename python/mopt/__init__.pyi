@@ -106,7 +106,7 @@ class Pipeline:
     def reset(self) -> None: ...
     @property
     def timings(self) -> Dict[str, float]:
-        """preprocess_ms, network_ms, postops_ms, backproject_ms of the last step()."""
+        """preprocess_ms, network_ms, postops_ms, knn_ms of the last step()."""
     @property
     def height(self) -> int: ...
     @property

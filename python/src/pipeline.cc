@@ -369,12 +369,12 @@ void bind_pipeline(py::module_& m) {
             d["preprocess_ms"] = t.preprocess_ms;
             d["network_ms"] = t.network_ms;
             d["postops_ms"] = t.postops_ms;
-            d["backproject_ms"] = t.backproject_ms;
+            d["knn_ms"] = t.knn_ms;
             return d;
           },
           "Wall-clock milliseconds of the last step(): preprocess_ms (colour conversion, "
           "normalisation, padding and resize; LiDAR: the range projection), network_ms (the "
-          "graph), postops_ms (fusion + tracking), backproject_ms (LiDAR: kNN back to the "
+          "graph), postops_ms (fusion + tracking), knn_ms (LiDAR: kNN back to the "
           "points).")
       .def_property_readonly(
           "height", [](const PyPipeline& p) { return p.pipeline->height(); },

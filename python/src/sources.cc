@@ -25,7 +25,7 @@ py::dict summary_dict(const RunSummary& s) {
   d["preprocess_ms"] = s.preprocess_ms;
   d["network_ms"] = s.network_ms;
   d["postops_ms"] = s.postops_ms;
-  d["backproject_ms"] = s.backproject_ms;
+  d["knn_ms"] = s.knn_ms;
   d["writing_ms"] = s.writing_ms;
   if (s.lidar) d["points_per_scan"] = s.points_per_scan;
   return d;

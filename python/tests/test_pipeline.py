@@ -132,7 +132,7 @@ def test_lidar_step_matches_mopt_run(lidar_model, lidar_data):
         assert f.range_frame.class_map.shape == (64, 2048)
         assert f.segments == f.range_frame.segments
     t = p.timings
-    assert t["backproject_ms"] > 0 and t["network_ms"] > 0
+    assert t["knn_ms"] > 0 and t["network_ms"] > 0
 
 
 def test_lidar_wider_points_read_in_place(lidar_model, lidar_data):

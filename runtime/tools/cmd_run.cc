@@ -8,6 +8,7 @@
 #include "command.h"
 #include "mopt/error.h"
 #include "mopt/pipeline.h"
+#include "mopt/postops.h"
 #include "mopt/run.h"
 #include "run/run_outputs.h"
 
@@ -76,7 +77,7 @@ int run_run(const RunArgs& a) {
     std::printf(
         "  mean per scan: projection %.2f ms, network %.2f ms, post-ops %.2f ms, kNN %.2f ms, "
         "writing %.2f ms\n",
-        s.preprocess_ms, s.network_ms, s.postops_ms, s.backproject_ms, s.writing_ms);
+        s.preprocess_ms, s.network_ms, s.postops_ms, s.knn_ms, s.writing_ms);
   else if (s.frames > 0)
     std::printf(
         "  mean per frame: network %.2f ms, post-ops %.2f ms, preprocess %.2f ms, writing %.2f "
@@ -126,9 +127,7 @@ std::function<int()> setup_run(CLI::App& app) {
                   "375 camera / 32 LiDAR, N_T 3 = frames t-1..t-3, ids attached before fusion, "
                   "embeddings only; docs/postops.md); --param overrides it");
   cmd->add_option("--param", a->params,
-                  "post-op override key=value (u_s, u_p, u_a, n_t, distance_gate, overlap_thr, "
-                  "mask_logit_scale, min_iou, box_iou_weight, window_exact, "
-                  "associate_before_fusion); repeatable");
+                  "post-op override key=value (" + mopt::postops_param_keys() + "); repeatable");
   cmd->add_option("--threads", a->threads, "kernel threads (default: all cores)");
   cmd->add_option("--on-error", a->on_error, "an unreadable frame: stop or skip")
       ->capture_default_str();

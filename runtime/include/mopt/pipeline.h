@@ -50,20 +50,19 @@ struct PipelineOptions {
   // A post-op preset (apply_postops_preset): "" (the graph's params) or "paper" (the MOPT paper's
   // settings as written; embedding tracker only). Applied after the graph's params.
   std::string preset;
-  // Post-op parameter overrides, "key=value" with the metadata keys (u_s, u_p, u_a, n_t,
-  // distance_gate, overlap_thr, mask_logit_scale, min_iou, box_iou_weight, window_exact,
-  // associate_before_fusion). Applied after the graph's params and the preset.
+  // Post-op parameter overrides, "key=value" with the keys of postops_param_info()
+  // (mopt/postops.h). Applied after the graph's params and the preset.
   std::vector<std::string> overrides;
   SizePolicy size_policy = SizePolicy::Error;
 };
 
 // Wall-clock milliseconds of the last step().
 struct StepTimings {
-  double preprocess_ms = 0;   // colour conversion, normalisation, padding (and resize); LiDAR:
-                              // the range projection
-  double network_ms = 0;      // Session::run
-  double postops_ms = 0;      // fusion + tracking
-  double backproject_ms = 0;  // LiDAR: kNN from the range image back to the points
+  double preprocess_ms = 0;  // colour conversion, normalisation, padding (and resize); LiDAR:
+                             // the range projection
+  double network_ms = 0;     // Session::run
+  double postops_ms = 0;     // fusion + tracking
+  double knn_ms = 0;         // LiDAR: kNN from the range image back to the points
 };
 
 // A LiDAR scan: `count` points of `stride` floats, x, y, z (metres, sensor frame: x forward, y

@@ -52,8 +52,9 @@ struct TrackerParams {
   bool associate_before_fusion = false;
 };
 
-// LiDAR: the range image's labels back to points (RangeNet++'s kNN; docs/lidar.md).
-struct BackprojectionParams {
+// LiDAR: the range image's labels back to points by RangeNet++'s kNN (docs/lidar.md); the kernels
+// take this struct as it is (kernels/lidar_params.h).
+struct KnnParams {
   int k = 5;            // nearest neighbours that vote
   int window = 5;       // odd side of the pixel window searched (<= 15)
   float sigma = 1.0f;   // of the Gaussian that favours the centre of the window
@@ -63,14 +64,24 @@ struct BackprojectionParams {
 struct PostopsParams {
   FusionParams fusion;
   TrackerParams tracker;
-  BackprojectionParams knn;
+  KnnParams knn;
 };
 
-// Sets one parameter by its metadata key ("u_p", "overlap_thr", "mask_logit_scale", "u_a", "u_s",
-// "n_t", "distance_gate", "min_iou", "box_iou_weight", "window_exact" and
-// "associate_before_fusion" (0 or 1), and for LiDAR "knn_k", "knn_window",
-// "knn_sigma", "knn_cutoff"; an optional "postops." prefix is accepted).
-// Throws mopt::Error for an unknown key or an out-of-range value.
+// The post-op parameters that the metadata, PipelineOptions::overrides and `--param` set: one
+// list (postops/params.cc), in the order of postops_param_keys().
+struct PostopsParamInfo {
+  const char* key;
+  const char* what;
+  double min = -1e9, max = 1e9;
+  bool min_exclusive = false;
+  bool integer = false;
+  bool flag = false;  // 0 or 1
+};
+const std::vector<PostopsParamInfo>& postops_param_info();
+// "u_s, u_p, u_a, ...": every key, for messages and help texts.
+std::string postops_param_keys();
+// Sets one parameter by its key (postops_param_info(); an optional "postops." prefix is accepted).
+// Throws mopt::Error for an unknown key (the message lists every key) or an out-of-range value.
 void set_postops_param(PostopsParams& params, const std::string& key, double value);
 // Applies every key of `values` (e.g. the graph's metadata params) that set_postops_param knows;
 // other keys are ignored unless they start with "postops.", which must be known.

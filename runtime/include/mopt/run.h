@@ -68,7 +68,7 @@ struct RunSummary {
   bool stopped_by_callback = false;
   double points_per_scan = 0;
   // Means per frame, in milliseconds.
-  double preprocess_ms = 0, network_ms = 0, postops_ms = 0, backproject_ms = 0, writing_ms = 0;
+  double preprocess_ms = 0, network_ms = 0, postops_ms = 0, knn_ms = 0, writing_ms = 0;
 };
 
 class Runner {

@@ -337,14 +337,9 @@ LidarFrame Pipeline::step(const PointCloud& cloud) {
   out.range_frame = run_network_and_postops();
 
   const auto t1 = Clock::now();
-  kernels::KnnParams kp;
-  kp.k = params_.knn.k;
-  kp.window = params_.knn.window;
-  kp.sigma = params_.knn.sigma;
-  kp.cutoff = params_.knn.cutoff;
   b.point_segment.resize(n);
   kernels::cpu::knn_labels(o.range_image, result_.segment_map.ptr<int32_t>(0), rp.height, rp.width,
-                           b.pixel_of_point.data(), b.point_range.data(), n, kp,
+                           b.pixel_of_point.data(), b.point_range.data(), n, params_.knn,
                            b.point_segment.data(), pool_->threads(), &b.knn);
   out.point_class.resize(n);
   out.point_track.resize(n);
@@ -360,7 +355,7 @@ LidarFrame Pipeline::step(const PointCloud& cloud) {
     out.point_class[i] = static_cast<uint8_t>(segments[k].class_id);
     out.point_track[i] = segments[k].is_thing ? segments[k].track_id : 0;
   }
-  timings_.backproject_ms = ms_since(t1);
+  timings_.knn_ms = ms_since(t1);
   return out;
 }
 

@@ -526,7 +526,7 @@ bool Runner::Impl::next(RunFrame& frame) {
     sum.preprocess_ms += t.preprocess_ms;
     sum.network_ms += t.network_ms;
     sum.postops_ms += t.postops_ms;
-    sum.backproject_ms += t.backproject_ms;
+    sum.knn_ms += t.knn_ms;
     if (frame.points) points += static_cast<double>(frame.points->size() / 4);
     if (files) {
       const auto tw = Clock::now();
@@ -563,7 +563,7 @@ RunSummary Runner::Impl::finish() {
   sum.preprocess_ms /= n;
   sum.network_ms /= n;
   sum.postops_ms /= n;
-  sum.backproject_ms /= n;
+  sum.knn_ms /= n;
   sum.writing_ms /= n;
   sum.points_per_scan = points / n;
   return sum;
