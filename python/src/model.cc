@@ -11,7 +11,6 @@ namespace mopt::python {
 
 namespace {
 
-const char* modality_name(Modality m) { return m == Modality::Lidar ? "lidar" : "camera"; }
 
 py::object param_value(const ParamValue& v) {
   if (auto* d = std::get_if<double>(&v)) return py::float_(*d);

@@ -11,21 +11,6 @@
 
 namespace {
 
-const char* modality_name(mopt::Modality m) {
-  return m == mopt::Modality::Lidar ? "lidar" : "camera";
-}
-const char* order_name(mopt::ChannelOrder o) {
-  switch (o) {
-    case mopt::ChannelOrder::RGB:
-      return "RGB";
-    case mopt::ChannelOrder::BGR:
-      return "BGR";
-    case mopt::ChannelOrder::Lidar5:
-      return "range,x,y,z,remission";
-  }
-  return "?";
-}
-
 std::string floats(const std::vector<float>& v) {
   std::string s;
   for (size_t i = 0; i < v.size(); ++i) {
@@ -65,10 +50,10 @@ std::function<int()> setup(CLI::App& app) {
     const auto& g = st.graph;
     std::printf("model: %s\n", path->c_str());
     std::printf("name: %s\n", info.name.c_str());
-    std::printf("modality: %s\n", modality_name(info.modality));
+    std::printf("modality: %s\n", mopt::modality_name(info.modality));
     for (const auto& in : info.inputs)
       std::printf("input: %s %s order=%s mean=%s std=%s image=%dx%d\n", in.name.c_str(),
-                  mopt::shape_to_string(in.shape).c_str(), order_name(in.channel_order),
+                  mopt::shape_to_string(in.shape).c_str(), mopt::channel_order_name(in.channel_order),
                   floats(in.mean).c_str(), floats(in.std).c_str(), in.image_w,
                   in.image_h);  // WxH, as everywhere
     for (const auto& in : info.inputs)

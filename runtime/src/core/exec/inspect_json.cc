@@ -10,24 +10,19 @@
 
 namespace mopt {
 
-namespace {
+const char* modality_name(Modality m) { return m == Modality::Lidar ? "lidar" : "camera"; }
 
-const char* modality_name(mopt::Modality m) {
-  return m == mopt::Modality::Lidar ? "lidar" : "camera";
-}
-const char* order_name(mopt::ChannelOrder o) {
+const char* channel_order_name(ChannelOrder o) {
   switch (o) {
-    case mopt::ChannelOrder::RGB:
+    case ChannelOrder::RGB:
       return "RGB";
-    case mopt::ChannelOrder::BGR:
+    case ChannelOrder::BGR:
       return "BGR";
-    case mopt::ChannelOrder::Lidar5:
+    case ChannelOrder::Lidar5:
       return "range,x,y,z,remission";
   }
   return "?";
 }
-
-}  // namespace
 
 // The same content as the text output, for programs (README.md lists the keys).
 nlohmann::json inspect_json(const std::string& path, const Model& model) {
@@ -44,7 +39,7 @@ nlohmann::json inspect_json(const std::string& path, const Model& model) {
     json e;
     e["name"] = in.name;
     e["shape"] = in.shape;
-    e["order"] = order_name(in.channel_order);
+    e["order"] = channel_order_name(in.channel_order);
     e["mean"] = in.mean;
     e["std"] = in.std;
     e["image_width"] = in.image_w;

@@ -9,6 +9,10 @@
 
 namespace mopt {
 
+// "camera" or "lidar"; "RGB", "BGR" or "range,x,y,z,remission": the names inspect uses.
+const char* modality_name(Modality m);
+const char* channel_order_name(ChannelOrder o);
+
 // `path` is reported as the "model" key.
 nlohmann::json inspect_json(const std::string& path, const Model& model);
 
