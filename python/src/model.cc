@@ -11,7 +11,6 @@ namespace mopt::python {
 
 namespace {
 
-
 py::object param_value(const ParamValue& v) {
   if (auto* d = std::get_if<double>(&v)) return py::float_(*d);
   if (auto* i = std::get_if<int64_t>(&v)) return py::int_(*i);

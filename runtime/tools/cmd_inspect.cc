@@ -53,8 +53,9 @@ std::function<int()> setup(CLI::App& app) {
     std::printf("modality: %s\n", mopt::modality_name(info.modality));
     for (const auto& in : info.inputs)
       std::printf("input: %s %s order=%s mean=%s std=%s image=%dx%d\n", in.name.c_str(),
-                  mopt::shape_to_string(in.shape).c_str(), mopt::channel_order_name(in.channel_order),
-                  floats(in.mean).c_str(), floats(in.std).c_str(), in.image_w,
+                  mopt::shape_to_string(in.shape).c_str(),
+                  mopt::channel_order_name(in.channel_order), floats(in.mean).c_str(),
+                  floats(in.std).c_str(), in.image_w,
                   in.image_h);  // WxH, as everywhere
     for (const auto& in : info.inputs)
       if (in.channel_order == mopt::ChannelOrder::Lidar5)
