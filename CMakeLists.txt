@@ -211,7 +211,7 @@ endif()
 add_subdirectory(exporter)
 
 # The Python module `mopt` (pybind11; docs/python.md).
-add_subdirectory(python)
+add_subdirectory(runtime/python)
 
 if(MOPT_BUILD_TESTS)
   enable_testing()

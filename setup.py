@@ -1,7 +1,7 @@
 """pip install --no-build-isolation . : the Python module `mopt` (docs/python.md).
 
 The extension mopt._mopt is built by the project's CMake (target mopt_python) in $MOPT_BUILD_DIR, default ./build
-(configured here when it is not yet), for the interpreter that runs pip; the package is python/mopt/ plus the
+(configured here when it is not yet), for the interpreter that runs pip; the package is runtime/python/mopt/ plus the
 FlatBuffers code generated from graphs/schema/mopt.fbs (mopt.fb). Nothing is downloaded.
 """
 import glob
@@ -74,7 +74,7 @@ setup(
     python_requires=">=3.8",
     install_requires=["numpy"],
     packages=["mopt"],
-    package_dir={"mopt": "python/mopt"},
+    package_dir={"mopt": "runtime/python/mopt"},
     package_data={"mopt": ["py.typed", "*.pyi"]},
     ext_modules=[Extension("mopt._mopt", sources=[])],
     cmdclass={"build_ext": CMakeBuild},

@@ -10,8 +10,7 @@ if(MOPT_CLANG_FORMAT)
     ${CMAKE_SOURCE_DIR}/kernels/*.cc ${CMAKE_SOURCE_DIR}/kernels/*.h
     ${CMAKE_SOURCE_DIR}/tests/*.cc ${CMAKE_SOURCE_DIR}/tests/*.h
     ${CMAKE_SOURCE_DIR}/benchmarks/*.cc ${CMAKE_SOURCE_DIR}/benchmarks/*.h
-    ${CMAKE_SOURCE_DIR}/examples/*.cc ${CMAKE_SOURCE_DIR}/examples/*.h
-    ${CMAKE_SOURCE_DIR}/python/*.cc ${CMAKE_SOURCE_DIR}/python/*.h)
+    ${CMAKE_SOURCE_DIR}/examples/*.cc ${CMAKE_SOURCE_DIR}/examples/*.h)
   add_test(NAME format_check
     COMMAND ${MOPT_CLANG_FORMAT} --dry-run --Werror --style=file ${MOPT_FORMATTED_SOURCES}
     WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})

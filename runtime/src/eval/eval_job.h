@@ -1,5 +1,6 @@
 // The evaluation behind `mopt eval` (docs/eval.md) without its printing: the command and the
-// Python module (python/) both call it, so `mopt.evaluate` returns what `mopt eval --json` writes.
+// Python module (runtime/python/) both call it, so `mopt.evaluate` returns what `mopt eval --json`
+// writes.
 #pragma once
 
 #include <functional>

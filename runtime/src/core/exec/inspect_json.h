@@ -1,5 +1,5 @@
 // What `mopt inspect --json MODEL` prints, as one JSON object (README.md lists the keys). Shared by
-// the command and the Python module (python/), so both give the same content.
+// the command and the Python module (runtime/python/), so both give the same content.
 #pragma once
 
 #include <nlohmann/json.hpp>

@@ -1,4 +1,4 @@
-# Type stubs of the mopt package (the extension mopt._mopt and python/mopt/__init__.py); docs/python.md.
+# Type stubs of the mopt package (the extension mopt._mopt and runtime/python/mopt/__init__.py); docs/python.md.
 import os
 from typing import Any, Dict, Iterator, List, Literal, Mapping, Optional, Sequence, Tuple, Union, overload
 

@@ -10,7 +10,7 @@ import subprocess
 
 import pytest
 
-REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 CAMERA_MODEL = os.path.join(REPO, "graphs", "models", "ptn_tiny_vkitti2.mopt")
 LIDAR_MODEL = os.path.join(REPO, "graphs", "models", "ptn_tiny_semantickitti.mopt")
 

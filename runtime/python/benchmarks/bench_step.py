@@ -3,9 +3,9 @@
 frames of the shipped camera model: a benchmark, not a test. The two sides run in turns (ROUNDS times), each a
 fresh sequence of the frames repeated REPEATS times, and the medians of the per-sequence means are compared. The
 C++ side runs twice a round: with glibc's default malloc settings, and with those the module makes at import
-(MOPT_BENCH_MALLOPT=1; python/src/module.cc).
+(MOPT_BENCH_MALLOPT=1; runtime/python/src/module.cc).
 
-  python/benchmarks/bench_step.py [--build build] [--frames 20] [--rounds 5] [--repeats 3] [--threads 0]
+  runtime/python/benchmarks/bench_step.py [--build build] [--frames 20] [--rounds 5] [--repeats 3] [--threads 0]
 
 It makes its frames with `mopt synth` (seed 1000, 1242x375 JPEG, letterboxed by the 624x188 model) and builds the
 C++ side (target mopt_bench_step) when missing.
@@ -19,7 +19,7 @@ import sys
 import tempfile
 import time
 
-REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
+REPO = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 
 
 def cpu_model():

@@ -1,5 +1,5 @@
 # The Python module `mopt` (docs/python.md): the pybind11 extension mopt._mopt and the package
-# python/mopt/, assembled in <build>/python/mopt/ (put <build>/python on PYTHONPATH to use it from
+# runtime/python/mopt/, assembled in <build>/python/mopt/ (put <build>/python on PYTHONPATH to use it from
 # the build) and installed by `cmake --install` into MOPT_PYTHON_INSTALL_DIR (or by
 # `pip install --no-build-isolation .`, see setup.py).
 #

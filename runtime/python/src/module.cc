@@ -1,5 +1,5 @@
 // The extension module mopt._mopt: the C++ runtime for Python (docs/python.md). The package
-// python/mopt/__init__.py re-exports it and adds the parts written in Python.
+// runtime/python/mopt/__init__.py re-exports it and adds the parts written in Python.
 #include <malloc.h>
 
 #include <cstdlib>
