@@ -438,3 +438,36 @@ TEST_CASE("mopt run: a Cityscapes-VPS image folder is one sequence per video") {
     if (e.is_regular_file()) files.push_back(e.path().string());
   CHECK(files.size() == 4);
 }
+
+TEST_CASE("mopt run: an output folder equal to or inside the input, or the reverse, is refused") {
+  const std::string graph = tiny_graph();
+  const fs::path in = kWork / "overlap_in";
+  fs::remove_all(in);
+  fs::create_directories(in);
+  for (int i = 0; i < 2; ++i)
+    REQUIRE(cv::imwrite((in / ("f" + std::to_string(i) + ".png")).string(),
+                        cv::Mat(60, 124, CV_8UC3, cv::Scalar(90, 120, 60))));
+  auto run_into = [&](const fs::path& input, const fs::path& output) {
+    return sh(std::string(MOPT_CLI) + " run " + q(graph) + " --input " + q(input) + " --output " +
+              q(output) + " --overwrite --progress none");
+  };
+  // The input folder itself (through another spelling), a folder inside it, and an input inside
+  // the output: each refused before anything is written, naming both paths.
+  Result r = run_into(in, kWork / "overlap_in" / ".");
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("is the input folder") && Catch::Contains("overlap_in"));
+  r = run_into(in, in / "out");
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("is inside the input folder"));
+  CHECK_FALSE(fs::exists(in / "out"));
+  r = run_into(in / "f0.png", in);
+  CHECK(r.code == 1);
+  CHECK_THAT(r.out, Catch::Contains("is inside the output folder"));
+  // Only the two frames are there still.
+  CHECK(std::distance(fs::directory_iterator(in), fs::directory_iterator()) == 2);
+  // Beside it is fine.
+  fs::remove_all(kWork / "overlap_out");
+  r = run_into(in, kWork / "overlap_out");
+  INFO(r.out);
+  CHECK(r.code == 0);
+}

@@ -48,9 +48,9 @@ int run_run(const RunArgs& a) {
   o.pipeline.preset = a.preset;
   o.pipeline.overrides = a.params;
   o.pipeline.size_policy = mopt::parse_size_policy(a.resize);
-  // A used folder, or one that cannot be written, is an error before any work, the model's
-  // loading included.
-  mopt::Runner::check_output_folder(a.output, a.overwrite);
+  // An output inside the input (or the reverse), a used folder, or one that cannot be written, is
+  // an error before any work, the model's loading included.
+  mopt::Runner::check_output_folder(a.output, a.overwrite, a.input);
   mopt::LoadOptions lo;
   lo.reference_kernels = a.reference;
   lo.verify_weights = !a.no_verify_weights;

@@ -95,9 +95,11 @@ class Runner {
   RunSummary finish(bool stopped_early = false);
 
   // What the constructor checks of `dir` first, for callers that want to know before loading a
-  // model: a used folder needs `overwrite`, and the folder must be creatable and writable (a
-  // folder created here is removed again).
-  static void check_output_folder(const std::string& dir, bool overwrite);
+  // model: it is neither `input` nor inside it (nor `input` inside it), a used folder needs
+  // `overwrite`, and the folder must be creatable and writable (a folder created here is removed
+  // again).
+  static void check_output_folder(const std::string& dir, bool overwrite,
+                                  const std::string& input = "");
 
   // The line `mopt run` prints first: model, input kind, frame count, tracker, output.
   std::string describe() const;

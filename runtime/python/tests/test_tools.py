@@ -141,6 +141,9 @@ def test_run_refuses_mismatched_inputs(camera_data, lidar_data):
         list(mopt.run(CAMERA_MODEL, "/no-such-input"))
     with pytest.raises(ValueError, match="on_error"):
         mopt.run(CAMERA_MODEL, camera_data["scene"], on_error="ignore")
+    # A run never reads its own output (mopt::Runner's rule, as in mopt run).
+    with pytest.raises(mopt.Error, match="inside the input folder"):
+        mopt.run(CAMERA_MODEL, camera_data["scene"], camera_data["scene"] / "out")
 
 
 def test_read_errors_name_the_file(tmp_path):

@@ -37,6 +37,39 @@ std::string lower(std::string s) {
   return s;
 }
 
+// Whether `inner` is `outer` or lies below it (paths made absolute, links resolved where they
+// exist).
+bool is_within(const fs::path& inner, const fs::path& outer) {
+  auto a = inner.begin(), b = outer.begin();
+  for (; b != outer.end(); ++a, ++b)
+    if (a == inner.end() || *a != *b) return false;
+  return true;
+}
+
+fs::path resolved(const std::string& path) {
+  std::error_code ec;
+  fs::path p = fs::weakly_canonical(fs::absolute(path, ec), ec);
+  if (ec) p = fs::absolute(path, ec).lexically_normal();
+  if (p.filename().empty()) p = p.parent_path();
+  return p;
+}
+
+// A run must never read its own output: the output folder may be neither the input folder nor
+// inside it, and the input may not be inside the output (a rerun with --overwrite would read the
+// labels it wrote as frames and remove files it is reading).
+void refuse_overlap(const std::string& input, const std::string& output) {
+  std::error_code ec;
+  if (input.empty() || output.empty() || !fs::exists(input, ec)) return;  // a camera or a URL
+  const fs::path in = resolved(input), out = resolved(output);
+  if (is_within(out, in))
+    throw Error("the output folder " + output + " is " +
+                (out == in ? std::string("the input folder ") : "inside the input folder ") +
+                input + ": the run would read its own outputs as input; write elsewhere");
+  if (is_within(in, out))
+    throw Error("the input " + input + " is inside the output folder " + output +
+                ": the run would write over what it reads; write elsewhere");
+}
+
 std::string size_text(int width, int height) {
   return std::to_string(width) + "x" + std::to_string(height);
 }
@@ -395,6 +428,7 @@ Runner::Runner(std::shared_ptr<const Model> model, RunOptions options)
   const RunOptions& o = r.o;
   if (!r.model) throw Error("mopt::Runner: no model");
   if (o.input.empty()) throw Error("mopt::Runner: no input");
+  refuse_overlap(o.input, o.output);
   if (!o.output.empty()) run::OutputDirs::refuse_non_empty(o.output, o.overwrite);
   r.lidar = r.model->info().modality == Modality::Lidar;
   const std::string& model_name = r.model->info().path;
@@ -428,7 +462,8 @@ Runner::Runner(std::shared_ptr<const Model> model, RunOptions options)
 
 Runner::~Runner() = default;
 
-void Runner::check_output_folder(const std::string& dir, bool overwrite) {
+void Runner::check_output_folder(const std::string& dir, bool overwrite, const std::string& input) {
+  refuse_overlap(input, dir);
   run::OutputDirs::refuse_non_empty(dir, overwrite);
   run::OutputDirs probe;
   probe.make(dir);
