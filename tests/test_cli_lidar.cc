@@ -221,10 +221,15 @@ TEST_CASE("mopt run on bad scans: truncated, empty and non-finite name the file"
   }
   const std::string run = std::string(MOPT_CLI) + " run " + q(graph) + " --input " + q(bad) +
                           " --threads 2 --progress none --no-overlay --output ";
-  Result r = sh(run + q(bad / "out1"));
+  // Outputs beside the input: a run never writes inside what it reads.
+  const fs::path out1 = kWork / (bad.filename().string() + ".out1");
+  const fs::path out2 = kWork / (bad.filename().string() + ".out2");
+  fs::remove_all(out1);
+  fs::remove_all(out2);
+  Result r = sh(run + q(out1));
   CHECK(r.code == 1);
   CHECK_THAT(r.out, Catch::Contains("000001.bin") && Catch::Contains("not a multiple of 16"));
-  r = sh(run + q(bad / "out2") + " --on-error skip");
+  r = sh(run + q(out2) + " --on-error skip");
   INFO(r.out);
   CHECK(r.code == 0);
   CHECK_THAT(r.out, Catch::Contains("000002.bin") && Catch::Contains("no points"));
@@ -232,8 +237,8 @@ TEST_CASE("mopt run on bad scans: truncated, empty and non-finite name the file"
   CHECK_THAT(r.out, Catch::Contains("000004.bin") && Catch::Contains("point 5") &&
                         Catch::Contains("non-finite"));
   CHECK_THAT(r.out, Catch::Contains("1 scans (4 skipped"));
-  CHECK(fs::exists(bad / "out2" / "sequences" / bad.filename() / "predictions" / "000000.label"));
-  CHECK(!fs::exists(bad / "out2" / "sequences" / bad.filename() / "predictions" / "000001.label"));
+  CHECK(fs::exists(out2 / "sequences" / bad.filename() / "predictions" / "000000.label"));
+  CHECK(!fs::exists(out2 / "sequences" / bad.filename() / "predictions" / "000001.label"));
   // No OpenCV noise for scans, and the camera graph says what it is.
   CHECK(r.out.find("GStreamer") == std::string::npos);
 }
