@@ -86,6 +86,19 @@ TEST_CASE("scans: a gap in the numbers is a missing scan that names the file") {
   CHECK(seqs[0].scans[2].number == 2);
   CHECK_THAT(seqs[0].scans[2].error, Catch::Contains("000002.bin") && Catch::Contains("missing"));
   CHECK(seqs[0].scans[3].error.empty());
+  // A gap of 10 000 numbers is still missing scans; one more is a misnamed file, refused at once
+  // (not 10^15 entries) with both names.
+  write_scan(dir / "010004.bin", kTwoPoints);
+  CHECK(io::list_scan_sequences((kWork / "gap").string())[0].scans.size() == 10005);
+  write_scan(dir / "000000999999999.bin", kTwoPoints);
+  try {
+    io::list_scan_sequences((kWork / "gap").string());
+    FAIL("a gap of 10^12 scans was listed");
+  } catch (const mopt::Error& e) {
+    CHECK_THAT(std::string(e.what()), Catch::Contains("010004.bin") &&
+                                          Catch::Contains("000000999999999.bin") &&
+                                          Catch::Contains("more than 10000"));
+  }
 }
 
 TEST_CASE("scans: truncated, empty and non-finite scans are errors naming the file") {

@@ -62,6 +62,16 @@ ScanSequence sequence_of(const fs::path& bin_dir, const std::vector<fs::path>& f
                   std::to_string(n));
   }
   if (by_number.empty()) return seq;
+  // A gap of more than kMaxScanGap numbers is not missing scans but a misnamed file: refused
+  // before anything is listed, naming both files.
+  for (auto it = std::next(by_number.begin()); it != by_number.end(); ++it) {
+    const auto prev = std::prev(it);
+    if (it->first - prev->first - 1 > kMaxScanGap)
+      throw Error(prev->second + " and " + it->second + ": " +
+                  std::to_string(it->first - prev->first - 1) +
+                  " scan numbers missing between them (more than " + std::to_string(kMaxScanGap) +
+                  "): a file named out of the sequence?");
+  }
   // A gap in the numbering is a missing scan: it reads as an error naming the file, so
   // --on-error decides, instead of the sequence silently closing up.
   const int64_t first = by_number.begin()->first, last = by_number.rbegin()->first;

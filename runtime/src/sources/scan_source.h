@@ -11,6 +11,9 @@ namespace mopt::io {
 
 // At most this many points in one scan (a KITTI scan has about 120 000).
 constexpr int64_t kMaxScanPoints = int64_t{1} << 24;
+// At most this many scan numbers missing between two scans of a sequence (a larger gap is an
+// error).
+constexpr int64_t kMaxScanGap = 10000;
 
 // Reads `path` into `points` (4 floats a point). Returns "" or why the scan cannot be used, naming
 // the file: unreadable, a size that is not a multiple of 16 bytes, no points, too many points, or
