@@ -1,4 +1,5 @@
 // `mopt inspect` and `mopt bench` as a user runs them: stable labels, output files, and errors.
+#include <algorithm>
 #include <catch2/catch.hpp>
 #include <cstdio>
 #include <fstream>
@@ -191,4 +192,37 @@ TEST_CASE("bench reads inputs from .npy files and rejects bad ones") {
   CHECK_THAT(bad.out, Catch::Contains("nope.npy"));
   auto runs0 = run("bench " + path + " --runs 0");
   CHECK(runs0.code != 0);
+}
+
+TEST_CASE("mopt: every option error is one 'mopt: error:' line, exit code 2, with a did-you-mean") {
+  struct Case {
+    const char* args;
+    const char* says;
+  };
+  const Case cases[] = {
+      {"bogus",
+       "mopt: error: unknown command 'bogus' (commands: bench, eval, inspect, run, synth)"},
+      {"evl --gt x", "unknown command 'evl' (did you mean 'eval'?)"},
+      {"run --bogus", "unknown option '--bogus' for 'mopt run'"},
+      {"run m.mopt -i x -o y --thread 1", "'--thread' for 'mopt run' (did you mean '--threads'?)"},
+      {"run m.mopt -i x -o y --threads -3", "--threads: Value -3 not in range 0 to 1024"},
+      {"eval --gt a --pred b --threads -1", "not in range 0 to 1024"},
+      {"bench m.mopt --threads=-2", "not in range 0 to 1024"},
+      {"run m.mopt -i x -o y --camera -1", "--camera: Value -1 not in range 0 to 99"},
+      {"inspect", "mopt: error: model is required; see mopt inspect --help"},
+      {"--spin-us 5 inspect --bogus", "unknown option '--bogus' for 'mopt inspect'"},
+      {"", "mopt: error: A subcommand is required"},
+  };
+  for (const auto& c : cases) {
+    INFO(c.args);
+    const Result r = run(c.args);
+    CHECK(r.code == 2);
+    CHECK_THAT(r.out, Catch::Contains(c.says));
+    CHECK(r.out.rfind("mopt: error: ", 0) == 0);
+    CHECK(std::count(r.out.begin(), r.out.end(), '\n') == 1);
+  }
+  // Help and the version are not errors; a negative number is a value, not an option.
+  CHECK(run("run --help").code == 0);
+  CHECK(run("--version").code == 0);
+  CHECK(run("bench m.mopt --threads -3").out.find("unknown option") == std::string::npos);
 }

@@ -315,7 +315,8 @@ std::function<int()> setup(CLI::App& app) {
       app.add_subcommand("bench", "Benchmark a graph end to end, and op by op with --per-op");
   auto o = std::make_shared<BenchOptions>();
   cmd->add_option("model", o->model, "the .mopt graph file")->required();
-  cmd->add_option("--threads", o->threads, "threads per run (0 = all cores)");
+  cmd->add_option("--threads", o->threads, "threads per run (0 = all cores)")
+      ->check(CLI::Range(0, 1024));
   cmd->add_option("--warmup", o->warmup_runs, "warm-up runs (at least)")->capture_default_str();
   cmd->add_option("--warmup-min-secs", o->warmup_min_secs, "warm up for at least this long")
       ->capture_default_str();

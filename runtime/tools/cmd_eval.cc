@@ -94,7 +94,8 @@ std::function<int()> setup_eval(CLI::App& app) {
                   "over all their sequences; they must not share a sequence")
       ->expected(1, -1);
   cmd->add_flag("--no-per-class", a->no_per_class, "print only the summary table");
-  cmd->add_option("--threads", a->threads, "OpenMP threads (default: all cores)");
+  cmd->add_option("--threads", a->threads, "OpenMP threads (default: all cores)")
+      ->check(CLI::Range(0, 1024));
   cmd->add_flag("--quiet", a->quiet, "no notes on stderr");
   return [a]() { return run_eval(*a); };
 }

@@ -128,7 +128,8 @@ std::function<int()> setup_run(CLI::App& app) {
                   "embeddings only; docs/postops.md); --param overrides it");
   cmd->add_option("--param", a->params,
                   "post-op override key=value (" + mopt::postops_param_keys() + "); repeatable");
-  cmd->add_option("--threads", a->threads, "kernel threads (default: all cores)");
+  cmd->add_option("--threads", a->threads, "kernel threads (default: all cores)")
+      ->check(CLI::Range(0, 1024));
   cmd->add_option("--on-error", a->on_error, "an unreadable frame: stop or skip")
       ->capture_default_str();
   cmd->add_option("--resize", a->resize,
@@ -136,7 +137,8 @@ std::function<int()> setup_run(CLI::App& app) {
                   "the default), crop (scale to cover, keep the aspect, cut the centre), stretch, "
                   "or error; the outputs are always at the frame's size")
       ->capture_default_str();
-  cmd->add_option("--camera", a->camera, "Virtual KITTI 2 camera (default 0)");
+  cmd->add_option("--camera", a->camera, "Virtual KITTI 2 camera (default 0)")
+      ->check(CLI::Range(0, 99));
   cmd->add_option("--max-frames", a->max_frames, "stop after this many frames");
   cmd->add_option("--progress", a->progress, "auto, bar, lines or none")->capture_default_str();
   cmd->add_option("--overlay-format", a->overlay_format,
