@@ -4,7 +4,7 @@
 # LiDAR: a synthetic SemanticKITTI sequence, the shipped LiDAR model, .label files, bird's-eye views, evaluation.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-./scripts/setup.sh
+./scripts/setup.sh mopt_cli  # the demo needs the mopt program only; the test command builds the rest
 BUILD_DIR=${MOPT_BUILD_DIR:-build}
 OUT=${MOPT_DEMO_OUT:-demo-out}
 MODEL=${MOPT_MODEL:-graphs/models/ptn_tiny_vkitti2.mopt}
@@ -22,8 +22,9 @@ mkdir -p "$OUT"
 "$mopt" synth --out "$OUT/data" --sequences 1 --frames 40 --seed 1000 --size "$size"
 "$mopt" run "$MODEL" --input "$OUT/data/Scene01/clone" --output "$OUT/run" --video "$OUT/mopt.avi" --threads 2
 "$mopt" eval --gt "$OUT/data/Scene01/clone" --pred "$OUT/run" --json "$OUT/eval.json"
+# The latency, the ten first rows of the per-op table and the summary by op type (every node: bench.json).
 "$mopt" bench "$MODEL" --threads 2 --runs 20 --min-secs 0 --per-op --json "$OUT/bench.json" --trace "$OUT/trace.json" \
-  | sed -n '1,20p'
+  | sed -n '1,/^peak_rss_mb/p; /^per-op profile/,+12p; /^summary by op type/,$p'
 echo "demo: overlays in $OUT/run/overlay, video $OUT/mopt.avi, metrics $OUT/eval.json, trace $OUT/trace.json"
 
 # LiDAR: seed 1000 is never used for the LiDAR model's training data either (graphs/models/README.md).
