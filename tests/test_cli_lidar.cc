@@ -13,6 +13,7 @@
 #include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
+#include <set>
 #include <vector>
 
 #include "command_util.h"
@@ -241,4 +242,35 @@ TEST_CASE("mopt run on bad scans: truncated, empty and non-finite name the file"
   CHECK(!fs::exists(out2 / "sequences" / bad.filename() / "predictions" / "000001.label"));
   // No OpenCV noise for scans, and the camera graph says what it is.
   CHECK(r.out.find("GStreamer") == std::string::npos);
+}
+
+TEST_CASE("mopt run on a dataset root: track ids restart with every sequence") {
+  const std::string graph = mopt::test::tiny_lidar_graph();
+  const fs::path data = kWork / ("two." + std::to_string(::getpid()));
+  const fs::path out = kWork / ("two_out." + std::to_string(::getpid()));
+  fs::remove_all(data);
+  fs::remove_all(out);
+  Result r = sh(std::string(MOPT_CLI) + " synth --lidar --out " + q(data) +
+                " --sequences 2 --frames 3 --seed 5");
+  REQUIRE(r.code == 0);
+  r = sh(std::string(MOPT_CLI) + " run " + q(graph) + " --input " + q(data) + " --output " +
+         q(out) + " --threads 2 --progress none --no-overlay --no-segments");
+  INFO(r.out);
+  REQUIRE(r.code == 0);
+  // The upper 16 bits of a .label are the track id: each sequence's ids start at 1 (unique within
+  // the sequence, as SemanticKITTI needs), not where the previous sequence stopped.
+  for (const char* seq : {"00", "01"}) {
+    INFO(seq);
+    std::set<uint32_t> ids;
+    for (const auto& e : fs::directory_iterator(out / "sequences" / seq / "predictions")) {
+      std::ifstream in(e.path(), std::ios::binary);
+      std::vector<uint32_t> label(fs::file_size(e.path()) / 4);
+      in.read(reinterpret_cast<char*>(label.data()),
+              static_cast<std::streamsize>(label.size() * 4));
+      for (const uint32_t v : label)
+        if (v >> 16) ids.insert(v >> 16);
+    }
+    REQUIRE_FALSE(ids.empty());
+    CHECK(*ids.begin() == 1);
+  }
 }

@@ -111,8 +111,10 @@ class Pipeline {
   // pixel and points outside the vertical field of view). Throws mopt::Error for an empty cloud,
   // a stride < 4 or a non-finite coordinate (naming the point).
   LidarFrame step(const PointCloud& cloud);
-  // Starts a new sequence: the tracker forgets its tracks (ids keep counting up).
-  void reset();
+  // Starts a new sequence: the tracker forgets its tracks. Ids keep counting up, unique over the
+  // pipeline's life, unless `restart_ids`: then they start at 1 (unique within the sequence, as
+  // SemanticKITTI's 16-bit ids need; mopt::Runner restarts them for every LiDAR sequence).
+  void reset(bool restart_ids = false);
 
   const StepTimings& last_timings() const { return timings_; }
   const Model& model() const { return *model_; }

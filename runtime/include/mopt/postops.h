@@ -150,8 +150,9 @@ class Tracker {
   // Gives every thing segment of `fused` a track id >= 1, paints fused.frame.track_map and updates
   // the state with the surviving segments only.
   virtual void update(const Detections& dets, FusionResult& fused) = 0;
-  // Starts a new sequence. Ids keep counting: an id is never given twice by one tracker.
-  virtual void reset() = 0;
+  // Starts a new sequence. Ids keep counting (an id is never given twice by one tracker) unless
+  // `restart_ids`: then they start at 1 again, unique within the sequence only.
+  virtual void reset(bool restart_ids = false) = 0;
 };
 
 // Hungarian on the Euclidean distance between embeddings, per class, against the most recent
@@ -169,7 +170,7 @@ class EmbeddingTracker : public Tracker {
   // Matches only the detections that survived fusion (a duplicate that fusion drops cannot take
   // a track from the detection that stays), then commits.
   void update(const Detections& dets, FusionResult& fused) override;
-  void reset() override;
+  void reset(bool restart_ids = false) override;
 
  private:
   struct Track {
@@ -194,7 +195,7 @@ class MaskIouTracker : public Tracker {
  public:
   explicit MaskIouTracker(const TrackerParams& params);
   void update(const Detections& dets, FusionResult& fused) override;
-  void reset() override;
+  void reset(bool restart_ids = false) override;
 
  private:
   struct Track {

@@ -103,7 +103,8 @@ class Pipeline:
     def step(self, input: npt.NDArray[np.uint8], order: Literal["rgb", "bgr"] = "rgb") -> PanopticFrame: ...
     @overload
     def step(self, input: npt.NDArray[np.float32], order: str = "rgb") -> LidarFrame: ...
-    def reset(self) -> None: ...
+    def reset(self, restart_ids: bool = False) -> None:
+        """Starts a new sequence; restart_ids=True: track ids start at 1 again."""
     @property
     def timings(self) -> Dict[str, float]:
         """preprocess_ms, network_ms, postops_ms, knn_ms of the last step()."""

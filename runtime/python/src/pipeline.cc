@@ -356,11 +356,15 @@ void bind_pipeline(py::module_& m) {
           "non-finite point) naming the argument, mopt.Error for what the runtime refuses.")
       .def(
           "reset",
-          [](PyPipeline& p) {
+          [](PyPipeline& p, bool restart_ids) {
             Busy busy(p.busy, "Pipeline.reset");
-            p.pipeline->reset();
+            p.pipeline->reset(restart_ids);
           },
-          "Starts a new sequence: the tracker forgets its tracks (ids keep counting up).")
+          py::arg("restart_ids") = false,
+          "Starts a new sequence: the tracker forgets its tracks. Track ids keep counting up "
+          "(unique over the pipeline's life) unless restart_ids=True: then they start at 1, unique "
+          "within the sequence (what SemanticKITTI's 16-bit ids need; mopt.run restarts them for "
+          "every LiDAR sequence).")
       .def_property_readonly(
           "timings",
           [](const PyPipeline& p) {

@@ -129,7 +129,7 @@ Pipeline::Pipeline(std::shared_ptr<const Model> model, const PipelineOptions& op
 
 Pipeline::~Pipeline() = default;
 
-void Pipeline::reset() { tracker_->reset(); }
+void Pipeline::reset(bool restart_ids) { tracker_->reset(restart_ids); }
 
 PanopticFrame Pipeline::step(const cv::Mat& image) {
   ThreadPoolScope threads(*pool_);

@@ -78,7 +78,8 @@ EmbeddingTracker::EmbeddingTracker(const TrackerParams& params) : params_(params
   validate_params(params_);
 }
 
-void EmbeddingTracker::reset() {
+void EmbeddingTracker::reset(bool restart_ids) {
+  if (restart_ids) next_id_ = 1;
   tracks_.clear();
   proposed_.clear();
   frame_ = 0;
@@ -236,7 +237,8 @@ MaskIouTracker::MaskIouTracker(const TrackerParams& params) : params_(params) {
   validate_params(params_);
 }
 
-void MaskIouTracker::reset() {
+void MaskIouTracker::reset(bool restart_ids) {
+  if (restart_ids) next_id_ = 1;
   tracks_.clear();
   frame_ = 0;
   height_ = width_ = -1;

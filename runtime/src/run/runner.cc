@@ -523,7 +523,9 @@ bool Runner::Impl::next(RunFrame& frame) {
     if (o.max_frames >= 0 && sum.frames + sum.skipped >= o.max_frames) return false;
     if (!sequence_open) {
       if (sequence >= sink->sequence_count()) return false;
-      pipeline->reset();  // each sequence is its own for the tracker
+      // Each sequence is its own for the tracker; LiDAR track ids restart with it (SemanticKITTI's
+      // ids are 16 bits, unique within a sequence), camera ids stay unique over the run.
+      pipeline->reset(lidar);
       const int64_t removed = sink->open_sequence(sequence, dirs, o.output, *writer);
       if (removed > 0)
         say("mopt run: --overwrite: removed " + std::to_string(removed) +
