@@ -445,3 +445,31 @@ TEST_CASE("mopt inspect --json has the metadata and node table of the text outpu
              Catch::Contains("image=" + std::to_string(j["inputs"][0]["image_width"].get<int>()) +
                              "x" + std::to_string(j["inputs"][0]["image_height"].get<int>())));
 }
+
+TEST_CASE("mopt run under a file-size limit: an error naming the file, whole txt lines, no kill") {
+  const fs::path dir = case_dir("fsize");
+  const fs::path in = scene(dir, 40), out = dir / "out";
+  // bash's ulimit -f counts 1024-byte blocks: every PNG fits 8 KB, the KITTI-MOTS txt outgrows it.
+  const Result r = sh("bash -c 'ulimit -f 8; exec " + kCli + " run " + q(tiny_graph()) +
+                      " --input " + q(in) + " --output " + q(out) +
+                      " --format kitti-mots --no-overlay --no-segments --progress none'");
+  INFO(r.out);
+  CHECK(r.code == 1);  // not 128 + SIGXFSZ (153)
+  CHECK_THAT(r.out, Catch::Contains("mopt: error:") && Catch::Contains("File too large") &&
+                        Catch::Contains(".txt"));
+  // The txt holds whole frames only: every line complete, the file under the limit.
+  const fs::path txt = out / "kitti-mots" / "Scene01_clone.txt";
+  REQUIRE(fs::exists(txt));
+  const std::string text = mopt::test::read_file_bytes(txt);
+  REQUIRE_FALSE(text.empty());
+  CHECK(text.back() == '\n');
+  CHECK(text.size() <= 8 * 1024);
+  std::istringstream lines(text);
+  for (std::string line; std::getline(lines, line);) {
+    std::istringstream fields(line);
+    std::string f;
+    int n = 0;
+    while (fields >> f) ++n;
+    CHECK(n == 6);
+  }
+}

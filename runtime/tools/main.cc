@@ -1,5 +1,6 @@
 // The `mopt` command-line program: sub-commands live in cmd_*.cc.
 #include <algorithm>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <exception>
@@ -117,6 +118,9 @@ std::string precheck(const CLI::App& app, int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // A file-size limit (ulimit -f) must end the run with an error naming the file, not kill it:
+  // ignored, SIGXFSZ turns into EFBIG from write(), which the writers report and clean up after.
+  std::signal(SIGXFSZ, SIG_IGN);
   CLI::App app{"mopt: Multi-Object Panoptic Tracking runtime"};
   app.fallthrough();  // the global options are accepted after the sub-command too
   app.add_option("--spin-us", mopt::cli::global_options().spin_us,
