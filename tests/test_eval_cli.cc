@@ -8,6 +8,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <sstream>
 #include <vector>
 
 #include "datasets/rle.h"
@@ -475,4 +476,39 @@ TEST_CASE("mopt eval: Cityscapes-VPS panoptic_video PNGs with their COCO panopti
   CHECK(r.code != 0);
   CHECK(r.output.find("001741_gtFine_color.png: segment id 9 (at 0, 0) has no entry in") !=
         std::string::npos);
+}
+
+TEST_CASE("mopt eval's table: MOTS on the Things row, a legend, columns apart for negative MOTSA") {
+  const fs::path d = fs::path(MOPT_BINARY_DIR) / "test_eval_cli_table";
+  fs::remove_all(d);
+  const fs::path var = d / "gt/Scene01/clone";
+  for (int f = 0; f < 3; ++f) write_gt(var, f);
+  // The car is found in every frame, and four cars that are not there are predicted with it:
+  // MOTSA = (3 TP - 12 FP - 0 IDS) / 3 GT = -300 %.
+  for (int f = 0; f < 3; ++f) {
+    const fs::path file = d / "pred/Scene01/clone" / ("00000" + std::to_string(f) + ".png");
+    fs::create_directories(file.parent_path());
+    cv::Mat m(10, 20, CV_16UC1, cv::Scalar(5 * 1000));
+    m.row(0).setTo(1 * 1000);
+    m(cv::Rect(5, 2, 5, 5)).setTo(12 * 1000 + 1);
+    for (int k = 0; k < 4; ++k) m(cv::Rect(11 + 2 * k, 8, 1, 2)).setTo(12 * 1000 + 2 + k);
+    REQUIRE(cv::imwrite(file.string(), m));
+  }
+  const auto r = run("--gt " + (d / "gt").string() + " --pred " + (d / "pred").string() +
+                     " --no-per-class --min-points 0");
+  INFO(r.output);
+  REQUIRE(r.code == 0);
+  std::istringstream lines(r.output);
+  std::string line, things;
+  while (std::getline(lines, line))
+    if (line.rfind("Things", 0) == 0) things = line;
+  // Things: sPTQ PTQ sMOTSA MOTSA MOTSP | PQ SQ RQ mIoU, every number its own field.
+  std::istringstream fields(things);
+  std::vector<std::string> f;
+  for (std::string x; fields >> x;) f.push_back(x);
+  REQUIRE(f.size() == 11);
+  CHECK(f[4] == "-300.00");
+  CHECK(f[6] == "|");
+  CHECK_THAT(r.output, Catch::Contains("(percent. sPTQ/PTQ: (soft) panoptic tracking quality") &&
+                           Catch::Contains("docs/eval.md defines each"));
 }

@@ -2,6 +2,7 @@
 
 #include <cstdio>
 #include <fstream>
+#include <initializer_list>
 #include <nlohmann/json.hpp>
 
 #include "eval/partial.h"
@@ -17,7 +18,21 @@ std::string fmt(const char* f, double v) {
   return buf;
 }
 
-std::string pct(double v) { return fmt("%7.2f", 100.0 * v); }
+// A percentage in a 9-character column with a leading space, so that columns stay apart and aligned
+// for negative MOTSA down to -9999.99.
+std::string pct(double v) { return fmt(" %8.2f", 100.0 * v); }
+
+// Column names right-aligned over pct() columns.
+std::string heads(std::initializer_list<const char*> names) {
+  std::string out;
+  for (const char* n : names) {
+    char buf[16];
+    std::snprintf(buf, sizeof(buf), " %8s", n);
+    out += buf;
+  }
+  return out;
+}
+const std::string kBlank9(9, ' ');
 
 nlohmann::json tracking_json(const HotaScores& t) {
   return {{"HOTA", t.hota}, {"DetA", t.deta}, {"AssA", t.assa}, {"LocA", t.loca},
@@ -36,18 +51,22 @@ nlohmann::json summary_json(const Summary& s) {
 
 std::string results_table(const Results& r, bool per_class) {
   std::string out;
-  out +=
-      "            sPTQ    PTQ  sMOTSA   MOTSA   MOTSP |     PQ     SQ     RQ  PQ_Th  PQ_St   "
-      "mIoU\n";
-  out += "All      " + pct(r.all.sptq) + pct(r.all.ptq) + " " + pct(r.things.smotsa) + " " +
-         pct(r.things.motsa) + " " + pct(r.things.motsp) + " |" + pct(r.all.pq) + pct(r.all.sq) +
-         pct(r.all.rq) + pct(r.things.pq) + pct(r.stuff.pq) + pct(r.all.miou) + "\n";
-  out += "Things   " + pct(r.things.sptq) + pct(r.things.ptq) + "                         |" +
-         pct(r.things.pq) + pct(r.things.sq) + pct(r.things.rq) + "              " +
-         pct(r.things.miou) + "\n";
-  out += "Stuff    " + pct(r.stuff.sptq) + pct(r.stuff.ptq) + "                         |" +
-         pct(r.stuff.pq) + pct(r.stuff.sq) + pct(r.stuff.rq) + "              " +
+  out += "      " + heads({"sPTQ", "PTQ", "sMOTSA", "MOTSA", "MOTSP"}) + " |" +
+         heads({"PQ", "SQ", "RQ", "PQ_Th", "PQ_St", "mIoU"}) + "\n";
+  out += "All   " + pct(r.all.sptq) + pct(r.all.ptq) + pct(r.things.smotsa) + pct(r.things.motsa) +
+         pct(r.things.motsp) + " |" + pct(r.all.pq) + pct(r.all.sq) + pct(r.all.rq) +
+         pct(r.things.pq) + pct(r.stuff.pq) + pct(r.all.miou) + "\n";
+  // MOTS is about things: the Things row repeats the All row's MOTS figures.
+  out += "Things" + pct(r.things.sptq) + pct(r.things.ptq) + pct(r.things.smotsa) +
+         pct(r.things.motsa) + pct(r.things.motsp) + " |" + pct(r.things.pq) + pct(r.things.sq) +
+         pct(r.things.rq) + kBlank9 + kBlank9 + pct(r.things.miou) + "\n";
+  out += "Stuff " + pct(r.stuff.sptq) + pct(r.stuff.ptq) + kBlank9 + kBlank9 + kBlank9 + " |" +
+         pct(r.stuff.pq) + pct(r.stuff.sq) + pct(r.stuff.rq) + kBlank9 + kBlank9 +
          pct(r.stuff.miou) + "\n";
+  out +=
+      "(percent. sPTQ/PTQ: (soft) panoptic tracking quality; sMOTSA/MOTSA/MOTSP: MOTS accuracy\n"
+      " and precision of the things; PQ/SQ/RQ: panoptic, segmentation, recognition quality; mIoU:\n"
+      " mean IoU. docs/eval.md defines each)\n";
   out += "\nSTQ " + pct(r.stq) + "   AQ " + pct(r.aq) + "   SQ " + pct(r.stq_sq) + "\n";
   out += "LSTQ" + pct(r.lstq) + "   S_assoc " + pct(r.lstq_assoc) + "   S_cls " + pct(r.lstq_cls) +
          "   (GT tubes " + std::to_string(r.lstq_tubes) + ")\n";
@@ -66,18 +85,18 @@ std::string results_table(const Results& r, bool per_class) {
                                                     : "mopt (GT void out of the union)") +
          "\n";
   if (per_class) {
-    out +=
-        "\nClass            T/S   sPTQ    PTQ     PQ     SQ     RQ    IoU  sMOTSA  MOTSA  MOTSP"
-        "      TP      FP      FN    IDS   HOTA   IDF1\n";
+    out += "\nClass            T/S" +
+           heads({"sPTQ", "PTQ", "PQ", "SQ", "RQ", "IoU", "sMOTSA", "MOTSA", "MOTSP"}) +
+           "      TP      FP      FN    IDS" + heads({"HOTA", "IDF1"}) + "\n";
     for (const auto& c : r.classes) {
       char name[32];
       std::snprintf(name, sizeof(name), "%-16.16s", c.info.name.c_str());
-      std::string line = std::string(name) + (c.info.is_thing ? " Th " : " St ");
+      std::string line = std::string(name) + (c.info.is_thing ? " Th" : " St");
       line += pct(c.sptq) + pct(c.ptq) + pct(c.pq) + pct(c.sq) + pct(c.rq) + pct(c.iou);
       if (c.info.is_thing)
-        line += " " + pct(c.smotsa) + pct(c.motsa) + pct(c.motsp);
+        line += pct(c.smotsa) + pct(c.motsa) + pct(c.motsp);
       else
-        line += "      -      -      -";
+        line += "        -        -        -";
       char counts[96];
       std::snprintf(counts, sizeof(counts), " %7lld %7lld %7lld %6lld",
                     static_cast<long long>(c.stats.tp), static_cast<long long>(c.stats.fp),
