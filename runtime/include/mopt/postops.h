@@ -76,6 +76,7 @@ struct PostopsParamInfo {
   bool min_exclusive = false;
   bool integer = false;
   bool flag = false;  // 0 or 1
+  bool odd = false;   // an odd integer (a window side)
 };
 const std::vector<PostopsParamInfo>& postops_param_info();
 // "u_s, u_p, u_a, ...": every key, for messages and help texts.

@@ -6,15 +6,11 @@
 #include <nlohmann/json.hpp>
 
 #include "mopt/error.h"
+#include "util/text.h"
 
 namespace mopt::datasets {
 
 namespace {
-
-std::string lower(std::string s) {
-  for (auto& ch : s) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-  return s;
-}
 
 ClassInfo C(int id, const char* name, bool thing, int r, int g, int b) {
   ClassInfo c;
@@ -38,7 +34,7 @@ ClassSet::ClassSet(std::string name, std::vector<ClassInfo> classes, const std::
       throw Error(origin + ": class ids must be 0.." + std::to_string(classes_.size() - 1) +
                   " without gaps; id " + std::to_string(i) + " is missing or repeated");
     for (size_t j = 0; j < i; ++j)
-      if (lower(classes_[j].name) == lower(classes_[i].name))
+      if (util::lower_ascii(classes_[j].name) == util::lower_ascii(classes_[i].name))
         throw Error(origin + ": class name '" + classes_[i].name + "' appears twice");
   }
 }
@@ -49,9 +45,9 @@ int ClassSet::num_things() const {
 }
 
 int ClassSet::find(const std::string& name) const {
-  const std::string key = lower(name);
+  const std::string key = util::lower_ascii(name);
   for (const auto& c : classes_)
-    if (lower(c.name) == key) return c.id;
+    if (util::lower_ascii(c.name) == key) return c.id;
   return -1;
 }
 

@@ -8,15 +8,11 @@
 #include "datasets/readers.h"
 #include "io/image_file.h"
 #include "mopt/error.h"
+#include "util/text.h"
 
 namespace mopt::datasets {
 
 namespace detail {
-
-std::string lower(std::string s) {
-  for (auto& ch : s) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
-  return s;
-}
 
 cv::Mat imread_checked(const std::string& path, int flags) {
   if (!fs::is_regular_file(path)) throw Error(path + ": file not found");
@@ -58,7 +54,7 @@ std::vector<fs::path> files_with(const std::string& root, const std::string& ext
       it.disable_recursion_pending();
       continue;
     }
-    if (it->is_regular_file() && lower(it->path().extension().string()) == ext)
+    if (it->is_regular_file() && util::lower_ascii(it->path().extension().string()) == ext)
       out.push_back(it->path());
   }
   return out;
@@ -122,7 +118,7 @@ Format detect_format(const std::string& root, Format fallback) {
   for (auto it = fs::recursive_directory_iterator(
            root, fs::directory_options::follow_directory_symlink, ec);
        !ec && it != fs::recursive_directory_iterator(); it.increment(ec))
-    if (it->is_regular_file(ec) && lower(it->path().extension().string()) == ".label")
+    if (it->is_regular_file(ec) && util::lower_ascii(it->path().extension().string()) == ".label")
       return Format::kSemanticKitti;
   return fallback;
 }

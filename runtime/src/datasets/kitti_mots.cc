@@ -13,6 +13,7 @@
 #include "io/image_file.h"
 #include "mopt/datasets.h"
 #include "mopt/error.h"
+#include "util/text.h"
 
 namespace mopt::datasets {
 
@@ -157,8 +158,7 @@ std::vector<int> kitti_mots_classes(const std::vector<std::string>& names,
   int next = 3;
   for (size_t i = 0; i < names.size(); ++i) {
     if (i >= is_thing.size() || !is_thing[i]) continue;
-    std::string n = names[i];
-    for (auto& ch : n) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    const std::string n = util::lower_ascii(names[i]);
     out[i] = n == "car" ? 1 : (n == "pedestrian" || n == "person") ? 2 : next++;
   }
   return out;

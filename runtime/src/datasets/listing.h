@@ -7,12 +7,12 @@
 #include <vector>
 
 #include "datasets/readers.h"
+#include "util/text.h"
 
 namespace mopt::datasets::detail {
 
 namespace fs = std::filesystem;
 
-std::string lower(std::string s);
 // The header's size is checked against io::kMaxImagePixels before decoding, truncated files and
 // OpenCV exceptions are errors naming the file (io/image_file.h).
 cv::Mat imread_checked(const std::string& path, int flags);

@@ -10,6 +10,7 @@
 #include "datasets/readers.h"
 #include "io/image_file.h"
 #include "mopt/error.h"
+#include "util/text.h"
 
 namespace mopt::datasets {
 
@@ -114,10 +115,10 @@ ColorMap load_vkitti2_colors(const std::string& colors_txt, const ClassSet& clas
     std::string name;
     int r, g, b;
     if (!(ls >> name)) continue;
-    if (lineno == 1 && lower(name) == "category") continue;  // header "Category r g b"
+    if (lineno == 1 && util::lower_ascii(name) == "category") continue;  // header "Category r g b"
     if (!(ls >> r >> g >> b) || r < 0 || r > 255 || g < 0 || g > 255 || b < 0 || b > 255)
       throw Error(colors_txt + ":" + std::to_string(lineno) + ": expected 'Name r g b'");
-    int id = lower(name) == "undefined" ? kVoidClass : classes.find(name);
+    int id = util::lower_ascii(name) == "undefined" ? kVoidClass : classes.find(name);
     if (id < 0)
       throw Error(colors_txt + ":" + std::to_string(lineno) + ": class '" + name +
                   "' is not in the class set '" + classes.name() + "'");

@@ -24,6 +24,7 @@ void require(bool ok, const std::string& key, double value, const char* what) {
 bool in_range(const PostopsParamInfo& p, double v) {
   if (p.integer && std::floor(v) != v) return false;
   if (p.flag) return v == 0 || v == 1;
+  if (p.odd && static_cast<int64_t>(v) % 2 != 1) return false;
   return (p.min_exclusive ? v > p.min : v >= p.min) && v <= p.max;
 }
 
@@ -63,7 +64,8 @@ const std::vector<ParamSetter>& param_table() {
        [](PostopsParams& p, double v) { p.tracker.associate_before_fusion = v == 1; }},
       {{"knn_k", "LiDAR kNN: neighbours that vote", 1, 225, false, true},
        [](PostopsParams& p, double v) { p.knn.k = static_cast<int>(v); }},
-      {{"knn_window", "LiDAR kNN: the odd side of the window searched", 1, 15, false, true},
+      {{"knn_window", "LiDAR kNN: the odd side of the window searched", 1, 15, false, true, false,
+        true},
        [](PostopsParams& p, double v) { p.knn.window = static_cast<int>(v); }},
       {{"knn_sigma", "LiDAR kNN: the Gaussian's sigma", 0, kBig, true},
        [](PostopsParams& p, double v) { p.knn.sigma = static_cast<float>(v); }},
@@ -86,7 +88,7 @@ std::string range_text(const PostopsParamInfo& p) {
     std::snprintf(buf, sizeof(buf), "%g", v);
     return std::string(buf);
   };
-  std::string t = p.integer ? "must be an integer" : "must be";
+  std::string t = p.odd ? "must be odd, an integer" : p.integer ? "must be an integer" : "must be";
   const bool has_min = p.min > -1e9, has_max = p.max < 1e9;
   if (has_min && has_max)
     return t + " in " + (p.min_exclusive ? "(" : "[") + num(p.min) + ", " + num(p.max) + "]";
@@ -118,8 +120,6 @@ void set_postops_param(PostopsParams& params, const std::string& raw_key, double
   if (!p)
     throw Error("unknown post-op parameter '" + raw_key + "' (known: " + postops_param_keys() +
                 ")");
-  if (key == "knn_window")
-    require(static_cast<int64_t>(value) % 2 == 1, raw_key, value, "must be odd");
   require(in_range(p->info, value), raw_key, value, range_text(p->info).c_str());
   p->set(params, value);
 }

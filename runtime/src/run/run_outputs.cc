@@ -20,6 +20,7 @@
 #include "mopt/error.h"
 #include "sources/frame_source.h"
 #include "util/atomic_file.h"
+#include "util/text.h"
 
 namespace fs = std::filesystem;
 
@@ -92,11 +93,6 @@ void register_frame_file(const std::string& path) {
 void clear_frame_files() {
   g_num_frame_files = 0;
   std::atomic_signal_fence(std::memory_order_seq_cst);
-}
-
-std::string lower(std::string s) {
-  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
 }
 
 bool is_tmp_leftover(const std::string& name) { return name.find(".tmp") != std::string::npos; }
@@ -188,7 +184,7 @@ int64_t PreviousOutputs::remove(const std::string& dir, const std::vector<std::s
     std::error_code ec2;
     if (!fs::is_regular_file(it->symlink_status(ec2))) continue;
     const std::string name = it->path().filename().string();
-    const std::string ext = lower(it->path().extension().string());
+    const std::string ext = util::lower_ascii(it->path().extension().string());
     bool match = is_tmp_leftover(name);
     for (const auto& e : exts) match = match || ext == e;
     if (match) doomed.push_back(it->path());
@@ -211,7 +207,7 @@ int64_t PreviousOutputs::remove_label_pngs(const std::string& dir) {
        it.increment(ec)) {
     std::error_code ec2;
     if (!fs::is_regular_file(it->symlink_status(ec2))) continue;
-    if (lower(it->path().extension().string()) != ".png") continue;
+    if (util::lower_ascii(it->path().extension().string()) != ".png") continue;
     // The IHDR: bit depth at byte 24, colour type at 25. Only 16-bit grey (a mopt label) goes, so
     // that --overwrite on a folder of the user's own PNGs leaves them alone.
     unsigned char h[26] = {};

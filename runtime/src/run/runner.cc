@@ -19,6 +19,7 @@
 #include "run/run_outputs.h"
 #include "sources/frame_source.h"
 #include "sources/scan_source.h"
+#include "util/text.h"
 
 namespace fs = std::filesystem;
 
@@ -30,11 +31,6 @@ using Clock = std::chrono::steady_clock;
 
 double ms_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-}
-
-std::string lower(std::string s) {
-  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
 }
 
 // Whether `inner` is `outer` or lies below it (paths made absolute, links resolved where they
@@ -81,7 +77,7 @@ struct OverlayFormat {
   std::vector<int> params;
 };
 OverlayFormat overlay_format(const std::string& name, bool lidar) {
-  const std::string n = lower(name);
+  const std::string n = util::lower_ascii(name);
   if (n == "jpg" || n == "jpeg" || (n == "auto" && !lidar))
     return {".jpg", {cv::IMWRITE_JPEG_QUALITY, 90}};
   if (n == "png" || n == "auto") return {".png", {}};
@@ -91,7 +87,7 @@ OverlayFormat overlay_format(const std::string& name, bool lidar) {
 // .avi (MJPG) or .mp4 (mp4v), in any case; 0 without a video.
 int video_fourcc(const std::string& video) {
   if (video.empty()) return 0;
-  const std::string ext = lower(fs::path(video).extension().string());
+  const std::string ext = util::lower_ascii(fs::path(video).extension().string());
   if (ext == ".avi") return cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
   if (ext == ".mp4") return cv::VideoWriter::fourcc('m', 'p', '4', 'v');
   throw Error(video + ": --video must end in .avi (MJPG) or .mp4 (mp4v)");
@@ -147,7 +143,6 @@ struct CameraSink : FrameSink {
   std::function<void(const std::string&)> message;
   bool warned_size = false;
   SizePolicy size_policy;
-  int width = 0, height = 0;
   double fps = 0;
 
   CameraSink(const RunOptions& options, const ModelInfo& info)

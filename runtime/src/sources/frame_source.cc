@@ -11,17 +11,13 @@
 
 #include "io/image_file.h"
 #include "mopt/error.h"
+#include "util/text.h"
 
 namespace fs = std::filesystem;
 
 namespace mopt::io {
 
 namespace {
-
-std::string lower(std::string s) {
-  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
 
 int64_t number_in_name(const std::string& path) {
   return last_number(fs::path(path).stem().string());
@@ -203,14 +199,14 @@ fs::path vkitti_camera_folder(const fs::path& p, int camera) {
   return {};
 }
 
-// Cityscapes-VPS frames by video: every image of `dir` is named <video>_<frame>_..._leftImg8bit.*
-// (4 digits each), and there is more than one video. Empty for any other folder.
-std::vector<SequenceFolder> cityscapes_vps_videos(const fs::path& dir) {
+// Cityscapes-VPS frames by video: every image of `dir` (`images`, as list_images gives them) is
+// named <video>_<frame>_..._leftImg8bit.* (4 digits each), and there is more than one video. Empty
+// for any other folder.
+std::vector<SequenceFolder> cityscapes_vps_videos(const fs::path& dir,
+                                                  const std::vector<std::string>& images) {
   static const std::regex name("^([0-9]{4})_([0-9]{4})_.+_leftImg8bit\\.[A-Za-z]+$");
   std::map<std::string, std::vector<std::pair<int64_t, std::string>>> videos;
-  std::error_code ec;
-  if (!fs::is_directory(dir, ec)) return {};
-  for (const auto& f : list_images(dir.string())) {
+  for (const auto& f : images) {
     std::smatch m;
     const std::string file = fs::path(f).filename().string();
     if (!std::regex_match(file, m, name)) return {};
@@ -257,8 +253,9 @@ std::vector<SequenceFolder> list_sequences(const std::string& path, int camera) 
   std::error_code ec;
   const fs::path p(path);
   if (!fs::is_directory(p, ec)) return {};
-  if (auto videos = cityscapes_vps_videos(p); !videos.empty()) return videos;
-  if (is_sequence_folder(p, camera)) return {};
+  const std::vector<std::string> images = list_images(p.string());
+  if (auto videos = cityscapes_vps_videos(p, images); !videos.empty()) return videos;
+  if (!images.empty() || !vkitti_camera_folder(p, camera).empty()) return {};  // one sequence
   std::vector<SequenceFolder> out;
   for (const auto& d : sub_folders(p)) {
     const std::string name = d.filename().string();
@@ -311,7 +308,7 @@ bool natural_less(const std::string& a, const std::string& b) {
 bool is_image_file(const std::string& path) {
   static const std::set<std::string> exts = {".png",  ".jpg",  ".jpeg", ".bmp", ".tif",
                                              ".tiff", ".webp", ".ppm",  ".pgm", ".pnm"};
-  return exts.count(lower(fs::path(path).extension().string())) != 0;
+  return exts.count(util::lower_ascii(fs::path(path).extension().string())) != 0;
 }
 
 const char* source_kind_name(SourceKind kind) {

@@ -11,6 +11,7 @@
 
 #include "mopt/error.h"
 #include "sources/frame_source.h"
+#include "util/text.h"
 
 namespace fs = std::filesystem;
 
@@ -19,9 +20,7 @@ namespace mopt::io {
 namespace {
 
 bool has_bin_extension(const fs::path& p) {
-  std::string ext = p.extension().string();
-  for (auto& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return ext == ".bin";
+  return util::lower_ascii(p.extension().string()) == ".bin";
 }
 
 bool is_dir(const fs::path& p) {
