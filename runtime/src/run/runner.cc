@@ -403,6 +403,11 @@ struct Runner::Impl {
   int64_t in_sequence = 0;
 
   int stop_signal() const { return signals ? run::StopSignals::pending() : 0; }
+  // Frames (scans) to run: the input's, capped by max_frames; -1 when unknown.
+  int64_t total() const {
+    const int64_t n = sink->total();
+    return o.max_frames >= 0 && (n < 0 || o.max_frames < n) ? o.max_frames : n;
+  }
   void start();
   bool next(RunFrame& frame);
   RunSummary finish();
@@ -464,11 +469,7 @@ void Runner::check_output_folder(const std::string& dir, bool overwrite, const s
   probe.make(dir);
 }
 
-int64_t Runner::total_frames() const {
-  const int64_t n = impl_->sink->total();
-  const int64_t max = impl_->o.max_frames;
-  return max >= 0 && (n < 0 || max < n) ? max : n;
-}
+int64_t Runner::total_frames() const { return impl_->total(); }
 
 std::string Runner::describe() const {
   const Impl& r = *impl_;
@@ -502,9 +503,7 @@ void Runner::Impl::start() {
         " sequences; each is written to " + o.output + "/<sequence>/" +
         (video ? ", and all of them, one after the other, to " + o.video : ""));
   writer = std::make_unique<run::RunWriter>();
-  const int64_t n = sink->total();
-  const int64_t total = o.max_frames >= 0 && (n < 0 || o.max_frames < n) ? o.max_frames : n;
-  progress = std::make_unique<run::Progress>(o.progress, total, lidar ? "scans" : "frames");
+  progress = std::make_unique<run::Progress>(o.progress, total(), lidar ? "scans" : "frames");
   sum = RunSummary{};
   sum.lidar = lidar;
   t_start = Clock::now();
